@@ -1,0 +1,42 @@
+# qmcrad - quasi-Monte Carlo radiosity. POSIX make.
+
+CC      ?= cc
+OPT     ?= -O2
+WARN     = -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wstrict-prototypes \
+           -Wmissing-prototypes -Wvla
+CFLAGS  ?= $(OPT) -g
+ALL_CFLAGS = $(WARN) -D_POSIX_C_SOURCE=200809L $(CFLAGS)
+LDLIBS   = -lm -lpthread
+SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
+           -fno-sanitize-recover=all
+
+LIB_SRC  = qmcrad.c obj.c halton.c bvh.c
+LIB_HDR  = qmcrad.h qr_internal.h
+TEST_SRC = tests/test.c
+
+all: qmcrad
+
+qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
+
+tests/run: $(TEST_SRC) $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+
+tests/run-san: $(TEST_SRC) $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+
+# The tests drive ./qmcrad too, for exit statuses and the table format.
+test: qmcrad tests/run
+	./tests/run
+
+# The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.
+check: qmcrad tests/run-san
+	QR_TEST_QUICK=1 ./tests/run-san
+
+demo: qmcrad
+	./qmcrad -n 1e6 --elements cornell.elements scenes/cornell.obj
+
+clean:
+	rm -f qmcrad tests/run tests/run-san cornell.elements
+
+.PHONY: all test check demo clean

@@ -1,0 +1,181 @@
+/* halton.c - the Halton sequence: dimension d of vector i is the radical
+   inverse phi_b(i) in the d-th prime base b (ALGORITHM.md section 3), computed
+   directly from the digits of i, or stepped from i to i + 1 in the manner of
+   Halton and Weller [HW64] (ALGORITHM.md section 5).
+
+   Exactness. For base b let K be the largest digit count with b^K <= 2^53.
+   The first K digits of phi_b(i) form the integer r = sum_k a_k b^(K-1-k)
+   and phi_b(i) = r / b^K. Both r and b^K are integers below 2^53, exact in a
+   double, so r / b^K is one correctly rounded division, and it is below 1
+   because 1 - b^-K >= 1 - 2^-53 is a double. Stepping keeps the digits a_k
+   and r in integers, so the stepped value and the direct one are the same
+   double, bit for bit, for every index. The truncation to K digits drops
+   nothing while i < b^K: for every base below 2^16 (the first 6542 primes)
+   b^K > 2^53 / b > 2^37, so all indices below QR_MAX_PATHS = 2^36 are exact.
+
+   Invariant of a qr_Halton: for every d, dig holds the base-b digits of
+   index (least significant first, K of them) and r[d] their reversal. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+#define TWO53 9007199254740992.0   /* 2^53 */
+
+/* The first n primes by trial division by the primes found so far. */
+static void first_primes(uint32_t *p, int n)
+{
+    int count = 0;
+    for (uint32_t c = 2; count < n; c++) {
+        int prime = 1;
+        for (int k = 0; k < count && p[k] * p[k] <= c; k++)
+            if (c % p[k] == 0) { prime = 0; break; }
+        if (prime) p[count++] = c;
+    }
+}
+
+/* K and the place values b^(K-1-k) of base b. */
+static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
+{
+    uint64_t v[QR_HALTON_DIGITS + 1];
+    int K = 0;
+    v[0] = 1;
+    while (K < QR_HALTON_DIGITS && (double)v[K] * b <= TWO53) {
+        v[K + 1] = v[K] * b;
+        K++;
+    }
+    for (int k = 0; k < K; k++) pw[k] = v[K - 1 - k];
+    *bK = (double)v[K];
+    return K;
+}
+
+int qr_halton_table_init(qr_HaltonTable *t, int ndims)
+{
+    QR_ASSERT(ndims >= 1 && ndims <= QR_MAX_DIMS);
+    memset(t, 0, sizeof *t);
+    t->ndims = ndims;
+    t->base = malloc(sizeof *t->base * ndims);
+    t->K = malloc(sizeof *t->K * ndims);
+    t->bK = malloc(sizeof *t->bK * ndims);
+    t->pw = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *t->pw);
+    if (!t->base || !t->K || !t->bK || !t->pw) {
+        qr_halton_table_free(t);
+        return QR_ENOMEM;
+    }
+    first_primes(t->base, ndims);
+    for (int d = 0; d < ndims; d++)
+        t->K[d] = place_values(t->base[d], t->pw + (size_t)d * QR_HALTON_DIGITS,
+                               &t->bK[d]);
+    return QR_OK;
+}
+
+void qr_halton_table_free(qr_HaltonTable *t)
+{
+    free(t->base);
+    free(t->K);
+    free(t->bK);
+    free(t->pw);
+    memset(t, 0, sizeof *t);
+}
+
+/* The reversed-digit integer r of index in dimension d, digits to dig. */
+static uint64_t reverse_digits(const qr_HaltonTable *t, int d, uint64_t index,
+                               uint16_t *dig)
+{
+    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    uint32_t b = t->base[d];
+    uint64_t r = 0;
+    for (int k = 0; k < t->K[d]; k++) {
+        uint16_t a = (uint16_t)(index % b);
+        if (dig) dig[k] = a;
+        r += a * pw[k];
+        index /= b;
+    }
+    return r;
+}
+
+double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index)
+{
+    return (double)reverse_digits(t, d, index, NULL) / t->bK[d];
+}
+
+double qr_radical_inverse(uint32_t b, uint64_t i)
+{
+    uint64_t pw[QR_HALTON_DIGITS];
+    double bK;
+    int K = place_values(b, pw, &bK);
+    uint64_t r = 0;
+    for (int k = 0; k < K; k++) {
+        r += (i % b) * pw[k];
+        i /= b;
+    }
+    return (double)r / bK;
+}
+
+int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims)
+{
+    QR_ASSERT(ndims >= 1 && ndims <= t->ndims);
+    h->t = t;
+    h->ndims = h->capacity = ndims;
+    h->index = 0;
+    h->r = calloc((size_t)ndims, sizeof *h->r);
+    h->dig = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *h->dig);
+    if (!h->r || !h->dig) {
+        qr_halton_free(h);
+        return QR_ENOMEM;
+    }
+    return QR_OK;
+}
+
+void qr_halton_free(qr_Halton *h)
+{
+    free(h->r);
+    free(h->dig);
+    h->r = NULL;
+    h->dig = NULL;
+}
+
+/* Start at any index from its digits, as a thread or shard must, and step
+   the first ndims dimensions from there on. */
+void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
+{
+    QR_ASSERT(ndims >= 1 && ndims <= h->capacity);
+    h->index = index;
+    h->ndims = ndims;
+    for (int d = 0; d < h->ndims; d++)
+        h->r[d] = reverse_digits(h->t, d, index,
+                                 h->dig + (size_t)d * QR_HALTON_DIGITS);
+}
+
+/* [HW64]: adding 1 to i adds 1/b to phi_b(i) unless the lowest digits are
+   b-1; those roll over to 0 and the next digit goes up. In integers: the
+   digit k that is raised adds b^(K-1-k) to r, each rolled digit takes
+   (b-1) b^(K-1-k) away. */
+void qr_halton_step(qr_Halton *h)
+{
+    const qr_HaltonTable *t = h->t;
+    h->index++;
+    for (int d = 0; d < h->ndims; d++) {
+        const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        uint16_t top = (uint16_t)(t->base[d] - 1);
+        uint64_t r = h->r[d];
+        int k = 0;
+        while (k < t->K[d] && dig[k] == top) {
+            dig[k] = 0;
+            r -= top * pw[k];
+            k++;
+        }
+        if (k < t->K[d]) {  /* else index reached b^K: wraps to 0, as direct */
+            dig[k]++;
+            r += pw[k];
+        }
+        h->r[d] = r;
+    }
+}
+
+double qr_halton_value(const qr_Halton *h, int d)
+{
+    QR_ASSERT(d >= 0 && d < h->ndims);
+    return (double)h->r[d] / h->t->bK[d];
+}

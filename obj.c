@@ -1,0 +1,540 @@
+/* obj.c - the scene loader: Wavefront OBJ geometry and MTL materials.
+
+   The parser works on a memory buffer; files named by `mtllib` are read
+   through a qr_ReadFn, so the whole loader runs without a disk in tests.
+   OBJ: v, f (v, v/vt, v//vn, v/vt/vn; negative indices count back from the
+   last vertex), polygons fanned in order (v0,v1,v2), (v0,v2,v3), ...;
+   usemtl, mtllib (relative to the OBJ's folder, several names); vt, vn, o,
+   g, s, l, p accepted and ignored. MTL: newmtl, Kd, Ke, and Ka Ks Ns Ni d Tr
+   Tf illum map_* accepted (Ks Ns Ni d Tr and map_Kd kept). Both: # comments,
+   blank lines, CRLF, statements indented by tabs or spaces.
+
+   Every error names "file:line:" and stops the load; the scene is then
+   freed and *out left NULL. Warnings (unknown statements, missing textures,
+   zero-area triangles) are collected in scene->warnings. */
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+#define MAX_TOKENS_PER_LINE 64  /* for statements other than f */
+
+typedef struct Parser {
+    const char *file;            /* name for messages */
+    int line;
+    qr_Scene *scene;
+    qr_Error *err;
+    size_t vcap, tcap, mcap, wlen, wcap;
+    int material;                /* current usemtl, -1: the default */
+    int default_material;        /* index of "(default)", -1 until used */
+    char unknown[8][16];         /* keywords warned about already */
+    int nunknown;
+} Parser;
+
+/* ---- Small helpers ------------------------------------------------------ */
+
+static int fail(Parser *p, int code, const char *fmt, ...)
+{
+    char msg[400];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    return qr_error(p->err, code, "%s:%d: %s", p->file, p->line, msg);
+}
+
+static int nomem(Parser *p)
+{
+    return fail(p, QR_ENOMEM, "out of memory");
+}
+
+static void warn(Parser *p, const char *fmt, ...)
+{
+    char msg[600];
+    int n = p->line > 0 ? snprintf(msg, sizeof msg, "%s:%d: ", p->file, p->line)
+                        : snprintf(msg, sizeof msg, "%s: ", p->file);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg + n, sizeof msg - (size_t)n, fmt, ap);
+    va_end(ap);
+    size_t len = strlen(msg);
+    qr_Scene *s = p->scene;
+    if (p->wlen + len + 2 > p->wcap) {
+        size_t cap = (p->wlen + len + 2) * 2;
+        char *w = realloc(s->warnings, cap);
+        if (!w) return;  /* a warning lost to low memory is not an error */
+        s->warnings = w;
+        p->wcap = cap;
+    }
+    memcpy(s->warnings + p->wlen, msg, len);
+    p->wlen += len;
+    s->warnings[p->wlen++] = '\n';
+    s->warnings[p->wlen] = 0;
+}
+
+/* Grows *a to hold n + 1 items of size sz; doubling keeps pushes O(1). */
+static int grow(void **a, size_t *cap, size_t n, size_t sz)
+{
+    if (n < *cap) return 0;
+    size_t c = *cap ? *cap * 2 : 64;
+    if (c > SIZE_MAX / sz) return -1;
+    void *b = realloc(*a, c * sz);
+    if (!b) return -1;
+    *a = b;
+    *cap = c;
+    return 0;
+}
+
+/* Splits a line into whitespace-separated tokens in place. */
+static int tokenize(char *s, char **tok, int max)
+{
+    int n = 0;
+    for (;;) {
+        while (*s == ' ' || *s == '\t' || *s == '\v' || *s == '\f') s++;
+        if (!*s) return n;
+        if (n == max) return n + 1;  /* too many: the caller complains */
+        tok[n++] = s;
+        while (*s && *s != ' ' && *s != '\t' && *s != '\v' && *s != '\f') s++;
+        if (*s) *s++ = 0;
+    }
+}
+
+static int parse_number(Parser *p, const char *s, double *x)
+{
+    char *end;
+    errno = 0;
+    *x = strtod(s, &end);
+    if (end == s || *end)
+        return fail(p, QR_EINPUT, "malformed number '%.40s'", s);
+    if (!isfinite(*x))
+        return fail(p, QR_EINPUT, "number '%.40s' is not finite", s);
+    return QR_OK;
+}
+
+/* Reads count numbers from tok[1..]; the statement may give 1 (grey) when
+   one_ok, else exactly count. */
+static int parse_numbers(Parser *p, char **tok, int ntok, double *x,
+                         int count, int one_ok)
+{
+    int n = ntok - 1;
+    if (!(n == count || (one_ok && n == 1)))
+        return fail(p, QR_EINPUT, "'%s' takes %d numbers, found %d", tok[0],
+                    count, n);
+    for (int k = 0; k < n; k++) {
+        int rc = parse_number(p, tok[1 + k], &x[k]);
+        if (rc) return rc;
+    }
+    for (int k = n; k < count; k++) x[k] = x[0];
+    return QR_OK;
+}
+
+/* Calls fn on every line of buf, NUL-terminated, with CR and comments cut. */
+static int each_line(Parser *p, const char *buf, size_t len,
+                     int (*fn)(Parser *, char *, void *), void *ud)
+{
+    size_t cap = 256;
+    char *line = malloc(cap);
+    int rc = QR_OK;
+    if (!line) return nomem(p);
+    p->line = 0;
+    for (size_t i = 0; i < len && rc == QR_OK;) {
+        size_t j = i;
+        while (j < len && buf[j] != '\n') j++;
+        size_t n = j - i;
+        p->line++;
+        if (n + 1 > cap) {
+            char *l = realloc(line, n + 1);
+            if (!l) { rc = nomem(p); break; }
+            line = l;
+            cap = n + 1;
+        }
+        memcpy(line, buf + i, n);
+        line[n] = 0;
+        for (size_t k = 0; k < n; k++)
+            if (line[k] == '#' || line[k] == '\r' || line[k] == 0) {
+                line[k] = 0;
+                break;
+            }
+        rc = fn(p, line, ud);
+        i = j + 1;
+    }
+    free(line);
+    return rc;
+}
+
+static void warn_unknown(Parser *p, const char *kw)
+{
+    for (int k = 0; k < p->nunknown; k++)
+        if (!strncmp(p->unknown[k], kw, sizeof p->unknown[k] - 1)) return;
+    if (p->nunknown < 8)
+        snprintf(p->unknown[p->nunknown++], sizeof p->unknown[0], "%s", kw);
+    warn(p, "unknown statement '%.40s' ignored", kw);
+}
+
+/* ---- MTL ----------------------------------------------------------------- */
+
+typedef struct MtlState {
+    const char *dir;     /* folder of the OBJ, for texture paths */
+    qr_ReadFn read;
+    void *ud;
+    int current;         /* material being defined, -1 before newmtl */
+} MtlState;
+
+static int find_material(const qr_Scene *s, const char *name)
+{
+    for (size_t k = 0; k < s->nmaterials; k++)
+        if (!strcmp(s->materials[k].name, name)) return (int)k;
+    return -1;
+}
+
+static int add_material(Parser *p, const char *name, int *index)
+{
+    qr_Scene *s = p->scene;
+    if (grow((void **)&s->materials, &p->mcap, s->nmaterials,
+             sizeof *s->materials))
+        return nomem(p);
+    qr_Material *m = &s->materials[s->nmaterials];
+    memset(m, 0, sizeof *m);
+    snprintf(m->name, sizeof m->name, "%s", name);
+    m->kd[0] = m->kd[1] = m->kd[2] = 0.5;  /* README: the default material */
+    m->d = 1;
+    *index = (int)s->nmaterials++;
+    return QR_OK;
+}
+
+static int mtl_line(Parser *p, char *line, void *ud)
+{
+    MtlState *st = ud;
+    char *tok[MAX_TOKENS_PER_LINE];
+    int n = tokenize(line, tok, MAX_TOKENS_PER_LINE);
+    if (n == 0) return QR_OK;
+    if (n > MAX_TOKENS_PER_LINE)
+        return fail(p, QR_EINPUT, "too many values for '%s'", tok[0]);
+    const char *kw = tok[0];
+    if (!strcmp(kw, "newmtl")) {
+        if (n != 2) return fail(p, QR_EINPUT, "newmtl takes one name");
+        if (strlen(tok[1]) >= sizeof p->scene->materials[0].name)
+            return fail(p, QR_EINPUT, "material name too long");
+        int k = find_material(p->scene, tok[1]);
+        if (k >= 0) {
+            warn(p, "material '%s' defined again; this definition is used",
+                 tok[1]);
+            qr_Material *m = &p->scene->materials[k];
+            char name[sizeof m->name];
+            memcpy(name, m->name, sizeof name);
+            memset(m, 0, sizeof *m);
+            memcpy(m->name, name, sizeof name);
+            m->kd[0] = m->kd[1] = m->kd[2] = 0.5;
+            m->d = 1;
+            st->current = k;
+            return QR_OK;
+        }
+        return add_material(p, tok[1], &st->current);
+    }
+    if (st->current < 0)
+        return fail(p, QR_EINPUT, "'%s' before any newmtl", kw);
+    qr_Material *m = &p->scene->materials[st->current];
+    double v[3];
+    int rc;
+    if (!strcmp(kw, "Kd")) {
+        if ((rc = parse_numbers(p, tok, n, m->kd, 3, 1))) return rc;
+        for (int k = 0; k < 3; k++)
+            if (m->kd[k] < 0 || m->kd[k] > 1)
+                return fail(p, QR_EINPUT,
+                            "Kd %g is outside [0,1] (a reflectance)", m->kd[k]);
+    } else if (!strcmp(kw, "Ke")) {
+        if ((rc = parse_numbers(p, tok, n, m->ke, 3, 1))) return rc;
+        for (int k = 0; k < 3; k++)
+            if (m->ke[k] < 0)
+                return fail(p, QR_EINPUT,
+                            "Ke %g is negative (an emitted radiance)", m->ke[k]);
+    } else if (!strcmp(kw, "Ks")) {
+        return parse_numbers(p, tok, n, m->ks, 3, 1);
+    } else if (!strcmp(kw, "Ka") || !strcmp(kw, "Tf")) {
+        return parse_numbers(p, tok, n, v, 3, 1);
+    } else if (!strcmp(kw, "Ns") || !strcmp(kw, "Ni") || !strcmp(kw, "d") ||
+               !strcmp(kw, "Tr")) {
+        double *dst = kw[0] == 'N' ? (kw[1] == 's' ? &m->ns : &m->ni)
+                    : kw[0] == 'd' ? &m->d : &m->tr;
+        return parse_numbers(p, tok, n, dst, 1, 0);
+    } else if (!strcmp(kw, "illum")) {
+        return parse_numbers(p, tok, n, v, 1, 0);
+    } else if (!strncmp(kw, "map_", 4) || !strcmp(kw, "bump") ||
+               !strcmp(kw, "disp") || !strcmp(kw, "decal") ||
+               !strcmp(kw, "refl")) {
+        if (n < 2) return fail(p, QR_EINPUT, "'%s' names no file", kw);
+        const char *file = tok[n - 1];  /* options such as -bm 1 come first */
+        char path[1024];
+        snprintf(path, sizeof path, "%s%s", st->dir, file);
+        if (!st->read || st->read(st->ud, path, NULL, NULL) != 0)
+            warn(p, "texture '%.200s' not found; ignored", file);
+        if (!strcmp(kw, "map_Kd"))
+            snprintf(m->map_kd, sizeof m->map_kd, "%s", file);
+    } else {
+        warn_unknown(p, kw);
+    }
+    return QR_OK;
+}
+
+static int load_mtl(Parser *p, const char *dir, const char *name,
+                    qr_ReadFn read, void *ud)
+{
+    char path[1024];
+    char *data = NULL;
+    size_t len = 0;
+    snprintf(path, sizeof path, "%s%s", dir, name);
+    int e = read ? read(ud, path, &data, &len) : ENOENT;
+    if (e) return fail(p, QR_EIO, "cannot read material library '%s': %s",
+                       path, strerror(e));
+    const char *obj_file = p->file;
+    int obj_line_no = p->line;
+    MtlState st = {dir, read, ud, -1};
+    p->file = path;
+    int rc = each_line(p, data, len, mtl_line, &st);
+    p->file = obj_file;
+    p->line = obj_line_no;
+    free(data);
+    return rc;
+}
+
+/* ---- OBJ ------------------------------------------------------------------ */
+
+typedef struct ObjState {
+    const char *dir;
+    qr_ReadFn read;
+    void *ud;
+    int32_t *face;     /* vertex indices of the face being read */
+    size_t fcap;
+} ObjState;
+
+/* One corner "v", "v/vt", "v//vn" or "v/vt/vn" to a 0-based vertex. */
+static int parse_corner(Parser *p, const char *s, int32_t *v)
+{
+    char *end;
+    errno = 0;
+    long long i = strtoll(s, &end, 10);
+    if (end == s || (*end && *end != '/'))
+        return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
+    for (const char *c = end; *c; c++)
+        if (!isdigit((unsigned char)*c) && *c != '/' && *c != '-')
+            return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
+    long long nv = (long long)p->scene->nvertices;
+    if (i == 0)
+        return fail(p, QR_EINPUT, "vertex index 0 (OBJ indices start at 1)");
+    long long k = i > 0 ? i - 1 : nv + i;
+    if (errno == ERANGE || k < 0 || k >= nv)
+        return fail(p, QR_EINPUT,
+                    "vertex index %.40s out of range (%lld vertices so far)",
+                    s, nv);
+    *v = (int32_t)k;
+    return QR_OK;
+}
+
+static int obj_face(Parser *p, char *line, ObjState *st)
+{
+    qr_Scene *s = p->scene;
+    size_t n = 0;
+    char *c = line;
+    for (;;) {
+        while (*c == ' ' || *c == '\t' || *c == '\v' || *c == '\f') c++;
+        if (!*c) break;
+        char *tok = c;
+        while (*c && *c != ' ' && *c != '\t' && *c != '\v' && *c != '\f') c++;
+        if (*c) *c++ = 0;
+        if (grow((void **)&st->face, &st->fcap, n, sizeof *st->face))
+            return nomem(p);
+        int rc = parse_corner(p, tok, &st->face[n]);
+        if (rc) return rc;
+        n++;
+    }
+    if (n < 3)
+        return fail(p, QR_EINPUT, "face with %zu vertices (3 or more needed)",
+                    n);
+    if (s->ntriangles + (n - 2) > QR_MAX_TRIANGLES)
+        return fail(p, QR_EINPUT, "more than %d triangles", QR_MAX_TRIANGLES);
+    int mat = p->material;
+    if (mat < 0) {
+        if (p->default_material < 0) {
+            int rc = add_material(p, "(default)", &p->default_material);
+            if (rc) return rc;
+        }
+        mat = p->default_material;
+    }
+    for (size_t k = 1; k + 1 < n; k++) {
+        if (grow((void **)&s->triangles, &p->tcap, s->ntriangles,
+                 sizeof *s->triangles))
+            return nomem(p);
+        qr_Triangle *t = &s->triangles[s->ntriangles++];
+        t->v[0] = st->face[0];
+        t->v[1] = st->face[k];
+        t->v[2] = st->face[k + 1];
+        t->material = mat;
+    }
+    return QR_OK;
+}
+
+static int obj_line(Parser *p, char *line, void *ud)
+{
+    ObjState *st = ud;
+    qr_Scene *s = p->scene;
+    while (*line == ' ' || *line == '\t') line++;
+    /* Faces can be long (10^5 corners): parse them without a token cap. */
+    if (line[0] == 'f' && (line[1] == ' ' || line[1] == '\t'))
+        return obj_face(p, line + 2, st);
+    char *tok[MAX_TOKENS_PER_LINE];
+    int n = tokenize(line, tok, MAX_TOKENS_PER_LINE);
+    if (n == 0) return QR_OK;
+    const char *kw = tok[0];
+    if (!strcmp(kw, "v")) {
+        if (n != 4 && n != 5)
+            return fail(p, QR_EINPUT, "'v' takes 3 coordinates, found %d",
+                        n - 1);
+        if (s->nvertices >= QR_MAX_VERTICES)
+            return fail(p, QR_EINPUT, "more than %d vertices", QR_MAX_VERTICES);
+        if (grow((void **)&s->vertices, &p->vcap, s->nvertices,
+                 sizeof *s->vertices))
+            return nomem(p);
+        for (int k = 0; k < 3; k++) {
+            int rc = parse_number(p, tok[1 + k], &s->vertices[s->nvertices][k]);
+            if (rc) return rc;
+        }
+        s->nvertices++;
+    } else if (!strcmp(kw, "f")) {
+        return fail(p, QR_EINPUT, "face with 0 vertices (3 or more needed)");
+    } else if (!strcmp(kw, "usemtl")) {
+        if (n != 2) return fail(p, QR_EINPUT, "usemtl takes one name");
+        p->material = find_material(s, tok[1]);
+        if (p->material < 0)
+            return fail(p, QR_EINPUT, "unknown material '%.100s'", tok[1]);
+    } else if (!strcmp(kw, "mtllib")) {
+        if (n < 2) return fail(p, QR_EINPUT, "mtllib names no file");
+        for (int k = 1; k < n; k++) {
+            int rc = load_mtl(p, st->dir, tok[k], st->read, st->ud);
+            if (rc) return rc;
+        }
+    } else if (!strcmp(kw, "vt") || !strcmp(kw, "vn") || !strcmp(kw, "o") ||
+               !strcmp(kw, "g") || !strcmp(kw, "s") || !strcmp(kw, "l") ||
+               !strcmp(kw, "p")) {
+        /* accepted; nothing the walk needs */
+    } else {
+        warn_unknown(p, kw);
+    }
+    return QR_OK;
+}
+
+/* ---- Public ---------------------------------------------------------------- */
+
+static double twice_area(const qr_Scene *s, const qr_Triangle *t)
+{
+    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
+                 *c = s->vertices[t->v[2]];
+    double e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+        e1[k] = b[k] - a[k];
+        e2[k] = c[k] - a[k];
+    }
+    double x = e1[1] * e2[2] - e1[2] * e2[1];
+    double y = e1[2] * e2[0] - e1[0] * e2[2];
+    double z = e1[0] * e2[1] - e1[1] * e2[0];
+    return sqrt(x * x + y * y + z * z);
+}
+
+int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
+                   size_t len, qr_ReadFn read, void *ud, qr_Error *err)
+{
+    *out = NULL;
+    qr_Scene *s = calloc(1, sizeof *s);
+    Parser p = {0};
+    p.file = name;
+    p.err = err;
+    p.scene = s;
+    p.material = p.default_material = -1;
+    if (!s) return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+    snprintf(s->name, sizeof s->name, "%s", name);
+
+    /* mtllib names are relative to the OBJ's folder. */
+    char dir[1024] = "";
+    const char *slash = strrchr(name, '/');
+    if (slash && (size_t)(slash - name) + 2 < sizeof dir)
+        snprintf(dir, sizeof dir, "%.*s/", (int)(slash - name), name);
+
+    ObjState st = {dir, read, ud, NULL, 0};
+    int rc = each_line(&p, obj, len, obj_line, &st);
+    free(st.face);
+    if (rc) {
+        qr_scene_free(s);
+        return rc;
+    }
+    for (size_t i = 0; i < s->ntriangles; i++)
+        if (twice_area(s, &s->triangles[i]) == 0) s->ndegenerate++;
+    if (s->ndegenerate) {
+        p.line = 0;  /* the count is about the whole file */
+        warn(&p, "%zu triangles of zero area: kept in the table, never hit",
+             s->ndegenerate);
+    }
+    *out = s;
+    return QR_OK;
+}
+
+int qr_read_file(void *ud, const char *path, char **data, size_t *len)
+{
+    (void)ud;
+    FILE *f = fopen(path, "rb");
+    if (!f) return errno ? errno : ENOENT;
+    if (!data) {  /* only asked whether it exists */
+        fclose(f);
+        return 0;
+    }
+    size_t cap = 1 << 16, n = 0;
+    char *buf = malloc(cap);
+    int e = 0;
+    while (buf) {
+        if (n == cap) {
+            char *b = cap < SIZE_MAX / 2 ? realloc(buf, cap * 2) : NULL;
+            if (!b) { free(buf); buf = NULL; break; }
+            buf = b;
+            cap *= 2;
+        }
+        size_t got = fread(buf + n, 1, cap - n, f);
+        n += got;
+        if (got == 0) {
+            if (ferror(f)) e = errno ? errno : EIO;
+            break;
+        }
+    }
+    fclose(f);
+    if (!buf) return ENOMEM;
+    if (e) {
+        free(buf);
+        return e;
+    }
+    *data = buf;
+    *len = n;
+    return 0;
+}
+
+int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
+{
+    char *data;
+    size_t len;
+    *out = NULL;
+    int e = qr_read_file(NULL, path, &data, &len);
+    if (e) return qr_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
+    int rc = qr_scene_parse(out, path, data, len, qr_read_file, NULL, err);
+    free(data);
+    return rc;
+}
+
+void qr_scene_free(qr_Scene *scene)
+{
+    if (!scene) return;
+    free(scene->vertices);
+    free(scene->triangles);
+    free(scene->materials);
+    free(scene->warnings);
+    free(scene);
+}

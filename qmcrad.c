@@ -1,0 +1,557 @@
+/* qmcrad.c - the quasi-random walk of [Kel96] section 3.1: particles leave
+   the emitters, path i is driven by the i-th Halton vector, each reflection
+   attenuates the particle's power by rho / rho_bar instead of killing it,
+   and the scheduler fixes in advance how many paths continue past each
+   reflection. The power arriving on every element gives its radiosity.
+
+   The sections of ALGORITHM.md, in the order of this file: scene quantities
+   (section 2), the scheduler (section 4), one path (sections 3 and 4), the
+   solve loop, then the element table.
+
+   Invariant: path i is a pure function of (scene, N, i). Its numbers come
+   from the Halton vector of index i (or from the i-th block of the drand48
+   stream), never from state left by other paths, so any range of indices
+   traced alone deposits the same powers.
+
+   References
+   [Kel96]  A. Keller, Quasi-Monte Carlo Radiosity, Rendering Techniques '96.
+   [HW64]   J. H. Halton, G. B. Smith, Algorithm 247: Radical-inverse
+            quasi-random point sequence, CACM 7(12), 1964.
+   [SWZ96]  P. Shirley, C. Wang, K. Zimmerman, Monte Carlo techniques for
+            direct lighting calculations, ACM TOG 15(1), 1996.
+   [Duff17] T. Duff et al., Building an orthonormal basis, revisited, JCGT
+            6(1), 2017.
+   [WBW13]  S. Woop, C. Benthin, I. Wald, Watertight ray/triangle
+            intersection, JCGT 2(1), 2013 (bvh.c).
+   [Ize13]  T. Ize, Robust BVH ray traversal, JCGT 2(2), 2013 (bvh.c).
+   [Wal07]  I. Wald, On fast construction of SAH-based bounding volume
+            hierarchies, IEEE RT 2007 (bvh.c). */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "qr_internal.h"
+
+#define PI 3.14159265358979323846
+#define BLOCK 4096  /* paths between progress reports */
+/* drand48 [ALGORITHM.md section 6]: x' = (a x + c) mod 2^48. */
+#define LCG_A 0x5DEECE66Dull
+#define LCG_C 0xBull
+#define LCG_MASK ((1ull << 48) - 1)
+
+/* The scene as the walk sees it: per triangle area and unit front normal,
+   per material rho / rho_bar, and the emitters' cumulative distribution. */
+typedef struct Walk {
+    const qr_Scene *scene;
+    qr_Bvh bvh;
+    double *area;
+    double (*normal)[3];
+    double (*atten)[3];      /* per material: rho / rho_bar, (3.3) */
+    double rho_bar;
+    size_t nemit;
+    int32_t *emit;           /* triangle of emitter k */
+    double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
+    double (*w0)[3];         /* P_k / (p_k N), the starting power */
+    double (*phi)[3];        /* per triangle: power arriving */
+    double escaped[3];
+    uint64_t rays;
+} Walk;
+
+int qr_error(qr_Error *err, int code, const char *fmt, ...)
+{
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+        err->code = code;
+    }
+    return code;
+}
+
+qr_Options qr_options_default(void)
+{
+    qr_Options o;
+    memset(&o, 0, sizeof o);
+    o.paths = 1000000;
+    o.sequence = QR_SEQ_HALTON;
+    return o;
+}
+
+/* ---- drand48 ------------------------------------------------------------- */
+
+uint64_t qr_lcg_seed(uint64_t seed)
+{
+    return (((seed & 0xFFFFFFFFull) << 16) | 0x330E) & LCG_MASK;  /* srand48 */
+}
+
+/* n steps at once: the affine map x -> a x + c composed with itself by
+   squaring, all mod 2^48 (unsigned arithmetic wraps mod 2^64, a multiple). */
+uint64_t qr_lcg_skip(uint64_t x, uint64_t n)
+{
+    uint64_t a = LCG_A, c = LCG_C, A = 1, C = 0;
+    while (n) {
+        if (n & 1) {
+            A = A * a;
+            C = C * a + c;
+        }
+        c = (a + 1) * c;
+        a = a * a;
+        n >>= 1;
+    }
+    return (A * x + C) & LCG_MASK;
+}
+
+double qr_lcg_next(uint64_t *x)
+{
+    *x = (LCG_A * *x + LCG_C) & LCG_MASK;
+    return (double)*x / 281474976710656.0;  /* 2^48: exact, in [0,1) */
+}
+
+/* ---- Scene quantities (section 2) ---------------------------------------- */
+
+static double mean3(const double v[3])
+{
+    return (v[0] + v[1] + v[2]) / 3;  /* s(.), the scalar of an RGB value */
+}
+
+static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
+{
+    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
+                 *c = s->vertices[t->v[2]];
+    double e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+        e1[k] = b[k] - a[k];
+        e2[k] = c[k] - a[k];
+    }
+    n[0] = e1[1] * e2[2] - e1[2] * e2[1];
+    n[1] = e1[2] * e2[0] - e1[0] * e2[2];
+    n[2] = e1[0] * e2[1] - e1[1] * e2[0];
+    double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
+    return len / 2;
+}
+
+static void walk_free(Walk *w)
+{
+    qr_bvh_free(&w->bvh);
+    free(w->area);
+    free(w->normal);
+    free(w->atten);
+    free(w->emit);
+    free(w->cdf);
+    free(w->w0);
+    free(w->phi);
+}
+
+/* Areas, normals, rho_bar, and the start distribution p_k (section 2). */
+static int walk_init(Walk *w, const qr_Scene *s, uint64_t n, qr_Error *err)
+{
+    size_t nt = s->ntriangles;
+    memset(w, 0, sizeof *w);
+    w->scene = s;
+    w->area = malloc((nt + 1) * sizeof *w->area);
+    w->normal = malloc((nt + 1) * sizeof *w->normal);
+    w->atten = malloc((s->nmaterials + 1) * sizeof *w->atten);
+    w->emit = malloc((nt + 1) * sizeof *w->emit);
+    w->cdf = malloc((nt + 1) * sizeof *w->cdf);
+    w->w0 = malloc((nt + 1) * sizeof *w->w0);
+    w->phi = calloc(nt + 1, sizeof *w->phi);
+    if (!w->area || !w->normal || !w->atten || !w->emit || !w->cdf || !w->w0 ||
+        !w->phi) {
+        walk_free(w);
+        return qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    }
+
+    /* rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-weighted. */
+    double total = 0, reflect = 0, emitted = 0;
+    for (size_t i = 0; i < nt; i++) {
+        const qr_Material *m = &s->materials[s->triangles[i].material];
+        w->area[i] = tri_normal(s, &s->triangles[i], w->normal[i]);
+        total += w->area[i];
+        reflect += w->area[i] * mean3(m->kd);
+        if (w->area[i] > 0 && mean3(m->ke) > 0) {
+            emitted += w->area[i] * mean3(m->ke);
+            w->emit[w->nemit] = (int32_t)i;
+            w->cdf[w->nemit++] = emitted;
+        }
+    }
+    if (w->nemit == 0) {
+        walk_free(w);
+        return qr_error(err, QR_EINPUT,
+                        "%s: the scene has no light: no face of non-zero area "
+                        "has a material with Ke > 0", s->name);
+    }
+    w->rho_bar = total > 0 ? reflect / total : 0;
+    if (w->rho_bar >= 1) {
+        walk_free(w);
+        return qr_error(err, QR_EINPUT,
+                        "%s: every surface reflects all light (Kd = 1): the "
+                        "Neumann series does not converge", s->name);
+    }
+    for (size_t m = 0; m < s->nmaterials; m++)
+        for (int c = 0; c < 3; c++)
+            w->atten[m][c] = w->rho_bar > 0 ? s->materials[m].kd[c] / w->rho_bar
+                                            : 0;
+
+    /* p_k = |A_k| s(Le_k) / sum; w_0 = P_k / (p_k N) = pi sum Le_k / (s(Le_k) N). */
+    for (size_t k = 0; k < w->nemit; k++) {
+        const double *le = s->materials[s->triangles[w->emit[k]].material].ke;
+        w->cdf[k] /= emitted;
+        for (int c = 0; c < 3; c++)
+            w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
+    }
+    w->cdf[w->nemit - 1] = 1;
+    int rc = qr_bvh_build(&w->bvh, s, err);
+    if (rc != QR_OK) walk_free(w);
+    return rc;
+}
+
+/* ---- The scheduler (section 4) ------------------------------------------- */
+
+/* [Kel96] section 3.1, line by line; start is a double as in the paper. */
+int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
+                uint64_t *untraced)
+{
+    int j = 0;
+    double start = (double)n;
+    uint64_t end = n;
+    for (;;) {
+        end = (uint64_t)start;
+        start *= rho_bar;
+        if ((uint64_t)start >= end) break;
+        if (j == max) return -1;
+        ranges[j].begin = (uint64_t)start;
+        ranges[j].end = end;
+        ranges[j].reflections = j;
+        j++;
+    }
+    /* The loop stops once floor(start) no longer falls: paths 0..end-1
+       are then never traced (README, "Departures"). */
+    *untraced = end;
+    return j;
+}
+
+/* ---- One path (sections 3 and 4) ----------------------------------------- */
+
+/* Cosine-distributed direction about n [ALGORITHM.md section 3]: theta =
+   asin(sqrt(u)), phi = 2 pi v, in the frame of [Duff17]. */
+static void cosine_dir(const double n[3], double u, double v, double d[3])
+{
+    double sign = copysign(1.0, n[2]);
+    double a = -1 / (sign + n[2]), b = n[0] * n[1] * a;
+    double t[3] = {1 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]};
+    double bt[3] = {b, sign + n[1] * n[1] * a, -n[1]};
+    double r = sqrt(u), ph = 2 * PI * v, z = sqrt(1 - u);
+    double x = cos(ph) * r, y = sin(ph) * r;
+    for (int k = 0; k < 3; k++) d[k] = x * t[k] + y * bt[k] + z * n[k];
+}
+
+static void tri_point(const qr_Scene *s, int32_t tri, double b1, double b2,
+                      double x[3])
+{
+    const qr_Triangle *t = &s->triangles[tri];
+    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
+                 *c = s->vertices[t->v[2]];
+    for (int k = 0; k < 3; k++)
+        x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
+}
+
+/* The emitter k with P(k-1) <= v0 < P(k), by bisection. */
+static size_t choose_emitter(const Walk *w, double v0)
+{
+    size_t lo = 0, hi = w->nemit - 1;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (v0 < w->cdf[mid]) hi = mid;
+        else lo = mid + 1;
+    }
+    return lo;
+}
+
+/* Traces one particle with j reflections on the numbers v[0 .. 2j+3]. */
+static void trace_path(Walk *w, const double *v, int j)
+{
+    const qr_Scene *s = w->scene;
+    double x[3], d[3], n[3], power[3];
+
+    /* v_0: choose the emitter, then rescale v_0 inside its interval. */
+    size_t k = choose_emitter(w, v[0]);
+    double lo = k > 0 ? w->cdf[k - 1] : 0;
+    double u = (v[0] - lo) / (w->cdf[k] - lo);
+    if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
+    int32_t tri = w->emit[k];
+
+    /* (u, v_1): start point, area preserving [SWZ96]; s = sqrt(u). */
+    double sq = sqrt(u);
+    tri_point(s, tri, sq * (1 - v[1]), sq * v[1], x);
+    memcpy(power, w->w0[k], sizeof power);
+
+    /* (v_2, v_3): first direction, about the emitter's front normal. */
+    cosine_dir(w->normal[tri], v[2], v[3], d);
+
+    for (int l = 0;; l++) {
+        qr_Hit hit;
+        w->rays++;
+        if (!qr_bvh_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
+            for (int c = 0; c < 3; c++) w->escaped[c] += power[c];
+            return;
+        }
+        /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
+        tri = hit.tri;
+        for (int c = 0; c < 3; c++) w->phi[tri][c] += power[c];
+        if (l == j) return;
+
+        /* (3.3) w *= rho(x) / rho_bar: fractional absorption. */
+        const double *at = w->atten[s->triangles[tri].material];
+        for (int c = 0; c < 3; c++) power[c] *= at[c];
+        if (power[0] == 0 && power[1] == 0 && power[2] == 0)
+            return;  /* every further deposit would add zero */
+
+        /* Reflect into the hemisphere the particle came from, with
+           (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
+        tri_point(s, tri, hit.b1, hit.b2, x);
+        double sgn = d[0] * w->normal[tri][0] + d[1] * w->normal[tri][1] +
+                     d[2] * w->normal[tri][2] > 0 ? -1 : 1;
+        for (int c = 0; c < 3; c++) n[c] = sgn * w->normal[tri][c];
+        cosine_dir(n, v[2 * l + 4], v[2 * l + 5], d);
+    }
+}
+
+/* ---- The solve loop ------------------------------------------------------- */
+
+static double now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Traces paths begin .. end-1, each with j reflections. */
+static void trace_range(Walk *w, const qr_Options *opt, qr_Halton *h,
+                        uint64_t begin, uint64_t end, int j, double *v)
+{
+    int dims = 2 * j + 4;
+    if (opt->sequence == QR_SEQ_HALTON) {
+        qr_halton_seek(h, begin, dims);
+        for (uint64_t i = begin; i < end; i++) {
+            for (int d = 0; d < dims; d++) v[d] = qr_halton_value(h, d);
+            trace_path(w, v, j);
+            qr_halton_step(h);
+        }
+    } else {
+        /* Path i draws outputs i*QR_MAX_DIMS+1 .. of the drand48 stream. */
+        uint64_t x0 = qr_lcg_seed(opt->seed);
+        for (uint64_t i = begin; i < end; i++) {
+            uint64_t x = qr_lcg_skip(x0, i * QR_MAX_DIMS);
+            for (int d = 0; d < dims; d++) v[d] = qr_lcg_next(&x);
+            trace_path(w, v, j);
+        }
+    }
+}
+
+static int solution_fill(qr_Solution *sol, const Walk *w)
+{
+    const qr_Scene *s = w->scene;
+    sol->nelements = s->ntriangles;
+    sol->elements = calloc(s->ntriangles + 1, sizeof *sol->elements);
+    if (!sol->elements) return QR_ENOMEM;
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        qr_Element *e = &sol->elements[i];
+        const qr_Material *m = &s->materials[s->triangles[i].material];
+        e->tri = (int32_t)i;
+        e->area = w->area[i];
+        for (int c = 0; c < 3; c++) {
+            e->le[c] = m->ke[c];
+            e->rho[c] = m->kd[c];
+            e->phi[c] = w->phi[i][c];
+            /* (3.4) L = Le + rho E / pi with E = Phi / |A| */
+            e->L[c] = e->le[c] + (e->area > 0 ? e->rho[c] * e->phi[c] /
+                                                (PI * e->area) : 0);
+            sol->emitted[c] += PI * e->area * e->le[c];
+        }
+    }
+    memcpy(sol->escaped, w->escaped, sizeof sol->escaped);
+    return QR_OK;
+}
+
+int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+             qr_Error *err)
+{
+    Walk w;
+    qr_Range ranges[QR_MAX_DIMS / 2];
+    qr_HaltonTable table = {0};
+    qr_Halton h = {0};
+    uint64_t untraced;
+    double *v = NULL;
+    int rc;
+    *out = NULL;
+    if (opt->paths < 1 || opt->paths > QR_MAX_PATHS)
+        return qr_error(err, QR_EINPUT, "paths must be 1 .. 2^36, not %llu",
+                        (unsigned long long)opt->paths);
+    if (opt->shard_end > opt->paths || opt->shard_begin > opt->shard_end ||
+        (opt->shard_begin > 0 && opt->shard_end == 0))
+        return qr_error(err, QR_EINPUT, "the shard %llu .. %llu is not inside "
+                        "0 .. %llu", (unsigned long long)opt->shard_begin,
+                        (unsigned long long)opt->shard_end,
+                        (unsigned long long)opt->paths);
+    if ((rc = walk_init(&w, s, opt->paths, err)) != QR_OK) return rc;
+
+    int nr = qr_schedule(opt->paths, w.rho_bar, ranges,
+                         QR_MAX_DIMS / 2 - 2, &untraced);
+    if (nr < 0) {
+        walk_free(&w);
+        return qr_error(err, QR_EINPUT,
+                        "%s: rho_bar = %.6f is so close to 1 that path 0 would "
+                        "need more than %d reflections", s->name, w.rho_bar,
+                        QR_MAX_DIMS / 2 - 3);
+    }
+    int dims = 2 * (nr > 0 ? nr - 1 : 0) + 4;
+    qr_Solution *sol = calloc(1, sizeof *sol);
+    v = malloc(dims * sizeof *v);
+    if (!sol || !v || qr_halton_table_init(&table, dims) != QR_OK ||
+        qr_halton_init(&h, &table, dims) != QR_OK) {
+        rc = qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        goto done;
+    }
+
+    uint64_t lo = opt->shard_begin, hi = opt->shard_end ? opt->shard_end
+                                                          : opt->paths;
+    double t0 = now_seconds();
+    uint64_t done = 0;
+    for (int r = 0; r < nr; r++) {
+        uint64_t begin = ranges[r].begin > lo ? ranges[r].begin : lo;
+        uint64_t end = ranges[r].end < hi ? ranges[r].end : hi;
+        for (uint64_t b = begin; b < end; b += BLOCK) {
+            uint64_t e = end - b > BLOCK ? b + BLOCK : end;
+            trace_range(&w, opt, &h, b, e, ranges[r].reflections, v);
+            done += e - b;
+            if (opt->progress) opt->progress(opt->progress_ud, done, hi - lo);
+        }
+    }
+    sol->trace_seconds = now_seconds() - t0;
+    sol->sequence = opt->sequence;
+    sol->paths = opt->paths;
+    sol->rays = w.rays;
+    sol->untraced = untraced;
+    sol->max_reflections = nr > 0 ? nr - 1 : 0;
+    sol->rho_bar = w.rho_bar;
+    if (solution_fill(sol, &w) != QR_OK) {
+        rc = qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        goto done;
+    }
+    *out = sol;
+    sol = NULL;
+    rc = QR_OK;
+done:
+    qr_solution_free(sol);
+    free(v);
+    qr_halton_free(&h);
+    qr_halton_table_free(&table);
+    walk_free(&w);
+    return rc;
+}
+
+void qr_solution_free(qr_Solution *sol)
+{
+    if (!sol) return;
+    free(sol->elements);
+    free(sol);
+}
+
+/* ---- Output ----------------------------------------------------------------- */
+
+int qr_out_open(qr_Out *o, const char *path, qr_Error *err)
+{
+    struct stat st;
+    memset(o, 0, sizeof *o);
+    if (strlen(path) >= sizeof o->path)
+        return qr_error(err, QR_EIO, "%s: path too long", path);
+    strcpy(o->path, path);
+    if (!strcmp(path, "-")) {
+        o->f = stdout;
+        o->direct = 1;
+        return QR_OK;
+    }
+    if (stat(path, &st) == 0 && !S_ISREG(st.st_mode)) {
+        /* A device or a pipe: written in place, never replaced. */
+        o->direct = 1;
+        o->f = fopen(path, "wb");
+    } else {
+        snprintf(o->tmp, sizeof o->tmp, "%s.tmp.%ld", path, (long)getpid());
+        o->f = fopen(o->tmp, "wb");
+    }
+    if (!o->f)
+        return qr_error(err, QR_EIO, "%s: cannot write: %s", path,
+                        strerror(errno));
+    return QR_OK;
+}
+
+void qr_out_abort(qr_Out *o)
+{
+    if (o->f && o->f != stdout) fclose(o->f);
+    if (!o->direct && o->tmp[0]) remove(o->tmp);
+    o->f = NULL;
+}
+
+int qr_out_close(qr_Out *o, qr_Error *err)
+{
+    int bad = fflush(o->f) != 0 || ferror(o->f);
+    int e = errno;
+    if (o->f != stdout && fclose(o->f) != 0 && !bad) {
+        bad = 1;
+        e = errno;
+    }
+    o->f = NULL;
+    if (!bad && !o->direct && rename(o->tmp, o->path) != 0) {
+        bad = 1;
+        e = errno;
+    }
+    if (bad) {
+        if (!o->direct) remove(o->tmp);
+        return qr_error(err, QR_EIO, "%s: write failed: %s", o->path,
+                        strerror(e ? e : EIO));
+    }
+    return QR_OK;
+}
+
+static const char *sequence_name(qr_Sequence s)
+{
+    return s == QR_SEQ_RANDOM ? "random" : "halton";
+}
+
+int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
+{
+    qr_Out o;
+    int rc = qr_out_open(&o, path, err);
+    if (rc) return rc;
+    FILE *f = o.f;
+    fprintf(f, "# qmcrad elements v1\n");
+    fprintf(f, "# paths: %llu\n", (unsigned long long)sol->paths);
+    fprintf(f, "# sequence: %s\n", sequence_name(sol->sequence));
+    fprintf(f, "# rho_bar: %.9g\n", sol->rho_bar);
+    fprintf(f, "# rays: %llu\n", (unsigned long long)sol->rays);
+    fprintf(f, "# trace_seconds: %.3f\n", sol->trace_seconds);
+    fprintf(f, "# untraced_paths: %llu\n", (unsigned long long)sol->untraced);
+    fprintf(f, "# max_reflections: %d\n", sol->max_reflections);
+    fprintf(f, "# emitted: %.9g %.9g %.9g\n", sol->emitted[0], sol->emitted[1],
+            sol->emitted[2]);
+    fprintf(f, "# escaped: %.9g %.9g %.9g\n", sol->escaped[0], sol->escaped[1],
+            sol->escaped[2]);
+    fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
+               "phi_r phi_g phi_b L_r L_g L_b\n");
+    for (size_t i = 0; i < sol->nelements; i++) {
+        const qr_Element *e = &sol->elements[i];
+        fprintf(f, "%zu %d %.9g", i, e->tri, e->area);
+        const double *cols[4] = {e->le, e->rho, e->phi, e->L};
+        for (int k = 0; k < 4; k++)
+            fprintf(f, " %.9g %.9g %.9g", cols[k][0], cols[k][1], cols[k][2]);
+        fputc('\n', f);
+    }
+    return qr_out_close(&o, err);
+}

@@ -1,0 +1,111 @@
+/* qr_internal.h - declarations shared between qmcrad's own files only.
+
+   Modules: halton.c (the Halton sequence), bvh.c (the ray caster), obj.c
+   (the OBJ/MTL loader), qmcrad.c (the walk and its results). Nothing here
+   is part of the public API in qmcrad.h. */
+#ifndef QR_INTERNAL_H
+#define QR_INTERNAL_H
+
+#include <stdio.h>
+#include "qmcrad.h"
+
+/* A broken invariant is a bug in qmcrad, not a user mistake. */
+#include <assert.h>
+#define QR_ASSERT(c) assert(c)
+
+int qr_error(qr_Error *err, int code, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+/* ---- halton.c ---------------------------------------------------------- */
+
+/* The first ndims primes and, per base b, its digit count K (the largest
+   with b^K <= 2^53) and the place values pw[k] = b^(K-1-k). */
+typedef struct qr_HaltonTable {
+    int ndims;
+    uint32_t *base;
+    int *K;
+    double *bK;              /* b^K, exact in a double */
+    uint64_t *pw;            /* ndims rows of QR_HALTON_DIGITS */
+} qr_HaltonTable;
+
+#define QR_HALTON_DIGITS 53  /* K <= 53, reached in base 2 */
+
+/* The Halton vector of one index, stepped to the next in O(1) amortized.
+   r[d] / bK[d] is phi_base[d](index), digits in dig[d * QR_HALTON_DIGITS]. */
+typedef struct qr_Halton {
+    const qr_HaltonTable *t;
+    int ndims, capacity;     /* dimensions stepped, allocated */
+    uint64_t index;
+    uint64_t *r;
+    uint16_t *dig;
+} qr_Halton;
+
+int qr_halton_table_init(qr_HaltonTable *t, int ndims);
+void qr_halton_table_free(qr_HaltonTable *t);
+int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims);
+void qr_halton_free(qr_Halton *h);
+void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims);
+void qr_halton_step(qr_Halton *h);
+double qr_halton_value(const qr_Halton *h, int d);
+double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);
+
+/* ---- bvh.c ------------------------------------------------------------- */
+
+typedef struct qr_BvhNode {
+    double lo[3], hi[3];
+    uint32_t index;  /* inner: the right child (the left is the next node);
+                        leaf: the first of its triangles */
+    uint32_t count;  /* leaf: its triangle count; inner: 0 */
+} qr_BvhNode;
+
+typedef struct qr_BvhTri {
+    double p[3][3];  /* the corners a, b, c */
+    int32_t id;      /* the scene's triangle index */
+} qr_BvhTri;
+
+typedef struct qr_Bvh {
+    size_t nnodes;
+    qr_BvhNode *nodes;
+    size_t ntris;
+    qr_BvhTri *tris;
+    double tmin;     /* hits nearer than this are ignored, see bvh.c */
+} qr_Bvh;
+
+typedef struct qr_Hit {
+    double t;
+    double b1, b2;   /* barycentric weights of corners b and c */
+    int32_t tri;     /* -1: no hit */
+} qr_Hit;
+
+int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
+void qr_bvh_free(qr_Bvh *bvh);
+/* The closest hit along o + t d, tmin < t < tmax, ignoring triangle skip. */
+int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
+                     double tmax, int32_t skip, qr_Hit *hit);
+/* The same, by testing every triangle: the reference for the tests. */
+int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
+                           const double d[3], double tmax, int32_t skip,
+                           qr_Hit *hit);
+
+/* ---- qmcrad.c ---------------------------------------------------------- */
+
+/* The drand48 generator [ALGORITHM.md section 6]: 48-bit LCG. */
+uint64_t qr_lcg_seed(uint64_t seed);
+uint64_t qr_lcg_skip(uint64_t x, uint64_t n);
+double qr_lcg_next(uint64_t *x);
+
+/* Atomic output: write to path.tmp.PID, rename on success. "-" and
+   anything that is not a regular file are written directly. */
+typedef struct qr_Out {
+    FILE *f;
+    char path[1024], tmp[1100];
+    int direct;
+} qr_Out;
+int qr_out_open(qr_Out *o, const char *path, qr_Error *err);
+int qr_out_close(qr_Out *o, qr_Error *err);  /* commits; fails on any error */
+void qr_out_abort(qr_Out *o);
+
+#endif /* QR_INTERNAL_H */
