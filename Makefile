@@ -10,7 +10,7 @@ LDLIBS   = -lm -lpthread
 SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
            -fno-sanitize-recover=all
 
-LIB_SRC  = qmcrad.c obj.c halton.c bvh.c
+LIB_SRC  = qmcrad.c obj.c halton.c bvh.c raster.c ppm.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c
 
@@ -33,10 +33,12 @@ test: qmcrad tests/run
 check: qmcrad tests/run-san
 	QR_TEST_QUICK=1 ./tests/run-san
 
+# The Cornell box from the classic camera: cornell.ppm and cornell.elements.
 demo: qmcrad
-	./qmcrad -n 1e6 --elements cornell.elements scenes/cornell.obj
+	./qmcrad -n 4e6 --aa 3 --eye 278,273,-800 --at 278,273,0 --fov 39.3 \
+	    -o cornell.ppm --elements cornell.elements scenes/cornell.obj
 
 clean:
-	rm -f qmcrad tests/run tests/run-san cornell.elements
+	rm -f qmcrad tests/run tests/run-san cornell.elements cornell.ppm
 
 .PHONY: all test check demo clean

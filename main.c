@@ -15,24 +15,57 @@ static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
     "\n"
     "Solves the radiosity of a triangle scene by the quasi-random walk of\n"
-    "A. Keller, \"Quasi-Monte Carlo Radiosity\" (1996).\n"
+    "A. Keller, \"Quasi-Monte Carlo Radiosity\" (1996), and writes the\n"
+    "element table and a Gouraud-shaded picture.\n"
     "\n"
+    "The walk:\n"
     "  -n N              paths to trace, 1 .. 2^36 (default 1e6; 1000000 and\n"
     "                    1e6 both work)\n"
-    "  --elements FILE   write the element table to FILE ('-': stdout)\n"
     "  --seq NAME        halton (default): the quasi-random walk;\n"
     "                    random: the same walk on drand48 numbers\n"
     "  --seed S          seed of --seq random (default 0)\n"
+    "  --subdiv K        cut every triangle into K*K elements (default 1)\n"
+    "  --max-edge X      instead, cut each triangle until no element edge is\n"
+    "                    longer than X scene units\n"
+    "  -j T              threads (default: the online CPUs); the results are\n"
+    "                    the same bytes for every T\n"
+    "\n"
+    "Outputs:\n"
+    "  --elements FILE   the element table ('-': stdout)\n"
+    "  -o FILE           the picture: FILE.ppm (8-bit sRGB) or FILE.pfm\n"
+    "                    (linear radiance, unscaled)\n"
+    "  --preview-every K trace paths N-1 down to 0 and rewrite the picture\n"
+    "                    every K paths (the paper's figure 5)\n"
+    "\n"
+    "The picture:\n"
+    "  --size WxH        pixels (default 512x512)\n"
+    "  --eye X,Y,Z       camera position (default: in front of the scene,\n"
+    "                    looking along +z, see README)\n"
+    "  --at X,Y,Z        the point looked at (default: the scene's centre)\n"
+    "  --up X,Y,Z        up direction (default 0,1,0)\n"
+    "  --fov DEG         vertical field of view (default 40)\n"
+    "  --exposure STOPS  scale radiance by 2^STOPS (default: automatic, the\n"
+    "                    log-average luminance maps to 0.18)\n"
+    "  --aa K            K*K samples per pixel (default 1)\n"
+    "  --flat            show the raw element values, no Gouraud averaging\n"
+    "  --crease DEG      do not average across normals further apart\n"
+    "                    (default 30)\n"
+    "\n"
     "  -q                no progress and no summary on stderr\n"
     "  --help            this text\n"
     "  --version         the version\n"
     "\n"
     "Exit status: 0 ok, 1 bad input or failed write, 2 bad usage.\n";
 
-typedef struct Progress {
-    double start, last;
+typedef struct Cli {
+    qr_Options opt;
+    qr_RenderOptions ropt;
+    const char *scene, *elements, *image;
+    int quiet, have_eye, have_at, have_up, have_exposure;
+    double exposure;
+    double start, last;      /* progress */
     int tty;
-} Progress;
+} Cli;
 
 static double now(void)
 {
@@ -43,7 +76,7 @@ static double now(void)
 
 static void on_progress(void *ud, uint64_t done, uint64_t total)
 {
-    Progress *p = ud;
+    Cli *p = ud;
     double t = now();
     /* On a terminal: a line redrawn 4 times a second; in a log: every 10 s. */
     if (t - p->last < (p->tty ? 0.25 : 10) || done == total) return;
@@ -61,7 +94,7 @@ static int usage_error(const char *fmt, const char *arg)
     return 2;
 }
 
-/* "1000000" or "1e6": a whole number of paths. */
+/* "1000000" or "1e6": a whole number. */
 static int parse_count(const char *s, uint64_t *n)
 {
     char *end;
@@ -78,100 +111,248 @@ static int parse_count(const char *s, uint64_t *n)
     return 0;
 }
 
-int main(int argc, char **argv)
+static int parse_real(const char *s, double *x)
 {
-    qr_Options opt = qr_options_default();
-    const char *scene_path = NULL, *elements = NULL;
-    int quiet = 0;
+    char *end;
+    *x = strtod(s, &end);
+    return end == s || *end || !isfinite(*x) ? -1 : 0;
+}
 
+static int parse_vec(const char *s, double v[3])
+{
+    char *end;
+    const char *p = s;
+    for (int k = 0; k < 3; k++) {
+        v[k] = strtod(p, &end);
+        if (end == p || !isfinite(v[k])) return -1;
+        if (k < 2 && *end != ',') return -1;
+        p = end + (k < 2);
+    }
+    return *end ? -1 : 0;
+}
+
+static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
+{
+    qr_Error err;
+    qr_Image *img;
+    qr_RenderOptions ro = cli->ropt;
+    qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
+                                      ro.camera.fov);
+    if (!cli->have_at) memcpy(ro.camera.at, def.at, sizeof def.at);
+    if (!cli->have_eye) memcpy(ro.camera.eye, def.eye, sizeof def.eye);
+    if (!cli->have_up) memcpy(ro.camera.up, def.up, sizeof def.up);
+    if (qr_render(&img, sol, &ro, &err) != QR_OK) {
+        fprintf(stderr, "qmcrad: %s\n", err.message);
+        return QR_EINPUT;
+    }
+    *stops = cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
+    int rc = qr_image_save(img, cli->image, *stops, &err);
+    if (rc != QR_OK) fprintf(stderr, "%s\n", err.message);
+    qr_image_free(img);
+    return rc;
+}
+
+static int on_preview(void *ud, const qr_Solution *partial, uint64_t remaining)
+{
+    Cli *cli = ud;
+    double stops;
+    if (remaining == 0) return 0;  /* the final picture is written by main */
+    return render_and_save(cli, partial, &stops);
+}
+
+static int parse_args(Cli *c, int argc, char **argv)
+{
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        const char *val = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             fputs(usage_text, stdout);
-            return 0;
+            exit(0);
         } else if (!strcmp(a, "--version")) {
             printf("qmcrad %s\n", QR_VERSION);
-            return 0;
+            exit(0);
         } else if (!strcmp(a, "-q")) {
-            quiet = 1;
-        } else if (!strcmp(a, "-n") || !strcmp(a, "--elements") ||
-                   !strcmp(a, "--seq") || !strcmp(a, "--seed")) {
-            if (!val) return usage_error("%s needs a value", a);
-            i++;
-            if (!strcmp(a, "-n")) {
-                if (parse_count(val, &opt.paths) || opt.paths < 1 ||
-                    opt.paths > QR_MAX_PATHS)
-                    return usage_error("-n: '%s' is not a whole number of "
-                                       "paths in 1 .. 2^36", val);
-            } else if (!strcmp(a, "--elements")) {
-                elements = val;
-            } else if (!strcmp(a, "--seq")) {
-                if (!strcmp(val, "halton")) opt.sequence = QR_SEQ_HALTON;
-                else if (!strcmp(val, "random")) opt.sequence = QR_SEQ_RANDOM;
-                else return usage_error("--seq: unknown sequence '%s' "
-                                        "(halton or random)", val);
-            } else if (parse_count(val, &opt.seed)) {
-                return usage_error("--seed: '%s' is not a whole number", val);
-            }
+            c->quiet = 1;
+        } else if (!strcmp(a, "--flat")) {
+            c->ropt.flat = 1;
         } else if (a[0] == '-' && a[1]) {
-            return usage_error("unknown option '%s'", a);
-        } else if (scene_path) {
+            static const char *with_value[] = {
+                "-n", "--elements", "--seq", "--seed", "--subdiv", "--max-edge",
+                "-j", "-o", "--preview-every", "--size", "--eye", "--at", "--up",
+                "--fov", "--exposure", "--aa", "--crease", NULL};
+            int known = 0;
+            for (int k = 0; with_value[k]; k++) known |= !strcmp(a, with_value[k]);
+            if (!known) return usage_error("unknown option '%s'", a);
+            if (i + 1 >= argc) return usage_error("%s needs a value", a);
+            const char *v = argv[++i];
+            uint64_t n;
+            double x;
+            int w, h;
+            char tail;
+            if (!strcmp(a, "-n")) {
+                if (parse_count(v, &c->opt.paths) || c->opt.paths < 1 ||
+                    c->opt.paths > QR_MAX_PATHS)
+                    return usage_error("-n: '%s' is not a whole number of paths "
+                                       "in 1 .. 2^36", v);
+            } else if (!strcmp(a, "--elements")) {
+                c->elements = v;
+            } else if (!strcmp(a, "-o")) {
+                size_t len = strlen(v);
+                if (len < 4 || (strcmp(v + len - 4, ".ppm") &&
+                                strcmp(v + len - 4, ".pfm")))
+                    return usage_error("-o: '%s' must end in .ppm or .pfm", v);
+                c->image = v;
+            } else if (!strcmp(a, "--seq")) {
+                if (!strcmp(v, "halton")) c->opt.sequence = QR_SEQ_HALTON;
+                else if (!strcmp(v, "random")) c->opt.sequence = QR_SEQ_RANDOM;
+                else return usage_error("--seq: unknown sequence '%s' (halton "
+                                        "or random)", v);
+            } else if (!strcmp(a, "--seed")) {
+                if (parse_count(v, &c->opt.seed))
+                    return usage_error("--seed: '%s' is not a whole number", v);
+            } else if (!strcmp(a, "--subdiv")) {
+                if (parse_count(v, &n) || n < 1 || n > 4096)
+                    return usage_error("--subdiv: '%s' is not in 1 .. 4096", v);
+                c->opt.subdiv = (int)n;
+            } else if (!strcmp(a, "--max-edge")) {
+                if (parse_real(v, &c->opt.max_edge) || !(c->opt.max_edge > 0))
+                    return usage_error("--max-edge: '%s' is not a positive "
+                                       "length", v);
+            } else if (!strcmp(a, "-j")) {
+                if (parse_count(v, &n) || n < 1 || n > 64)
+                    return usage_error("-j: '%s' is not in 1 .. 64", v);
+                c->opt.threads = (int)n;
+            } else if (!strcmp(a, "--preview-every")) {
+                if (parse_count(v, &c->opt.preview_every) ||
+                    c->opt.preview_every < 1)
+                    return usage_error("--preview-every: '%s' is not a "
+                                       "positive number of paths", v);
+            } else if (!strcmp(a, "--size")) {
+                if (sscanf(v, "%dx%d%c", &w, &h, &tail) != 2 || w < 1 || h < 1 ||
+                    w > QR_MAX_IMAGE || h > QR_MAX_IMAGE)
+                    return usage_error("--size: '%s' is not WxH in 1 .. 16384", v);
+                c->ropt.camera.width = w;
+                c->ropt.camera.height = h;
+            } else if (!strcmp(a, "--eye") || !strcmp(a, "--at") ||
+                       !strcmp(a, "--up")) {
+                double *dst = a[2] == 'e' ? c->ropt.camera.eye
+                            : a[2] == 'a' ? c->ropt.camera.at : c->ropt.camera.up;
+                if (parse_vec(v, dst))
+                    return usage_error("'%s' is not three numbers x,y,z", v);
+                *(a[2] == 'e' ? &c->have_eye : a[2] == 'a' ? &c->have_at
+                                                           : &c->have_up) = 1;
+            } else if (!strcmp(a, "--fov")) {
+                if (parse_real(v, &x) || !(x > 0 && x < 180))
+                    return usage_error("--fov: '%s' is not in (0, 180)", v);
+                c->ropt.camera.fov = x;
+            } else if (!strcmp(a, "--exposure")) {
+                if (parse_real(v, &c->exposure) || fabs(c->exposure) > 1000)
+                    return usage_error("--exposure: '%s' is not a number of "
+                                       "stops", v);
+                c->have_exposure = 1;
+            } else if (!strcmp(a, "--aa")) {
+                if (parse_count(v, &n) || n < 1 || n > 16)
+                    return usage_error("--aa: '%s' is not in 1 .. 16", v);
+                c->ropt.aa = (int)n;
+            } else if (!strcmp(a, "--crease")) {
+                if (parse_real(v, &c->ropt.crease) || c->ropt.crease < 0 ||
+                    c->ropt.crease > 180)
+                    return usage_error("--crease: '%s' is not in 0 .. 180", v);
+            }
+        } else if (c->scene) {
             return usage_error("one scene only ('%s' is the second)", a);
         } else {
-            scene_path = a;
+            c->scene = a;
         }
     }
-    if (!scene_path) return usage_error("%s", "no scene given");
+    if (!c->scene) return usage_error("%s", "no scene given");
+    if (c->opt.preview_every && !c->image)
+        return usage_error("%s", "--preview-every needs -o FILE");
+    return 0;
+}
+
+static void print_warnings(const char *w)
+{
+    while (w && *w) {
+        const char *nl = strchr(w, '\n');
+        fprintf(stderr, "qmcrad: warning: %.*s\n", (int)(nl - w), w);
+        w = nl + 1;
+    }
+}
+
+static void print_summary(const Cli *c, const qr_Scene *scene,
+                          const qr_Solution *sol, double seconds)
+{
+    fprintf(stderr, "qmcrad: %s: %zu triangles, %zu elements, %d threads, "
+                    "BVH %.3f s\n", c->scene, scene->ntriangles, sol->nelements,
+            sol->threads, sol->build_seconds);
+    fprintf(stderr,
+            "qmcrad: %llu paths (%s), %llu rays, rho_bar %.4f, %.2f s tracing "
+            "(%.2f s in all), %.2f Mrays/s\n",
+            (unsigned long long)sol->paths,
+            sol->sequence == QR_SEQ_RANDOM ? "random" : "halton",
+            (unsigned long long)sol->rays, sol->rho_bar, sol->trace_seconds,
+            seconds,
+            sol->trace_seconds > 0 ? (double)sol->rays / sol->trace_seconds / 1e6
+                                   : 0.0);
+    double esc = (sol->escaped[0] + sol->escaped[1] + sol->escaped[2]) /
+                 (sol->emitted[0] + sol->emitted[1] + sol->emitted[2]);
+    fprintf(stderr, "qmcrad: %.2f%% of the emitted power escaped the scene\n",
+            100 * esc);
+    if (sol->untraced)
+        fprintf(stderr, "qmcrad: the scheduler left paths 0..%llu untraced "
+                        "(README, Departures)\n",
+                (unsigned long long)sol->untraced - 1);
+}
+
+int main(int argc, char **argv)
+{
+    Cli c;
+    memset(&c, 0, sizeof c);
+    c.opt = qr_options_default();
+    c.ropt = qr_render_options_default();
+    c.ropt.camera.width = c.ropt.camera.height = 512;
+    c.ropt.camera.fov = 40;
+    int rc = parse_args(&c, argc, argv);
+    if (rc) return rc;
 
     qr_Error err;
     qr_Scene *scene = NULL;
     qr_Solution *sol = NULL;
     int status = 1;
     double t0 = now();
-    if (qr_scene_load(&scene, scene_path, &err) != QR_OK) {
+    if (qr_scene_load(&scene, c.scene, &err) != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         return 1;
     }
-    if (scene->warnings && !quiet) {
-        for (const char *w = scene->warnings; *w;) {
-            const char *nl = strchr(w, '\n');
-            fprintf(stderr, "qmcrad: warning: %.*s\n", (int)(nl - w), w);
-            w = nl + 1;
-        }
+    if (!c.quiet) print_warnings(scene->warnings);
+    c.start = c.last = now();
+    c.tty = isatty(2);
+    if (!c.quiet) {
+        c.opt.progress = on_progress;
+        c.opt.progress_ud = &c;
     }
-    Progress prog = {now(), now(), isatty(2)};
-    if (!quiet) {
-        opt.progress = on_progress;
-        opt.progress_ud = &prog;
+    if (c.opt.preview_every) {
+        c.opt.preview = on_preview;
+        c.opt.preview_ud = &c;
     }
-    if (qr_solve(&sol, scene, &opt, &err) != QR_OK) {
-        if (prog.tty && !quiet) fputc('\n', stderr);
-        fprintf(stderr, "%s\n", err.message);
-        goto done;
-    }
-    if (prog.tty && !quiet && now() - prog.start >= 0.25)
+    rc = qr_solve(&sol, scene, &c.opt, &err);
+    if (c.tty && !c.quiet && now() - c.start >= 0.25)
         fprintf(stderr, "\r%60s\r", "");
-    if (!quiet) {
-        fprintf(stderr, "qmcrad: %s: %zu triangles, %zu elements\n",
-                scene_path, scene->ntriangles, sol->nelements);
-        fprintf(stderr,
-                "qmcrad: %llu paths (%s), %llu rays, rho_bar %.4f, "
-                "%.2f s tracing (%.2f s in all), %.2f Mrays/s\n",
-                (unsigned long long)sol->paths,
-                sol->sequence == QR_SEQ_RANDOM ? "random" : "halton",
-                (unsigned long long)sol->rays, sol->rho_bar,
-                sol->trace_seconds, now() - t0,
-                sol->trace_seconds > 0
-                    ? (double)sol->rays / sol->trace_seconds / 1e6 : 0.0);
-        if (sol->untraced)
-            fprintf(stderr, "qmcrad: the scheduler left paths 0..%llu "
-                            "untraced (README, Departures)\n",
-                    (unsigned long long)sol->untraced - 1);
-    }
-    if (elements && qr_solution_save(sol, elements, &err) != QR_OK) {
+    if (rc != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         goto done;
+    }
+    if (c.elements && qr_solution_save(sol, c.elements, &err) != QR_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        goto done;
+    }
+    double stops = 0;
+    if (c.image && render_and_save(&c, sol, &stops) != QR_OK) goto done;
+    if (!c.quiet) {
+        print_summary(&c, scene, sol, now() - t0);
+        if (c.image)
+            fprintf(stderr, "qmcrad: wrote %s (%dx%d, exposure %+.2f stops)\n",
+                    c.image, c.ropt.camera.width, c.ropt.camera.height, stops);
     }
     status = 0;
 done:

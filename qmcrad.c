@@ -28,6 +28,7 @@
             hierarchies, IEEE RT 2007 (bvh.c). */
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -38,29 +39,45 @@
 #include "qr_internal.h"
 
 #define PI 3.14159265358979323846
-#define BLOCK 4096  /* paths between progress reports */
+#define BLOCK 4096  /* paths a worker takes at a time */
 /* drand48 [ALGORITHM.md section 6]: x' = (a x + c) mod 2^48. */
 #define LCG_A 0x5DEECE66Dull
 #define LCG_C 0xBull
 #define LCG_MASK ((1ull << 48) - 1)
 
-/* The scene as the walk sees it: per triangle area and unit front normal,
-   per material rho / rho_bar, and the emitters' cumulative distribution. */
+/* The scene as the walk sees it, read-only while tracing: per triangle its
+   area, unit front normal and elements; per material rho / rho_bar; the
+   emitters' cumulative distribution; the scheduler's ranges. */
 typedef struct Walk {
     const qr_Scene *scene;
+    const qr_Options *opt;
     qr_Bvh bvh;
     double *area;
     double (*normal)[3];
+    uint32_t *ksub;          /* triangle t is cut into ksub[t]^2 elements */
+    size_t *first;           /* ... numbered first[t] .. first[t+1]-1 */
+    size_t nelements;
     double (*atten)[3];      /* per material: rho / rho_bar, (3.3) */
     double rho_bar;
     size_t nemit;
     int32_t *emit;           /* triangle of emitter k */
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
     double (*w0)[3];         /* P_k / (p_k N), the starting power */
-    double (*phi)[3];        /* per triangle: power arriving */
-    double escaped[3];
-    uint64_t rays;
+    double unit, inv_unit;   /* fixed-point quantum of the power sums */
+    qr_Range ranges[QR_MAX_DIMS / 2];
+    int nranges;
+    uint64_t untraced;
+    qr_HaltonTable halton;
 } Walk;
+
+/* What one worker has deposited. Powers are sums of integers in units of
+   Walk.unit, so they do not depend on the order of the additions: any
+   number of threads, any split of the paths, gives the same bits. */
+typedef struct Tally {
+    int64_t (*phi)[3];       /* per element */
+    int64_t escaped[3];
+    uint64_t rays;
+} Tally;
 
 int qr_error(qr_Error *err, int code, const char *fmt, ...)
 {
@@ -80,6 +97,7 @@ qr_Options qr_options_default(void)
     memset(&o, 0, sizeof o);
     o.paths = 1000000;
     o.sequence = QR_SEQ_HALTON;
+    o.subdiv = 1;
     return o;
 }
 
@@ -137,33 +155,76 @@ static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
     return len / 2;
 }
 
+static double longest_edge(const qr_Scene *s, const qr_Triangle *t)
+{
+    double m = 0;
+    for (int e = 0; e < 3; e++) {
+        const double *a = s->vertices[t->v[e]], *b = s->vertices[t->v[(e + 1) % 3]];
+        double d = sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                        (a[2] - b[2]) * (a[2] - b[2]));
+        if (d > m) m = d;
+    }
+    return m;
+}
+
 static void walk_free(Walk *w)
 {
     qr_bvh_free(&w->bvh);
+    qr_halton_table_free(&w->halton);
     free(w->area);
     free(w->normal);
+    free(w->ksub);
+    free(w->first);
     free(w->atten);
     free(w->emit);
     free(w->cdf);
     free(w->w0);
-    free(w->phi);
+}
+
+/* How many elements each triangle gets: subdiv^2, or with max_edge the
+   least K^2 whose edges are all at most max_edge. */
+static int walk_elements(Walk *w, const qr_Options *opt, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    size_t total = 0;
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        double k = opt->subdiv;
+        if (opt->max_edge > 0) {
+            k = ceil(longest_edge(s, &s->triangles[i]) / opt->max_edge);
+            if (k < 1) k = 1;
+        }
+        if (k * k > (double)(QR_MAX_ELEMENTS - total))
+            return qr_error(err, QR_EINPUT, "%s: more than %d elements; use a "
+                            "larger --max-edge or a smaller --subdiv", s->name,
+                            QR_MAX_ELEMENTS);
+        w->ksub[i] = (uint32_t)k;
+        w->first[i] = total;
+        total += (size_t)(k * k);
+    }
+    w->first[s->ntriangles] = total;
+    w->nelements = total;
+    return QR_OK;
 }
 
 /* Areas, normals, rho_bar, and the start distribution p_k (section 2). */
-static int walk_init(Walk *w, const qr_Scene *s, uint64_t n, qr_Error *err)
+static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
+                     qr_Error *err)
 {
     size_t nt = s->ntriangles;
+    uint64_t n = opt->paths;
     memset(w, 0, sizeof *w);
     w->scene = s;
+    w->opt = opt;
     w->area = malloc((nt + 1) * sizeof *w->area);
     w->normal = malloc((nt + 1) * sizeof *w->normal);
+    w->ksub = malloc((nt + 1) * sizeof *w->ksub);
+    w->first = malloc((nt + 1) * sizeof *w->first);
     w->atten = malloc((s->nmaterials + 1) * sizeof *w->atten);
     w->emit = malloc((nt + 1) * sizeof *w->emit);
     w->cdf = malloc((nt + 1) * sizeof *w->cdf);
     w->w0 = malloc((nt + 1) * sizeof *w->w0);
-    w->phi = calloc(nt + 1, sizeof *w->phi);
-    if (!w->area || !w->normal || !w->atten || !w->emit || !w->cdf || !w->w0 ||
-        !w->phi) {
+    if (!w->area || !w->normal || !w->ksub || !w->first || !w->atten ||
+        !w->emit || !w->cdf || !w->w0) {
         walk_free(w);
         return qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     }
@@ -207,9 +268,34 @@ static int walk_init(Walk *w, const qr_Scene *s, uint64_t n, qr_Error *err)
             w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
     }
     w->cdf[w->nemit - 1] = 1;
-    int rc = qr_bvh_build(&w->bvh, s, err);
+    int rc = walk_elements(w, opt, err);
+    if (rc == QR_OK) rc = qr_bvh_build(&w->bvh, s, err);
     if (rc != QR_OK) walk_free(w);
     return rc;
+}
+
+/* The fixed-point quantum. A path continued past reflection j carries at
+   most w0_max g^j, g = max rho / rho_bar, and the schedule says how many
+   do, so the sum B of all deposits in units of w0_max is bounded in
+   advance; the unit w0_max 2^-s with 2^s B <= 2^62 keeps every sum below
+   2^62 (no overflow), and s <= 52 keeps a deposit's rounding below 2^-53
+   of w0_max's when B allows it (it does for N < 2^30 at g < 2). */
+static void walk_unit(Walk *w)
+{
+    double g = 1, w0max = 0, bound = 0;
+    for (size_t m = 0; m < w->scene->nmaterials; m++)
+        for (int c = 0; c < 3; c++) g = fmax(g, w->atten[m][c]);
+    for (size_t k = 0; k < w->nemit; k++)
+        for (int c = 0; c < 3; c++) w0max = fmax(w0max, w->w0[k][c]);
+    for (int r = 0; r < w->nranges; r++) {
+        double count = (double)(w->ranges[r].end - w->ranges[r].begin), sum = 0;
+        for (int l = 0; l <= w->ranges[r].reflections; l++) sum += pow(g, l);
+        bound += count * sum;
+    }
+    int s = (int)floor(62 - log2(fmax(bound, 1)));
+    if (s > 52) s = 52;
+    w->unit = ldexp(w0max, -s);
+    w->inv_unit = 1 / w->unit;
 }
 
 /* ---- The scheduler (section 4) ------------------------------------------- */
@@ -235,6 +321,71 @@ int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
        are then never traced (README, "Departures"). */
     *untraced = end;
     return j;
+}
+
+/* ---- Elements ---------------------------------------------------------------- */
+
+/* Element K x K grid of a triangle: in units of 1/K of the barycentric
+   weights (b1, b2) of corners b and c, row j holds the upward cells
+   (i,j),(i+1,j),(i,j+1) at 2i and the downward cells (i+1,j),(i+1,j+1),
+   (i,j+1) at 2i+1, after the j(2K-j) cells of the rows below. */
+static size_t element_local(uint32_t K, double b1, double b2)
+{
+    if (K == 1) return 0;
+    double x = b1 * K, y = b2 * K;
+    long i = (long)x, j = (long)y;
+    if (i < 0) i = 0;
+    if (j < 0) j = 0;
+    if (j > (long)K - 1) j = (long)K - 1;
+    if (i > (long)K - 1 - j) i = (long)K - 1 - j;
+    int down = (x - (double)i) + (y - (double)j) >= 1 && i + j <= (long)K - 2;
+    return (size_t)(j * (2 * (long)K - j) + 2 * i + down);
+}
+
+/* A grid point of triangle t: i/K, j/K of the way to b and c. Points on an
+   edge are computed from the edge's endpoints in index order, so the two
+   triangles that share the edge compute the same bits (raster.c welds
+   vertices by position). */
+static void grid_point(const qr_Scene *s, int32_t t, uint32_t K, uint32_t i,
+                       uint32_t j, double x[3])
+{
+    const qr_Triangle *tr = &s->triangles[t];
+    int32_t va = tr->v[0], vb = tr->v[1], vc = tr->v[2];
+    int32_t p = -1, q = -1;
+    uint32_t k = 0;
+    if (j == 0) { p = va; q = vb; k = i; }
+    else if (i == 0) { p = va; q = vc; k = j; }
+    else if (i + j == K) { p = vb; q = vc; k = j; }
+    if (p >= 0) {
+        if (p > q) { int32_t sw = p; p = q; q = sw; k = K - k; }
+        const double *a = s->vertices[p], *b = s->vertices[q];
+        double f = (double)k / K;
+        for (int c = 0; c < 3; c++)
+            x[c] = k == 0 ? a[c] : k == K ? b[c] : a[c] + f * (b[c] - a[c]);
+        return;
+    }
+    const double *a = s->vertices[va], *b = s->vertices[vb], *c = s->vertices[vc];
+    double fb = (double)i / K, fc = (double)j / K;
+    for (int m = 0; m < 3; m++)
+        x[m] = a[m] + fb * (b[m] - a[m]) + fc * (c[m] - a[m]);
+}
+
+static void element_corners(const qr_Scene *s, int32_t t, uint32_t K,
+                            size_t local, double p[3][3])
+{
+    uint32_t j = 0;
+    while ((size_t)(j + 1) * (2 * K - j - 1) <= local) j++;
+    size_t in_row = local - (size_t)j * (2 * K - j);
+    uint32_t i = (uint32_t)(in_row / 2);
+    if (in_row % 2 == 0) {
+        grid_point(s, t, K, i, j, p[0]);
+        grid_point(s, t, K, i + 1, j, p[1]);
+        grid_point(s, t, K, i, j + 1, p[2]);
+    } else {
+        grid_point(s, t, K, i + 1, j, p[0]);
+        grid_point(s, t, K, i + 1, j + 1, p[1]);
+        grid_point(s, t, K, i, j + 1, p[2]);
+    }
 }
 
 /* ---- One path (sections 3 and 4) ----------------------------------------- */
@@ -274,8 +425,15 @@ static size_t choose_emitter(const Walk *w, double v0)
     return lo;
 }
 
+/* Adds power to a fixed-point sum; the rounding depends on power alone. */
+static void deposit(const Walk *w, int64_t sum[3], const double power[3])
+{
+    for (int c = 0; c < 3; c++)
+        sum[c] += (int64_t)(power[c] * w->inv_unit + 0.5);
+}
+
 /* Traces one particle with j reflections on the numbers v[0 .. 2j+3]. */
-static void trace_path(Walk *w, const double *v, int j)
+static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 {
     const qr_Scene *s = w->scene;
     double x[3], d[3], n[3], power[3];
@@ -297,14 +455,15 @@ static void trace_path(Walk *w, const double *v, int j)
 
     for (int l = 0;; l++) {
         qr_Hit hit;
-        w->rays++;
+        tally->rays++;
         if (!qr_bvh_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
-            for (int c = 0; c < 3; c++) w->escaped[c] += power[c];
+            deposit(w, tally->escaped, power);
             return;
         }
         /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
         tri = hit.tri;
-        for (int c = 0; c < 3; c++) w->phi[tri][c] += power[c];
+        size_t e = w->first[tri] + element_local(w->ksub[tri], hit.b1, hit.b2);
+        deposit(w, tally->phi[e], power);
         if (l == j) return;
 
         /* (3.3) w *= rho(x) / rho_bar: fractional absorption. */
@@ -323,7 +482,7 @@ static void trace_path(Walk *w, const double *v, int j)
     }
 }
 
-/* ---- The solve loop ------------------------------------------------------- */
+/* ---- Tracing intervals of paths, on several threads ------------------------- */
 
 static double now_seconds(void)
 {
@@ -332,65 +491,155 @@ static double now_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Traces paths begin .. end-1, each with j reflections. */
-static void trace_range(Walk *w, const qr_Options *opt, qr_Halton *h,
-                        uint64_t begin, uint64_t end, int j, double *v)
+/* Traces paths begin .. end-1, all with j reflections. */
+static void trace_range(const Walk *w, Tally *t, qr_Halton *h, double *v,
+                        uint64_t begin, uint64_t end, int j)
 {
     int dims = 2 * j + 4;
-    if (opt->sequence == QR_SEQ_HALTON) {
+    if (w->opt->sequence == QR_SEQ_HALTON) {
         qr_halton_seek(h, begin, dims);
         for (uint64_t i = begin; i < end; i++) {
             for (int d = 0; d < dims; d++) v[d] = qr_halton_value(h, d);
-            trace_path(w, v, j);
+            trace_path(w, t, v, j);
             qr_halton_step(h);
         }
     } else {
         /* Path i draws outputs i*QR_MAX_DIMS+1 .. of the drand48 stream. */
-        uint64_t x0 = qr_lcg_seed(opt->seed);
+        uint64_t x0 = qr_lcg_seed(w->opt->seed);
         for (uint64_t i = begin; i < end; i++) {
             uint64_t x = qr_lcg_skip(x0, i * QR_MAX_DIMS);
             for (int d = 0; d < dims; d++) v[d] = qr_lcg_next(&x);
-            trace_path(w, v, j);
+            trace_path(w, t, v, j);
         }
     }
 }
 
-static int solution_fill(qr_Solution *sol, const Walk *w)
+/* Paths a .. b-1 cut into blocks of BLOCK, handed to the workers in turn. */
+typedef struct Job {
+    const Walk *w;
+    uint64_t a, b, next;
+    uint64_t *done, total;   /* for progress reports */
+    pthread_mutex_t lock;
+} Job;
+
+typedef struct Worker {
+    Job *job;
+    Tally tally;
+    qr_Halton h;
+    double *v;
+} Worker;
+
+static void *worker_run(void *arg)
+{
+    Worker *wk = arg;
+    Job *job = wk->job;
+    const Walk *w = job->w;
+    for (;;) {
+        pthread_mutex_lock(&job->lock);
+        uint64_t lo = job->next;
+        uint64_t hi = job->b - lo > BLOCK ? lo + BLOCK : job->b;
+        job->next = hi;
+        pthread_mutex_unlock(&job->lock);
+        if (lo >= job->b) return NULL;
+        for (int r = 0; r < w->nranges; r++) {
+            uint64_t b = w->ranges[r].begin > lo ? w->ranges[r].begin : lo;
+            uint64_t e = w->ranges[r].end < hi ? w->ranges[r].end : hi;
+            if (b < e)
+                trace_range(w, &wk->tally, &wk->h, wk->v, b, e,
+                            w->ranges[r].reflections);
+        }
+        if (w->opt->progress) {
+            pthread_mutex_lock(&job->lock);
+            *job->done += hi - lo;
+            w->opt->progress(w->opt->progress_ud, *job->done, job->total);
+            pthread_mutex_unlock(&job->lock);
+        }
+    }
+}
+
+/* Traces paths a .. b-1 on the workers and adds their tallies to sum. */
+static void trace_interval(const Walk *w, Worker *wk, int nthreads, Tally *sum,
+                           uint64_t a, uint64_t b, uint64_t *done,
+                           uint64_t total)
+{
+    Job job = {w, a, b, a, done, total, PTHREAD_MUTEX_INITIALIZER};
+    pthread_t tid[64];
+    int started = 0;
+    for (int k = 0; k < nthreads; k++) wk[k].job = &job;
+    for (int k = 1; k < nthreads; k++)
+        if (pthread_create(&tid[k], NULL, worker_run, &wk[k]) == 0) started = k;
+        else break;
+    worker_run(&wk[0]);  /* if a thread could not start, the others cover */
+    for (int k = 1; k <= started; k++) pthread_join(tid[k], NULL);
+    pthread_mutex_destroy(&job.lock);
+    for (int k = 0; k < nthreads; k++) {
+        Tally *t = &wk[k].tally;
+        for (size_t e = 0; e < w->nelements; e++)
+            for (int c = 0; c < 3; c++) {
+                sum->phi[e][c] += t->phi[e][c];
+                t->phi[e][c] = 0;
+            }
+        for (int c = 0; c < 3; c++) {
+            sum->escaped[c] += t->escaped[c];
+            t->escaped[c] = 0;
+        }
+        sum->rays += t->rays;
+        t->rays = 0;
+    }
+}
+
+/* ---- Results ------------------------------------------------------------------ */
+
+/* The element rows from the sums, powers scaled by scale (previews). */
+static void solution_fill(qr_Solution *sol, const Walk *w, const Tally *sum,
+                          double scale)
 {
     const qr_Scene *s = w->scene;
-    sol->nelements = s->ntriangles;
-    sol->elements = calloc(s->ntriangles + 1, sizeof *sol->elements);
-    if (!sol->elements) return QR_ENOMEM;
-    for (size_t i = 0; i < s->ntriangles; i++) {
-        qr_Element *e = &sol->elements[i];
-        const qr_Material *m = &s->materials[s->triangles[i].material];
-        e->tri = (int32_t)i;
-        e->area = w->area[i];
-        for (int c = 0; c < 3; c++) {
-            e->le[c] = m->ke[c];
-            e->rho[c] = m->kd[c];
-            e->phi[c] = w->phi[i][c];
-            /* (3.4) L = Le + rho E / pi with E = Phi / |A| */
-            e->L[c] = e->le[c] + (e->area > 0 ? e->rho[c] * e->phi[c] /
-                                                (PI * e->area) : 0);
-            sol->emitted[c] += PI * e->area * e->le[c];
+    memset(sol->emitted, 0, sizeof sol->emitted);
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        uint32_t K = w->ksub[t];
+        for (size_t e = w->first[t]; e < w->first[t + 1]; e++) {
+            qr_Element *el = &sol->elements[e];
+            el->tri = (int32_t)t;
+            el->material = s->triangles[t].material;
+            element_corners(s, (int32_t)t, K, e - w->first[t], el->p);
+            el->area = w->area[t] / ((double)K * K);  /* congruent cells */
+            for (int c = 0; c < 3; c++) {
+                el->le[c] = m->ke[c];
+                el->rho[c] = m->kd[c];
+                el->phi[c] = (double)sum->phi[e][c] * w->unit * scale;
+                /* (3.4) L = Le + rho E / pi with E = Phi / |A| */
+                el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] /
+                                                      (PI * el->area) : 0);
+            }
         }
+        for (int c = 0; c < 3; c++) sol->emitted[c] += PI * w->area[t] * m->ke[c];
     }
-    memcpy(sol->escaped, w->escaped, sizeof sol->escaped);
-    return QR_OK;
+    for (int c = 0; c < 3; c++)
+        sol->escaped[c] = (double)sum->escaped[c] * w->unit * scale;
+    sol->rays = sum->rays;
 }
 
-int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
-             qr_Error *err)
+static int online_cpus(void)
 {
-    Walk w;
-    qr_Range ranges[QR_MAX_DIMS / 2];
-    qr_HaltonTable table = {0};
-    qr_Halton h = {0};
-    uint64_t untraced;
-    double *v = NULL;
-    int rc;
-    *out = NULL;
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 64 ? 64 : (int)n;
+}
+
+static void workers_free(Worker *wk, int n)
+{
+    for (int k = 0; wk && k < n; k++) {
+        free(wk[k].tally.phi);
+        free(wk[k].v);
+        qr_halton_free(&wk[k].h);
+    }
+    free(wk);
+}
+
+static int check_options(const qr_Scene *s, const qr_Options *opt,
+                         qr_Error *err)
+{
     if (opt->paths < 1 || opt->paths > QR_MAX_PATHS)
         return qr_error(err, QR_EINPUT, "paths must be 1 .. 2^36, not %llu",
                         (unsigned long long)opt->paths);
@@ -400,59 +649,100 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
                         "0 .. %llu", (unsigned long long)opt->shard_begin,
                         (unsigned long long)opt->shard_end,
                         (unsigned long long)opt->paths);
-    if ((rc = walk_init(&w, s, opt->paths, err)) != QR_OK) return rc;
+    if (opt->subdiv < 1 || opt->subdiv > 4096 || !(opt->max_edge >= 0) ||
+        opt->threads < 0 || opt->threads > 64)
+        return qr_error(err, QR_EINPUT, "%s: subdiv must be 1 .. 4096, "
+                        "max_edge >= 0, threads 0 .. 64", s->name);
+    return QR_OK;
+}
 
-    int nr = qr_schedule(opt->paths, w.rho_bar, ranges,
-                         QR_MAX_DIMS / 2 - 2, &untraced);
-    if (nr < 0) {
+int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+             qr_Error *err)
+{
+    Walk w;
+    Tally sum = {0};
+    Worker *wk = NULL;
+    qr_Solution *sol = NULL;
+    int rc, nthreads = opt->threads > 0 ? opt->threads : online_cpus();
+    *out = NULL;
+    if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
+    double tb = now_seconds();
+    if ((rc = walk_init(&w, s, opt, err)) != QR_OK) return rc;
+    double build_seconds = now_seconds() - tb;
+
+    w.nranges = qr_schedule(opt->paths, w.rho_bar, w.ranges,
+                            QR_MAX_DIMS / 2 - 2, &w.untraced);
+    if (w.nranges < 0) {
         walk_free(&w);
         return qr_error(err, QR_EINPUT,
                         "%s: rho_bar = %.6f is so close to 1 that path 0 would "
                         "need more than %d reflections", s->name, w.rho_bar,
                         QR_MAX_DIMS / 2 - 3);
     }
-    int dims = 2 * (nr > 0 ? nr - 1 : 0) + 4;
-    qr_Solution *sol = calloc(1, sizeof *sol);
-    v = malloc(dims * sizeof *v);
-    if (!sol || !v || qr_halton_table_init(&table, dims) != QR_OK ||
-        qr_halton_init(&h, &table, dims) != QR_OK) {
+    walk_unit(&w);
+    int dims = 2 * (w.nranges > 0 ? w.nranges - 1 : 0) + 4;
+    sol = calloc(1, sizeof *sol);
+    wk = calloc((size_t)nthreads, sizeof *wk);
+    sum.phi = calloc(w.nelements + 1, sizeof *sum.phi);
+    rc = !sol || !wk || !sum.phi ? QR_ENOMEM
+                                 : qr_halton_table_init(&w.halton, dims);
+    for (int k = 0; rc == QR_OK && k < nthreads; k++) {
+        wk[k].tally.phi = calloc(w.nelements + 1, sizeof *wk[k].tally.phi);
+        wk[k].v = malloc(dims * sizeof *wk[k].v);
+        rc = !wk[k].tally.phi || !wk[k].v ? QR_ENOMEM
+                                          : qr_halton_init(&wk[k].h, &w.halton, dims);
+    }
+    if (rc == QR_OK) {
+        sol->elements = calloc(w.nelements + 1, sizeof *sol->elements);
+        if (!sol->elements) rc = QR_ENOMEM;
+    }
+    if (rc != QR_OK) {
         rc = qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
         goto done;
     }
+    sol->nelements = w.nelements;
+    sol->sequence = opt->sequence;
+    sol->paths = opt->paths;
+    sol->untraced = w.untraced;
+    sol->max_reflections = w.nranges > 0 ? w.nranges - 1 : 0;
+    sol->threads = nthreads;
+    sol->rho_bar = w.rho_bar;
+    sol->unit = w.unit;
+    sol->build_seconds = build_seconds;
 
     uint64_t lo = opt->shard_begin, hi = opt->shard_end ? opt->shard_end
                                                           : opt->paths;
+    uint64_t done = 0, n = opt->paths;
     double t0 = now_seconds();
-    uint64_t done = 0;
-    for (int r = 0; r < nr; r++) {
-        uint64_t begin = ranges[r].begin > lo ? ranges[r].begin : lo;
-        uint64_t end = ranges[r].end < hi ? ranges[r].end : hi;
-        for (uint64_t b = begin; b < end; b += BLOCK) {
-            uint64_t e = end - b > BLOCK ? b + BLOCK : end;
-            trace_range(&w, opt, &h, b, e, ranges[r].reflections, v);
-            done += e - b;
-            if (opt->progress) opt->progress(opt->progress_ud, done, hi - lo);
+    if (opt->preview_every > 0) {
+        /* Figure 5: from path N-1 down; preview with the traced fraction
+           scaled up, N / (N - N'). */
+        for (uint64_t b = hi; b > lo;) {
+            uint64_t a = b - lo > opt->preview_every ? b - opt->preview_every : lo;
+            trace_interval(&w, wk, nthreads, &sum, a, b, &done, hi - lo);
+            b = a;
+            if (opt->preview) {
+                solution_fill(sol, &w, &sum, (double)n / (double)(n - a));
+                sol->trace_seconds = now_seconds() - t0;
+                if ((rc = opt->preview(opt->preview_ud, sol, a)) != 0) {
+                    qr_error(err, rc, "%s: stopped by the preview at path %llu",
+                             s->name, (unsigned long long)a);
+                    goto done;
+                }
+            }
         }
+    } else {
+        trace_interval(&w, wk, nthreads, &sum, lo, hi, &done, hi - lo);
     }
     sol->trace_seconds = now_seconds() - t0;
-    sol->sequence = opt->sequence;
-    sol->paths = opt->paths;
-    sol->rays = w.rays;
-    sol->untraced = untraced;
-    sol->max_reflections = nr > 0 ? nr - 1 : 0;
-    sol->rho_bar = w.rho_bar;
-    if (solution_fill(sol, &w) != QR_OK) {
-        rc = qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-        goto done;
-    }
+    solution_fill(sol, &w, &sum, 1);
     *out = sol;
     sol = NULL;
     rc = QR_OK;
 done:
     qr_solution_free(sol);
-    free(v);
-    qr_halton_free(&h);
-    qr_halton_table_free(&table);
+    workers_free(wk, nthreads);
+    free(sum.phi);
     walk_free(&w);
     return rc;
 }
@@ -537,12 +827,16 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "# rho_bar: %.9g\n", sol->rho_bar);
     fprintf(f, "# rays: %llu\n", (unsigned long long)sol->rays);
     fprintf(f, "# trace_seconds: %.3f\n", sol->trace_seconds);
+    fprintf(f, "# build_seconds: %.3f\n", sol->build_seconds);
+    fprintf(f, "# threads: %d\n", sol->threads);
+    fprintf(f, "# elements: %zu\n", sol->nelements);
     fprintf(f, "# untraced_paths: %llu\n", (unsigned long long)sol->untraced);
     fprintf(f, "# max_reflections: %d\n", sol->max_reflections);
     fprintf(f, "# emitted: %.9g %.9g %.9g\n", sol->emitted[0], sol->emitted[1],
             sol->emitted[2]);
     fprintf(f, "# escaped: %.9g %.9g %.9g\n", sol->escaped[0], sol->escaped[1],
             sol->escaped[2]);
+    fprintf(f, "# power_unit: %.9g\n", sol->unit);
     fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
                "phi_r phi_g phi_b L_r L_g L_b\n");
     for (size_t i = 0; i < sol->nelements; i++) {

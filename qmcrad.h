@@ -39,6 +39,9 @@
 #endif
 /* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
    reflections needs 2j + 4 of them (ALGORITHM.md section 3). */
+#ifndef QR_MAX_IMAGE
+#define QR_MAX_IMAGE 16384   /* pixels per side */
+#endif
 #ifndef QR_MAX_DIMS
 #define QR_MAX_DIMS 4096
 #endif
@@ -110,40 +113,60 @@ typedef enum qr_Sequence {
     QR_SEQ_RANDOM = 1    /* the same walk on drand48 numbers (section 6) */
 } qr_Sequence;
 
-/* Called now and then from qr_solve: paths traced so far of all. */
+typedef struct qr_Solution qr_Solution;
+
+/* Called now and then from qr_solve: paths traced so far of all. With
+   several threads it is called from any of them, one call at a time. */
 typedef void (*qr_ProgressFn)(void *ud, uint64_t done, uint64_t total);
+/* Progressive preview (figure 5 of [Kel96]): called after paths
+   N-1 .. remaining have been traced, with the partial powers scaled by
+   N / (N - remaining); the last call (remaining = 0) is the final result.
+   A non-zero return stops the solve with that code. */
+typedef int (*qr_PreviewFn)(void *ud, const qr_Solution *partial,
+                            uint64_t remaining);
 
 typedef struct qr_Options {
     uint64_t paths;          /* N, 1 .. QR_MAX_PATHS */
     qr_Sequence sequence;
     uint64_t seed;           /* for QR_SEQ_RANDOM: srand48(seed) */
+    int threads;             /* 0: the online CPUs; results do not depend on it */
+    int subdiv;              /* split each triangle into subdiv^2 elements */
+    double max_edge;         /* > 0: instead, split so no element edge is longer */
     uint64_t shard_begin;    /* trace only the paths shard_begin .. */
     uint64_t shard_end;      /* .. shard_end-1 of the N; 0, 0: all */
+    uint64_t preview_every;  /* > 0: trace N-1 down to 0, preview each so many */
+    qr_PreviewFn preview;
+    void *preview_ud;
     qr_ProgressFn progress;
     void *progress_ud;
 } qr_Options;
 
 typedef struct qr_Element {
     int32_t tri;             /* the input triangle it belongs to */
+    int32_t material;
+    double p[3][3];          /* corners, counter-clockwise as the triangle's */
     double area;
     double le[3], rho[3];    /* emitted radiance, reflectance */
     double phi[3];           /* power arriving on the element, both sides */
     double L[3];             /* Le + rho phi / (pi area), (3.4) */
 } qr_Element;
 
-typedef struct qr_Solution {
-    size_t nelements;
+struct qr_Solution {
+    size_t nelements;        /* rows of one input triangle are contiguous */
     qr_Element *elements;
     qr_Sequence sequence;
     uint64_t paths;          /* N */
     uint64_t rays;           /* rays cast */
     uint64_t untraced;       /* paths 0..untraced-1 left out by the scheduler */
     int max_reflections;     /* j of path 0 */
+    int threads;
     double rho_bar;          /* area-weighted mean reflectance */
     double emitted[3];       /* P0 = sum pi A Le */
     double escaped[3];       /* power of particles that left the scene */
+    double unit;             /* the fixed-point quantum of the power sums */
+    double build_seconds;    /* the BVH */
     double trace_seconds;    /* the walk alone */
-} qr_Solution;
+};
 
 qr_Options qr_options_default(void);
 int qr_solve(qr_Solution **out, const qr_Scene *scene, const qr_Options *opt,
@@ -154,6 +177,46 @@ void qr_solution_free(qr_Solution *sol);
    written to a temporary file beside it and renamed into place; "-" is
    standard output. */
 int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err);
+
+/* ---- Images ------------------------------------------------------------ */
+
+typedef struct qr_Camera {
+    double eye[3], at[3], up[3];
+    double fov;              /* vertical field of view, degrees */
+    int width, height;
+} qr_Camera;
+
+typedef struct qr_Image {
+    int width, height;
+    float *rgb;              /* linear radiance, rows top-down */
+} qr_Image;
+
+typedef struct qr_RenderOptions {
+    qr_Camera camera;        /* width 0: qr_camera_default */
+    int flat;                /* 1: raw element values, no Gouraud averaging */
+    int aa;                  /* supersampling factor per axis, >= 1 */
+    double crease;           /* degrees: normals further apart are not averaged */
+} qr_RenderOptions;
+
+qr_RenderOptions qr_render_options_default(void);
+/* Looks along +z at the centre of the elements' box, y up, from just far
+   enough for the box's front to fill the view (README). */
+qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
+                            double fov);
+int qr_render(qr_Image **out, const qr_Solution *sol,
+              const qr_RenderOptions *opt, qr_Error *err);
+void qr_image_free(qr_Image *img);
+
+/* The exposure in stops that maps the log-average luminance of the image's
+   covered pixels to 0.18; 0 for an empty image. */
+double qr_auto_exposure(const qr_Image *img);
+/* .ppm: 8-bit sRGB of radiance * 2^stops; .pfm: linear floats, unscaled.
+   Written to a temporary file and renamed, like the table. */
+int qr_image_save(const qr_Image *img, const char *path, double stops,
+                  qr_Error *err);
+/* Reads either format back: PFM as stored, PPM as code / 255 (sRGB values,
+   not radiance). */
+int qr_image_load(qr_Image **out, const char *path, qr_Error *err);
 
 /* ---- Building blocks, exposed for tests and reuse ---------------------- */
 

@@ -90,6 +90,42 @@ int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
                            const double d[3], double tmax, int32_t skip,
                            qr_Hit *hit);
 
+/* ---- raster.c ---------------------------------------------------------- */
+
+/* A camera prepared for projecting: an orthonormal frame (r right, u up,
+   f forward), pixels per unit of x/z, and the clip slopes of the guard
+   band around the view. */
+typedef struct qr_View {
+    double eye[3], r[3], u[3], f[3];
+    double scale, kx, ky, znear;
+    int width, height;
+} qr_View;
+
+/* A frame being drawn: linear colour, 1/z (0: empty) and, if asked for,
+   the number of fragments each pixel received (before the depth test). */
+typedef struct qr_Raster {
+    int width, height;
+    float *rgb;
+    double *depth;
+    uint32_t *count;
+} qr_Raster;
+
+int qr_view_init(qr_View *v, const qr_Camera *cam, double znear);
+int qr_raster_init(qr_Raster *r, int width, int height, int count);
+void qr_raster_free(qr_Raster *r);
+void qr_raster_triangle(qr_Raster *r, const qr_View *v, const double p[3][3],
+                        const float col[3][3]);
+int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
+                      float (*col)[3]);
+
+/* ---- ppm.c ------------------------------------------------------------- */
+
+/* The 8-bit sRGB code of a linear value (IEC 61966-2-1), clamped. */
+unsigned char qr_srgb8(double linear);
+/* qr_image_load from memory; name is for messages. */
+int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
+                   size_t len, qr_Error *err);
+
 /* ---- qmcrad.c ---------------------------------------------------------- */
 
 /* The drand48 generator [ALGORITHM.md section 6]: 48-bit LCG. */

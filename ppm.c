@@ -1,0 +1,177 @@
+/* ppm.c - image files: binary PPM (P6, 8-bit sRGB, for looking at) and PFM
+   (linear 32-bit floats, for measuring), written and read.
+
+   PPM: "P6\n<w> <h>\n255\n", then rows top-down, 3 bytes a pixel, the
+   radiance times 2^stops through the sRGB transfer curve. PFM: "PF\n<w>
+   <h>\n-1\n" (a negative scale means little-endian), then rows bottom-up,
+   3 floats a pixel, the radiance unscaled. Writing goes through qr_Out: a
+   temporary file renamed into place. The readers accept exactly what the
+   formats allow (comments in PPM headers, either byte order in PFM) and
+   reject short or over-long data. */
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+unsigned char qr_srgb8(double v)
+{
+    if (!(v > 0)) return 0;  /* also NaN */
+    if (v >= 1) return 255;
+    double s = v <= 0.0031308 ? 12.92 * v : 1.055 * pow(v, 1 / 2.4) - 0.055;
+    return (unsigned char)(255 * s + 0.5);
+}
+
+static int host_little_endian(void)
+{
+    uint32_t one = 1;
+    unsigned char b;
+    memcpy(&b, &one, 1);
+    return b == 1;
+}
+
+static void put_float_le(unsigned char *dst, float f)
+{
+    unsigned char b[4];
+    memcpy(b, &f, 4);
+    for (int k = 0; k < 4; k++) dst[k] = host_little_endian() ? b[k] : b[3 - k];
+}
+
+static float get_float(const unsigned char *src, int little)
+{
+    unsigned char b[4];
+    float f;
+    for (int k = 0; k < 4; k++)
+        b[k] = little == host_little_endian() ? src[k] : src[3 - k];
+    memcpy(&f, b, 4);
+    return f;
+}
+
+static int ends_with(const char *s, const char *suffix)
+{
+    size_t n = strlen(s), m = strlen(suffix);
+    return n >= m && !strcmp(s + n - m, suffix);
+}
+
+int qr_image_save(const qr_Image *img, const char *path, double stops,
+                  qr_Error *err)
+{
+    int pfm = ends_with(path, ".pfm");
+    size_t w = (size_t)img->width, h = (size_t)img->height;
+    size_t row = w * (pfm ? 12 : 3);
+    unsigned char *buf = malloc(row + 1);
+    if (!buf) return qr_error(err, QR_ENOMEM, "%s: out of memory", path);
+    qr_Out o;
+    int rc = qr_out_open(&o, path, err);
+    if (rc) {
+        free(buf);
+        return rc;
+    }
+    double scale = exp2(stops);
+    fprintf(o.f, pfm ? "PF\n%zu %zu\n-1.0\n" : "P6\n%zu %zu\n255\n", w, h);
+    for (size_t y = 0; y < h; y++) {
+        /* PFM stores the bottom row first. */
+        const float *src = img->rgb + 3 * w * (pfm ? h - 1 - y : y);
+        for (size_t i = 0; i < 3 * w; i++) {
+            if (pfm) put_float_le(buf + 4 * i, src[i]);
+            else buf[i] = qr_srgb8(src[i] * scale);
+        }
+        if (fwrite(buf, 1, row, o.f) != row) break;
+    }
+    free(buf);
+    return qr_out_close(&o, err);
+}
+
+/* The next header token of a PNM/PFM file: digits or a word, skipping white
+   space and (PPM only) # comments. Returns its end or NULL. */
+static const char *token(const char *p, const char *end, int comments,
+                         char *tok, size_t cap)
+{
+    for (;;) {
+        while (p < end && (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r'))
+            p++;
+        if (comments && p < end && *p == '#') {
+            while (p < end && *p != '\n') p++;
+            continue;
+        }
+        break;
+    }
+    size_t n = 0;
+    while (p < end && n + 1 < cap && *p != ' ' && *p != '\t' && *p != '\n' &&
+           *p != '\r' && *p != '#')
+        tok[n++] = *p++;
+    tok[n] = 0;
+    return n ? p : NULL;
+}
+
+static int parse_dim(const char *tok, long max, long *v)
+{
+    char *e;
+    errno = 0;
+    *v = strtol(tok, &e, 10);
+    return !*e && !errno && *v >= 1 && *v <= max ? 0 : -1;
+}
+
+/* Parses an image from memory; name is for messages. */
+int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
+                   size_t len, qr_Error *err)
+{
+    const char *p = (const char *)data, *end = p + len;
+    char magic[8], ws[32], hs[32], ms[32];
+    long w, h;
+    *out = NULL;
+    if (!(p = token(p, end, 0, magic, sizeof magic)) ||
+        (strcmp(magic, "P6") && strcmp(magic, "PF")))
+        return qr_error(err, QR_EINPUT, "%s: not a binary PPM (P6) or PFM (PF)",
+                        name);
+    int pfm = magic[1] == 'F';
+    if (!(p = token(p, end, !pfm, ws, sizeof ws)) ||
+        !(p = token(p, end, !pfm, hs, sizeof hs)) ||
+        !(p = token(p, end, !pfm, ms, sizeof ms)) ||
+        parse_dim(ws, QR_MAX_IMAGE, &w) || parse_dim(hs, QR_MAX_IMAGE, &h))
+        return qr_error(err, QR_EINPUT, "%s: bad header (size 1 .. %d per side)",
+                        name, QR_MAX_IMAGE);
+    char *e;
+    double scale = strtod(ms, &e);
+    if (*e || !isfinite(scale) || scale == 0 ||
+        (!pfm && (scale != floor(scale) || scale < 1 || scale > 255)))
+        return qr_error(err, QR_EINPUT, "%s: bad %s '%s'", name,
+                        pfm ? "scale" : "maximum value (1 .. 255)", ms);
+    if (p >= end || (*p != '\n' && *p != ' ' && *p != '\t' && *p != '\r'))
+        return qr_error(err, QR_EINPUT, "%s: no white space after the header",
+                        name);
+    p++;  /* exactly one white space byte ends the header */
+    size_t n = (size_t)w * (size_t)h, need = n * (pfm ? 12 : 3);
+    if ((size_t)(end - p) != need)
+        return qr_error(err, QR_EINPUT, "%s: %zu bytes of pixels, %zu expected",
+                        name, (size_t)(end - p), need);
+    qr_Image *img = calloc(1, sizeof *img);
+    if (img) img->rgb = malloc(3 * n * sizeof *img->rgb);
+    if (!img || !img->rgb) {
+        qr_image_free(img);
+        return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+    }
+    img->width = (int)w;
+    img->height = (int)h;
+    const unsigned char *px = (const unsigned char *)p;
+    for (size_t y = 0; y < (size_t)h; y++) {
+        float *dst = img->rgb + 3 * (size_t)w * (pfm ? (size_t)h - 1 - y : y);
+        for (size_t i = 0; i < 3 * (size_t)w; i++, px += pfm ? 4 : 1)
+            dst[i] = pfm ? get_float(px, scale < 0) : (float)(*px / scale);
+    }
+    *out = img;
+    return QR_OK;
+}
+
+int qr_image_load(qr_Image **out, const char *path, qr_Error *err)
+{
+    char *data;
+    size_t len;
+    *out = NULL;
+    int e = qr_read_file(NULL, path, &data, &len);
+    if (e) return qr_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
+    int rc = qr_image_parse(out, path, (const unsigned char *)data, len, err);
+    free(data);
+    return rc;
+}

@@ -1,0 +1,434 @@
+/* raster.c - the picture of a solution: a software rasterizer that draws
+   every element Gouraud-shaded with its radiance L, as the paper shows its
+   results (figures 3 to 5 of [Kel96]).
+
+   Pipeline: vertex colours (area-weighted means of L over the elements that
+   meet at a vertex, of the same material and with normals within the
+   crease angle), a perspective camera, clipping in camera space against the
+   near plane and a guard band around the view, then scan conversion in
+   fixed point: vertices are snapped to 1/256 pixel and the edge functions
+   are exact integers, so two triangles that share an edge compute exactly
+   opposite values on it and the top-left rule gives each pixel centre on
+   the edge to exactly one of them. Colours are interpolated perspective-
+   correctly (c/z and 1/z are linear in screen space); the depth buffer
+   keeps the largest 1/z. Both sides of every element are drawn.
+
+   Invariants: a qr_Raster's buffers hold width * height pixels, rows
+   top-down; depth 0 means nothing drawn (1/z > 0 for all that is). */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+#define SUB 256            /* sub-pixel steps per pixel */
+#define GUARD 2.0          /* pixels of guard band beyond the image edge */
+#define MAX_GROUP 256      /* larger vertex groups are not smoothed */
+
+/* ---- Vertex colours ------------------------------------------------------ */
+
+typedef struct Corner {
+    const double *p;       /* the corner's position */
+    size_t e;              /* element */
+    int k;                 /* corner 0..2 */
+} Corner;
+
+static int cmp_corner(const void *a, const void *b)
+{
+    const double *p = ((const Corner *)a)->p, *q = ((const Corner *)b)->p;
+    for (int k = 0; k < 3; k++)
+        if (p[k] != q[k]) return p[k] < q[k] ? -1 : 1;
+    /* Equal positions: keep the order of the elements, for determinism. */
+    size_t x = ((const Corner *)a)->e * 3 + (size_t)((const Corner *)a)->k;
+    size_t y = ((const Corner *)b)->e * 3 + (size_t)((const Corner *)b)->k;
+    return (x > y) - (x < y);
+}
+
+static void element_normal(const qr_Element *e, double n[3])
+{
+    double u[3], v[3];
+    for (int k = 0; k < 3; k++) {
+        u[k] = e->p[1][k] - e->p[0][k];
+        v[k] = e->p[2][k] - e->p[0][k];
+    }
+    n[0] = u[1] * v[2] - u[2] * v[1];
+    n[1] = u[2] * v[0] - u[0] * v[2];
+    n[2] = u[0] * v[1] - u[1] * v[0];
+    double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
+}
+
+/* col[3 e + k] = the colour of corner k of element e. */
+int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
+                      float (*col)[3])
+{
+    size_t n = sol->nelements * 3;
+    for (size_t e = 0; e < sol->nelements; e++)
+        for (int k = 0; k < 3; k++)
+            for (int c = 0; c < 3; c++)
+                col[3 * e + k][c] = (float)sol->elements[e].L[c];
+    if (flat || n == 0) return QR_OK;
+
+    Corner *cs = malloc(n * sizeof *cs);
+    double (*nrm)[3] = malloc(sol->nelements * sizeof *nrm);
+    if (!cs || !nrm) {
+        free(cs);
+        free(nrm);
+        return QR_ENOMEM;
+    }
+    for (size_t e = 0; e < sol->nelements; e++) {
+        element_normal(&sol->elements[e], nrm[e]);
+        for (int k = 0; k < 3; k++)
+            cs[3 * e + k] = (Corner){sol->elements[e].p[k], e, k};
+    }
+    qsort(cs, n, sizeof *cs, cmp_corner);
+    double cosc = cos(crease * 3.14159265358979323846 / 180);
+    for (size_t g = 0; g < n;) {
+        size_t h = g + 1;
+        while (h < n && cs[h].p[0] == cs[g].p[0] && cs[h].p[1] == cs[g].p[1] &&
+               cs[h].p[2] == cs[g].p[2])
+            h++;
+        for (size_t a = g; h - g <= MAX_GROUP && a < h; a++) {
+            const qr_Element *ea = &sol->elements[cs[a].e];
+            double sum[3] = {0, 0, 0}, area = 0;
+            for (size_t b = g; b < h; b++) {
+                const qr_Element *eb = &sol->elements[cs[b].e];
+                const double *na = nrm[cs[a].e], *nb = nrm[cs[b].e];
+                if (eb->material != ea->material ||
+                    na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < cosc)
+                    continue;
+                for (int c = 0; c < 3; c++) sum[c] += eb->area * eb->L[c];
+                area += eb->area;
+            }
+            if (area > 0)
+                for (int c = 0; c < 3; c++)
+                    col[3 * cs[a].e + (size_t)cs[a].k][c] = (float)(sum[c] / area);
+        }
+        g = h;
+    }
+    free(cs);
+    free(nrm);
+    return QR_OK;
+}
+
+/* ---- Camera ---------------------------------------------------------------- */
+
+static double dot3(const double a[3], const double b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static int normalize3(double v[3])
+{
+    double l = sqrt(dot3(v, v));
+    if (!(l > 0) || !isfinite(l)) return -1;
+    for (int k = 0; k < 3; k++) v[k] /= l;
+    return 0;
+}
+
+static void cross3(const double a[3], const double b[3], double c[3])
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+int qr_view_init(qr_View *v, const qr_Camera *cam, double znear)
+{
+    for (int k = 0; k < 3; k++) v->f[k] = cam->at[k] - cam->eye[k];
+    memcpy(v->eye, cam->eye, sizeof v->eye);
+    cross3(v->f, cam->up, v->r);
+    if (normalize3(v->f) || normalize3(v->r) || !(cam->fov > 0 && cam->fov < 180))
+        return -1;
+    cross3(v->r, v->f, v->u);
+    v->width = cam->width;
+    v->height = cam->height;
+    v->scale = 0.5 * cam->height / tan(cam->fov * 3.14159265358979323846 / 360);
+    v->kx = (0.5 * cam->width + GUARD) / v->scale;
+    v->ky = (0.5 * cam->height + GUARD) / v->scale;
+    v->znear = znear;
+    return 0;
+}
+
+qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
+                            double fov)
+{
+    qr_Camera c;
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL,
+                                                            -HUGE_VAL};
+    for (size_t e = 0; e < sol->nelements; e++)
+        for (int k = 0; k < 3; k++)
+            for (int m = 0; m < 3; m++) {
+                lo[m] = fmin(lo[m], sol->elements[e].p[k][m]);
+                hi[m] = fmax(hi[m], sol->elements[e].p[k][m]);
+            }
+    if (sol->nelements == 0)
+        for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
+    double aspect = (double)width / height, hx = (hi[0] - lo[0]) / 2,
+           hy = (hi[1] - lo[1]) / 2, hz = (hi[2] - lo[2]) / 2;
+    memset(&c, 0, sizeof c);
+    c.fov = fov;
+    c.width = width;
+    c.height = height;
+    for (int m = 0; m < 3; m++) c.at[m] = c.eye[m] = (lo[m] + hi[m]) / 2;
+    double d = fmax(hy, hx / aspect) / tan(c.fov * 3.14159265358979323846 / 360);
+    c.eye[2] -= fmax(d + hz, 1e-9 + hz);  /* 1e-9: a flat scene seen from a point */
+    c.up[1] = 1;
+    return c;
+}
+
+/* ---- Scan conversion -------------------------------------------------------- */
+
+typedef struct CVert {
+    double x, y, z;        /* camera space, z along the view */
+    float c[3];
+} CVert;
+
+/* Clips polygon in[0..n-1] to a.x + b.y + c.z + d >= 0; returns the count.
+   An edge's crossing is computed from its inside end to its outside end, so
+   the triangles that share the edge get the same bits. */
+static int clip(const CVert *in, int n, CVert *out, double a, double b, double c,
+                double d)
+{
+    int m = 0;
+    for (int i = 0; i < n; i++) {
+        const CVert *p = &in[i], *q = &in[(i + 1) % n];
+        double dp = a * p->x + b * p->y + c * p->z + d;
+        double dq = a * q->x + b * q->y + c * q->z + d;
+        if (dp >= 0) out[m++] = *p;
+        if ((dp >= 0) != (dq >= 0)) {
+            const CVert *s = dp >= 0 ? p : q, *o = dp >= 0 ? q : p;
+            double ds = dp >= 0 ? dp : dq, dout = dp >= 0 ? dq : dp;
+            double t = ds / (ds - dout);
+            CVert *r = &out[m++];
+            r->x = s->x + t * (o->x - s->x);
+            r->y = s->y + t * (o->y - s->y);
+            r->z = s->z + t * (o->z - s->z);
+            for (int k = 0; k < 3; k++)
+                r->c[k] = (float)(s->c[k] + t * (o->c[k] - s->c[k]));
+        }
+    }
+    return m;
+}
+
+typedef struct SVert {
+    int64_t x, y;          /* fixed point, SUB per pixel */
+    double iz;             /* 1/z */
+    double cz[3];          /* colour / z */
+} SVert;
+
+static int64_t edge(const SVert *a, const SVert *b, int64_t px, int64_t py)
+{
+    return (b->x - a->x) * (py - a->y) - (b->y - a->y) * (px - a->x);
+}
+
+/* Top-left rule for y-down screens with positive area: a top edge runs
+   horizontally to the right, a left edge runs upwards. */
+static int64_t bias(const SVert *a, const SVert *b)
+{
+    int64_t dx = b->x - a->x, dy = b->y - a->y;
+    return (dy < 0 || (dy == 0 && dx > 0)) ? 0 : -1;
+}
+
+static void fill(qr_Raster *r, SVert v0, SVert v1, SVert v2)
+{
+    int64_t area = edge(&v0, &v1, v2.x, v2.y);
+    if (area == 0) return;
+    if (area < 0) {  /* the back side: drawn the same, wound the other way */
+        SVert t = v1;
+        v1 = v2;
+        v2 = t;
+        area = -area;
+    }
+    int64_t xmin = v0.x, xmax = v0.x, ymin = v0.y, ymax = v0.y;
+    const SVert *vs[3] = {&v0, &v1, &v2};
+    for (int k = 1; k < 3; k++) {
+        if (vs[k]->x < xmin) xmin = vs[k]->x;
+        if (vs[k]->x > xmax) xmax = vs[k]->x;
+        if (vs[k]->y < ymin) ymin = vs[k]->y;
+        if (vs[k]->y > ymax) ymax = vs[k]->y;
+    }
+    /* Pixel px's centre is at (px + 1/2) SUB. */
+    long x0 = (long)((xmin - SUB / 2 + SUB - 1) / SUB), x1 = (long)((xmax - SUB / 2) / SUB);
+    long y0 = (long)((ymin - SUB / 2 + SUB - 1) / SUB), y1 = (long)((ymax - SUB / 2) / SUB);
+    if (xmin < SUB / 2) x0 = 0;
+    if (ymin < SUB / 2) y0 = 0;
+    if (x1 > r->width - 1) x1 = r->width - 1;
+    if (y1 > r->height - 1) y1 = r->height - 1;
+    int64_t b0 = bias(&v1, &v2), b1 = bias(&v2, &v0), b2 = bias(&v0, &v1);
+    for (long py = y0; py <= y1; py++) {
+        int64_t cy = (int64_t)py * SUB + SUB / 2;
+        for (long px = x0; px <= x1; px++) {
+            int64_t cx = (int64_t)px * SUB + SUB / 2;
+            int64_t e0 = edge(&v1, &v2, cx, cy), e1 = edge(&v2, &v0, cx, cy),
+                    e2 = edge(&v0, &v1, cx, cy);
+            if (e0 + b0 < 0 || e1 + b1 < 0 || e2 + b2 < 0) continue;
+            size_t i = (size_t)py * (size_t)r->width + (size_t)px;
+            if (r->count) r->count[i]++;
+            double l0 = (double)e0 / (double)area, l1 = (double)e1 / (double)area,
+                   l2 = 1 - l0 - l1;
+            double iz = l0 * v0.iz + l1 * v1.iz + l2 * v2.iz;
+            if (!(iz > r->depth[i])) continue;
+            r->depth[i] = iz;
+            for (int c = 0; c < 3; c++)
+                r->rgb[3 * i + c] = (float)((l0 * v0.cz[c] + l1 * v1.cz[c] +
+                                             l2 * v2.cz[c]) / iz);
+        }
+    }
+}
+
+void qr_raster_triangle(qr_Raster *r, const qr_View *v, const double p[3][3],
+                        const float col[3][3])
+{
+    CVert a[9], b[9];
+    for (int k = 0; k < 3; k++) {
+        double d[3] = {p[k][0] - v->eye[0], p[k][1] - v->eye[1],
+                       p[k][2] - v->eye[2]};
+        a[k].x = dot3(d, v->r);
+        a[k].y = dot3(d, v->u);
+        a[k].z = dot3(d, v->f);
+        memcpy(a[k].c, col[k], sizeof a[k].c);
+    }
+    /* The near plane, then the guard band's four sides: |x| <= kx z. */
+    int n = clip(a, 3, b, 0, 0, 1, -v->znear);
+    n = clip(b, n, a, -1, 0, v->kx, 0);
+    n = clip(a, n, b, 1, 0, v->kx, 0);
+    n = clip(b, n, a, 0, -1, v->ky, 0);
+    n = clip(a, n, b, 0, 1, v->ky, 0);
+    if (n < 3) return;
+    SVert s[9];
+    for (int k = 0; k < n; k++) {
+        double iz = 1 / b[k].z;
+        s[k].x = llround((0.5 * v->width + v->scale * b[k].x * iz) * SUB);
+        s[k].y = llround((0.5 * v->height - v->scale * b[k].y * iz) * SUB);
+        s[k].iz = iz;
+        for (int c = 0; c < 3; c++) s[k].cz[c] = b[k].c[c] * iz;
+    }
+    for (int k = 1; k + 1 < n; k++) fill(r, s[0], s[k], s[k + 1]);
+}
+
+int qr_raster_init(qr_Raster *r, int width, int height, int count)
+{
+    size_t n = (size_t)width * (size_t)height;
+    memset(r, 0, sizeof *r);
+    r->width = width;
+    r->height = height;
+    r->rgb = calloc(3 * n + 1, sizeof *r->rgb);
+    r->depth = calloc(n + 1, sizeof *r->depth);
+    r->count = count ? calloc(n + 1, sizeof *r->count) : NULL;
+    if (!r->rgb || !r->depth || (count && !r->count)) {
+        qr_raster_free(r);
+        return QR_ENOMEM;
+    }
+    return QR_OK;
+}
+
+void qr_raster_free(qr_Raster *r)
+{
+    free(r->rgb);
+    free(r->depth);
+    free(r->count);
+    memset(r, 0, sizeof *r);
+}
+
+/* ---- Rendering a solution ----------------------------------------------------- */
+
+qr_RenderOptions qr_render_options_default(void)
+{
+    qr_RenderOptions o;
+    memset(&o, 0, sizeof o);
+    o.aa = 1;
+    o.crease = 30;
+    return o;
+}
+
+void qr_image_free(qr_Image *img)
+{
+    if (!img) return;
+    free(img->rgb);
+    free(img);
+}
+
+int qr_render(qr_Image **out, const qr_Solution *sol,
+              const qr_RenderOptions *opt, qr_Error *err)
+{
+    qr_Camera cam = opt->camera;
+    int aa = opt->aa < 1 ? 1 : opt->aa;
+    *out = NULL;
+    if (cam.width == 0) cam = qr_camera_default(sol, 512, 512, 40);
+    if (cam.width < 1 || cam.height < 1 || cam.width > QR_MAX_IMAGE ||
+        cam.height > QR_MAX_IMAGE || aa > 16 ||
+        (double)cam.width * aa > QR_MAX_IMAGE * 2.0 ||
+        (double)cam.height * aa > QR_MAX_IMAGE * 2.0)
+        return qr_error(err, QR_EINPUT, "image size %dx%d with --aa %d is not "
+                        "in 1 .. %d per side", cam.width, cam.height, aa,
+                        QR_MAX_IMAGE);
+    qr_Camera big = cam;
+    big.width *= aa;
+    big.height *= aa;
+
+    /* The near plane: a millionth of the scene's size, past the eye. */
+    double diag = 0;
+    for (size_t e = 0; e < sol->nelements; e++)
+        for (int m = 0; m < 3; m++)
+            diag = fmax(diag, fabs(sol->elements[e].p[0][m] - cam.eye[m]));
+    qr_View view;
+    if (qr_view_init(&view, &big, fmax(diag, 1e-300) * 1e-6) != 0)
+        return qr_error(err, QR_EINPUT, "the camera is degenerate (eye = at, "
+                        "up along the view, or a field of view outside 0..180)");
+
+    float (*col)[3] = malloc((3 * sol->nelements + 1) * sizeof *col);
+    qr_Raster r;
+    qr_Image *img = calloc(1, sizeof *img);
+    if (!col || !img || qr_vertex_colours(sol, opt->flat, opt->crease, col) ||
+        qr_raster_init(&r, big.width, big.height, 0)) {
+        free(col);
+        free(img);
+        return qr_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
+                        big.width, big.height);
+    }
+    for (size_t e = 0; e < sol->nelements; e++)
+        qr_raster_triangle(&r, &view, (const double(*)[3])sol->elements[e].p,
+                           (const float(*)[3])col[3 * e]);
+    free(col);
+
+    /* Box-filter the aa x aa samples of each pixel. */
+    img->width = cam.width;
+    img->height = cam.height;
+    img->rgb = calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,
+                      sizeof *img->rgb);
+    if (!img->rgb) {
+        qr_raster_free(&r);
+        free(img);
+        return qr_error(err, QR_ENOMEM, "out of memory");
+    }
+    for (int y = 0; y < cam.height; y++)
+        for (int x = 0; x < cam.width; x++)
+            for (int c = 0; c < 3; c++) {
+                double s = 0;
+                for (int j = 0; j < aa; j++)
+                    for (int i = 0; i < aa; i++)
+                        s += r.rgb[3 * ((size_t)(y * aa + j) * (size_t)big.width +
+                                        (size_t)(x * aa + i)) + (size_t)c];
+                img->rgb[3 * ((size_t)y * (size_t)cam.width + (size_t)x) +
+                         (size_t)c] = (float)(s / (aa * aa));
+            }
+    qr_raster_free(&r);
+    *out = img;
+    return QR_OK;
+}
+
+double qr_auto_exposure(const qr_Image *img)
+{
+    double sum = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < (size_t)img->width * (size_t)img->height; i++) {
+        const float *p = &img->rgb[3 * i];
+        double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+        if (y > 0) {
+            sum += log(y);
+            n++;
+        }
+    }
+    return n ? log2(0.18 / exp(sum / (double)n)) : 0;
+}
