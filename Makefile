@@ -1,6 +1,7 @@
 # qmcrad - quasi-Monte Carlo radiosity. POSIX make.
 
 CC      ?= cc
+CXX     ?= c++
 OPT     ?= -O2
 WARN     = -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wstrict-prototypes \
            -Wmissing-prototypes -Wvla
@@ -26,7 +27,13 @@ tests/run-san: $(TEST_SRC) $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
-test: qmcrad tests/run
+# First the header as C++ (if there is a C++ compiler), then the suite under
+# the sanitizers with smaller loops, then the whole suite.
+test: qmcrad tests/run tests/run-san
+	@if command -v $(CXX) >/dev/null 2>&1; then \
+	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
+	    echo "qmcrad.h compiles as C++"; fi
+	QR_TEST_QUICK=1 ./tests/run-san
 	./tests/run
 
 # The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.

@@ -329,7 +329,7 @@ int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
    weights (b1, b2) of corners b and c, row j holds the upward cells
    (i,j),(i+1,j),(i,j+1) at 2i and the downward cells (i+1,j),(i+1,j+1),
    (i,j+1) at 2i+1, after the j(2K-j) cells of the rows below. */
-static size_t element_local(uint32_t K, double b1, double b2)
+size_t qr_element_local(uint32_t K, double b1, double b2)
 {
     if (K == 1) return 0;
     double x = b1 * K, y = b2 * K;
@@ -462,7 +462,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         }
         /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
         tri = hit.tri;
-        size_t e = w->first[tri] + element_local(w->ksub[tri], hit.b1, hit.b2);
+        size_t e = w->first[tri] + qr_element_local(w->ksub[tri], hit.b1, hit.b2);
         deposit(w, tally->phi[e], power);
         if (l == j) return;
 

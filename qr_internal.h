@@ -128,6 +128,9 @@ int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
 
 /* ---- qmcrad.c ---------------------------------------------------------- */
 
+/* The element of a triangle cut K x K that holds barycentric (b1, b2). */
+size_t qr_element_local(uint32_t K, double b1, double b2);
+
 /* The drand48 generator [ALGORITHM.md section 6]: 48-bit LCG. */
 uint64_t qr_lcg_seed(uint64_t seed);
 uint64_t qr_lcg_skip(uint64_t x, uint64_t n);

@@ -593,11 +593,14 @@ static char *read_rows(const char *path)
     char *data;
     size_t len;
     if (qr_read_file(NULL, path, &data, &len)) return NULL;
-    /* Blank out the timing line. */
-    char *t = strstr(data, "# trace_seconds:");
-    if (t) for (; *t != '\n'; t++) *t = ' ';
     data = realloc(data, len + 1);
     data[len] = 0;
+    /* Blank out the timing lines. */
+    const char *timing[] = {"# trace_seconds:", "# build_seconds:"};
+    for (int k = 0; k < 2; k++) {
+        char *t = strstr(data, timing[k]);
+        if (t) for (; *t != '\n'; t++) *t = ' ';
+    }
     return data;
 }
 
@@ -651,6 +654,493 @@ static void test_determinism(void)
     qr_scene_free(s);
 }
 
+
+/* ---- 8. Rasterizer ----------------------------------------------------------------- */
+
+/* A camera at (0,0,-1) looking at the plane z = 0 with a 90 degree view:
+   world x, y in [-1, 1] fill the w x w image. */
+static void plane_view(qr_View *v, int w)
+{
+    qr_Camera c = {{0, 0, -1}, {0, 0, 0}, {0, 1, 0}, 90, w, w};
+    qr_view_init(v, &c, 1e-6);
+}
+
+static void tri3(double p[3][3], double ax, double ay, double bx, double by,
+                 double cx, double cy, double z)
+{
+    double q[3][3] = {{ax, ay, z}, {bx, by, z}, {cx, cy, z}};
+    memcpy(p, q, sizeof q);
+}
+
+static const float white[3][3] = {{1, 1, 1}, {1, 1, 1}, {1, 1, 1}};
+
+/* Pixel centres inside the convex polygon pts (screen space, y down), by
+   brute force; returns -1 when a centre lies on an edge (a tie). */
+static int inside_polygon(const double (*pts)[2], int n, double x, double y)
+{
+    int pos = 0, neg = 0;
+    for (int k = 0; k < n; k++) {
+        const double *a = pts[k], *b = pts[(k + 1) % n];
+        double e = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+        if (e == 0) return -1;
+        pos += e > 0;
+        neg += e < 0;
+    }
+    return pos == n || neg == n;
+}
+
+/* Draws triangles over pts and checks that each pixel got exactly the
+   fragments the brute-force cover of their convex outline says. */
+static void check_cover(const char *what, const double (*pts)[2],
+                        const int (*tris)[3], int ntris,
+                        const double (*outline)[2], int nout, int w)
+{
+    qr_View v;
+    qr_Raster r;
+    double p[3][3], scr[64][2];
+    plane_view(&v, w);
+    qr_raster_init(&r, w, w, 1);
+    for (int t = 0; t < ntris; t++) {
+        const double *a = pts[tris[t][0]], *b = pts[tris[t][1]],
+                     *c = pts[tris[t][2]];
+        tri3(p, a[0], a[1], b[0], b[1], c[0], c[1], 0);
+        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+    }
+    /* In pixels: looking along +z with y up, right is -x (right-handed). */
+    for (int k = 0; k < nout; k++) {
+        scr[k][0] = 0.5 * w * (1 - outline[k][0]);
+        scr[k][1] = 0.5 * w * (1 - outline[k][1]);
+    }
+    int bad = 0, twice = 0, inside = 0;
+    for (int y = 0; y < w; y++)
+        for (int x = 0; x < w; x++) {
+            uint32_t got = r.count[(size_t)y * (size_t)w + (size_t)x];
+            int want = inside_polygon((const double(*)[2])scr, nout, x + 0.5,
+                                      y + 0.5);
+            twice += got > 1;
+            inside += want > 0;
+            if (want >= 0 && (int)got != want) bad++;
+        }
+    CHECK(twice == 0 && bad == 0 && inside > w * w / 10,
+          "%s: %d pixels written twice, %d differ from the brute-force cover "
+          "(%d inside)", what, twice, bad, inside);
+    qr_raster_free(&r);
+}
+
+static void test_raster(void)
+{
+    qr_View v;
+    qr_Raster r;
+    double p[3][3];
+    int w = 64;
+
+    /* A quad of two triangles exactly filling the screen, and a larger one
+       cut by the guard band: every pixel exactly once. */
+    for (int k = 0; k < 2; k++) {
+        double s = k ? 7.3 : 1;
+        plane_view(&v, w);
+        qr_raster_init(&r, w, w, 1);
+        tri3(p, -s, -s, s, -s, s, s, 0);
+        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+        tri3(p, -s, -s, s, s, -s, s, 0);
+        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+        int bad = 0;
+        for (int i = 0; i < w * w; i++) bad += r.count[i] != 1;
+        CHECK(bad == 0, "full-screen quad (size %g): %d pixels not written "
+              "exactly once", s, bad);
+        qr_raster_free(&r);
+    }
+
+    /* A fan of 13 triangles about an off-centre point, and a strip. */
+    double fan[14][2];
+    int fan_tris[13][3];
+    fan[0][0] = 0.0713;
+    fan[0][1] = -0.0377;
+    for (int k = 0; k < 13; k++) {
+        double a = 2 * PI * k / 13 + 0.1;
+        fan[1 + k][0] = 0.83 * cos(a);
+        fan[1 + k][1] = 0.79 * sin(a);
+    }
+    for (int k = 0; k < 13; k++) {
+        fan_tris[k][0] = 0;
+        fan_tris[k][1] = 1 + k;
+        fan_tris[k][2] = 1 + (k + 1) % 13;
+    }
+    check_cover("fan", (const double(*)[2])fan, (const int(*)[3])fan_tris, 13,
+                (const double(*)[2])(fan + 1), 13, 97);
+    /* A strip over a convex band: points alternate on two lines. */
+    double strip[12][2], outline[12][2];
+    int strip_tris[10][3];
+    for (int k = 0; k < 6; k++) {
+        double x = -0.9 + 0.35 * k + 0.013 * (k % 2);
+        strip[2 * k][0] = x;
+        strip[2 * k][1] = -0.61 + 0.07 * x;
+        strip[2 * k + 1][0] = x + 0.017;
+        strip[2 * k + 1][1] = 0.57 - 0.05 * x;
+    }
+    for (int k = 0; k < 10; k++) {
+        strip_tris[k][0] = k;
+        strip_tris[k][1] = k + 1;
+        strip_tris[k][2] = k + 2;
+    }
+    /* Outline: the lower points left to right, then the upper back. */
+    for (int k = 0; k < 6; k++) {
+        memcpy(outline[k], strip[2 * k], sizeof outline[k]);
+        memcpy(outline[11 - k], strip[2 * k + 1], sizeof outline[k]);
+    }
+    check_cover("strip", (const double(*)[2])strip, (const int(*)[3])strip_tris,
+                10, (const double(*)[2])outline, 12, 89);
+
+    /* Depth: the nearer triangle wins in either drawing order. */
+    for (int order = 0; order < 2; order++) {
+        const float red[3][3] = {{1, 0, 0}, {1, 0, 0}, {1, 0, 0}};
+        const float blue[3][3] = {{0, 0, 1}, {0, 0, 1}, {0, 0, 1}};
+        plane_view(&v, w);
+        qr_raster_init(&r, w, w, 0);
+        double near[3][3], far[3][3];
+        tri3(near, -0.5, -0.5, 0.5, -0.5, 0, 0.5, 0.2);
+        tri3(far, -0.9, -0.9, 0.9, -0.9, 0, 0.9, 0.5);
+        for (int k = 0; k < 2; k++) {
+            int n = (k == order);
+            qr_raster_triangle(&r, &v, (const double(*)[3])(n ? near : far),
+                               n ? red : blue);
+        }
+        size_t c = (size_t)(w / 2) * (size_t)w + (size_t)(w / 2);
+        CHECK(r.rgb[3 * c] == 1 && r.rgb[3 * c + 2] == 0,
+              "z-test, order %d: centre %g %g", order, r.rgb[3 * c],
+              r.rgb[3 * c + 2]);
+        qr_raster_free(&r);
+    }
+
+    /* The near plane: a triangle behind the eye draws nothing; one reaching
+       behind the eye draws only its visible part, without smearing. */
+    plane_view(&v, w);
+    qr_raster_init(&r, w, w, 1);
+    double behind[3][3] = {{-1, -1, -2}, {1, -1, -2}, {0, 1, -3}};
+    qr_raster_triangle(&r, &v, (const double(*)[3])behind, white);
+    int drawn = 0;
+    for (int i = 0; i < w * w; i++) drawn += r.count[i];
+    CHECK(drawn == 0, "triangle behind the eye drew %d pixels", drawn);
+    /* A floor y = -0.5 reaching from z = 1 to z = -5 (behind the eye at
+       z = -1): only the lower half of the image can show it. */
+    double floor_tri[3][3] = {{-3, -0.5, 1}, {3, -0.5, 1}, {0, -0.5, -5}};
+    qr_raster_triangle(&r, &v, (const double(*)[3])floor_tri, white);
+    int upper = 0, lower = 0;
+    for (int y = 0; y < w; y++)
+        for (int x = 0; x < w; x++) {
+            uint32_t c = r.count[y * w + x];
+            if (y < w / 2) upper += c;
+            else lower += c;
+        }
+    CHECK(upper == 0 && lower > w * w / 8, "crossing the eye plane: %d above "
+          "the horizon, %d below", upper, lower);
+    qr_raster_free(&r);
+
+    /* A triangle's pixel count against its projected area: within the
+       pixels its edges touch (its perimeter in pixels). */
+    plane_view(&v, 128);
+    qr_raster_init(&r, 128, 128, 1);
+    tri3(p, -0.71, -0.43, 0.66, -0.12, 0.05, 0.77, 0.4);
+    qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+    double sx[3], sy[3], per = 0;
+    for (int k = 0; k < 3; k++) {
+        sx[k] = 64 - 64 * p[k][0] / 1.4;
+        sy[k] = 64 - 64 * p[k][1] / 1.4;
+    }
+    double area = 0.5 * fabs((sx[1] - sx[0]) * (sy[2] - sy[0]) -
+                             (sx[2] - sx[0]) * (sy[1] - sy[0]));
+    for (int k = 0; k < 3; k++)
+        per += hypot(sx[(k + 1) % 3] - sx[k], sy[(k + 1) % 3] - sy[k]);
+    long count = 0;
+    for (int i = 0; i < 128 * 128; i++) count += r.count[i];
+    CHECK(fabs((double)count - area) < per, "triangle: %ld pixels, area %.1f, "
+          "perimeter %.1f", count, area, per);
+    qr_raster_free(&r);
+}
+
+/* ---- 9. PPM and PFM -------------------------------------------------------------------- */
+
+static long file_size(const char *path)
+{
+    struct stat st;
+    return stat(path, &st) ? -1 : (long)st.st_size;
+}
+
+static void test_images(void)
+{
+    qr_Image img = {37, 23, NULL};
+    img.rgb = malloc(37 * 23 * 3 * sizeof *img.rgb);
+    for (int i = 0; i < 37 * 23 * 3; i++)
+        img.rgb[i] = (float)(i % 7 == 0 ? 0 : rnd() * (i % 5 == 0 ? 30 : 1.2));
+    char ppm[300], pfm[300];
+    snprintf(ppm, sizeof ppm, "%s/t.ppm", tmpdir);
+    snprintf(pfm, sizeof pfm, "%s/t.pfm", tmpdir);
+    qr_Error err;
+    qr_Image *back;
+    CHECK(qr_image_save(&img, pfm, 0, &err) == QR_OK, "pfm save");
+    CHECK(file_size(pfm) == (long)strlen("PF\n37 23\n-1.0\n") + 37 * 23 * 12,
+          "pfm size %ld", file_size(pfm));
+    if (qr_image_load(&back, pfm, &err) == QR_OK) {
+        CHECK(back->width == 37 && back->height == 23 &&
+              !memcmp(back->rgb, img.rgb, 37 * 23 * 3 * sizeof *img.rgb),
+              "pfm round trip");
+        qr_image_free(back);
+    } else {
+        CHECK(0, "pfm load: %s", err.message);
+    }
+    CHECK(qr_image_save(&img, ppm, 0, &err) == QR_OK, "ppm save");
+    CHECK(file_size(ppm) == (long)strlen("P6\n37 23\n255\n") + 37 * 23 * 3,
+          "ppm size %ld", file_size(ppm));
+    if (qr_image_load(&back, ppm, &err) == QR_OK) {
+        int bad = 0;
+        for (int i = 0; i < 37 * 23 * 3; i++)
+            bad += back->rgb[i] != (float)(qr_srgb8(img.rgb[i]) / 255.0);
+        CHECK(bad == 0, "ppm round trip: %d values differ", bad);
+        qr_image_free(back);
+    } else {
+        CHECK(0, "ppm load: %s", err.message);
+    }
+    /* The sRGB curve at known points; the first pixel row of the PFM file is
+       the image's bottom row. */
+    CHECK(qr_srgb8(0) == 0 && qr_srgb8(1) == 255 && qr_srgb8(0.5) == 188 &&
+          qr_srgb8(0.18) == 118 && qr_srgb8(0.002) == 7, "sRGB codes");
+    char *data;
+    size_t len;
+    if (qr_read_file(NULL, pfm, &data, &len) == 0) {
+        float f;
+        size_t h = strlen("PF\n37 23\n-1.0\n");
+        memcpy(&f, data + h, 4);  /* this test runs on little-endian hosts */
+        CHECK(f == img.rgb[3 * 37 * 22], "pfm rows bottom-up");
+        free(data);
+    }
+    /* Bad images are refused with a message. */
+    qr_Image *bad;
+    const char *cases[] = {"P5\n1 1\n255\n\1", "P6\n1 1\n255\n\1\2",
+                           "P6\n0 1\n255\n", "PF\n1 1\n-1.0\n\1\2\3"};
+    for (int k = 0; k < 4; k++)
+        CHECK(qr_image_parse(&bad, "x", (const unsigned char *)cases[k],
+                             strlen(cases[k]), &err) == QR_EINPUT && !bad,
+              "bad image %d accepted", k);
+    free(img.rgb);
+}
+
+/* ---- 10. Pictures, subdivision, previews -------------------------------------------------- */
+
+static qr_Image *render(const qr_Solution *sol, const qr_Camera *cam)
+{
+    qr_RenderOptions ro = qr_render_options_default();
+    qr_Image *img;
+    qr_Error err;
+    ro.camera = *cam;
+    if (qr_render(&img, sol, &ro, &err) != QR_OK) {
+        printf("render: %s\n", err.message);
+        return NULL;
+    }
+    return img;
+}
+
+static void test_furnace_picture(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/furnace.obj", &err) != QR_OK) return;
+    qr_Solution *sol = solve(s, quick ? 300000 : 1000000, QR_SEQ_HALTON);
+    qr_Camera cam = {{0.7, 1.4, 0.6}, {4, 1.1, 4.2}, {0, 1, 0}, 100, 96, 72};
+    qr_Image *img = sol ? render(sol, &cam) : NULL;
+    if (img) {
+        /* Exposure fixed so that L = 2 maps to 0.18. */
+        double stops = log2(0.18 / 2);
+        int lo = 255, hi = 0;
+        for (int i = 0; i < 96 * 72 * 3; i++) {
+            int c = qr_srgb8(img->rgb[i] * exp2(stops));
+            lo = c < lo ? c : lo;
+            hi = c > hi ? c : hi;
+        }
+        printf("furnace picture: codes %d .. %d (L = 2 is %d)\n", lo, hi,
+               qr_srgb8(0.18));
+        CHECK(hi - lo <= (quick ? 2 : 1) && lo > 100,
+              "furnace picture: codes %d .. %d", lo, hi);
+    }
+    qr_image_free(img);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+}
+
+static void test_subdivision(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    qr_Solution *one, *three, *edge;
+    opt.paths = 20000;
+    qr_solve(&one, s, &opt, &err);
+    opt.subdiv = 3;
+    qr_solve(&three, s, &opt, &err);
+    opt.subdiv = 1;
+    opt.max_edge = 20;
+    qr_solve(&edge, s, &opt, &err);
+    qr_Solution *sols[2] = {three, edge};
+    for (int k = 0; k < 2; k++) {
+        const qr_Solution *x = sols[k];
+        double a1 = 0, a3 = 0, phi1 = 0, phi3 = 0;
+        for (size_t i = 0; i < one->nelements; i++) {
+            a1 += one->elements[i].area;
+            phi1 += one->elements[i].phi[0];
+        }
+        int contiguous = 1;
+        for (size_t i = 0; i < x->nelements; i++) {
+            a3 += x->elements[i].area;
+            phi3 += x->elements[i].phi[0];
+            if (i > 0) contiguous &= x->elements[i].tri >= x->elements[i - 1].tri;
+        }
+        CHECK(fabs(a3 / a1 - 1) < 1e-12 && x->emitted[0] == one->emitted[0],
+              "subdivision keeps area %g vs %g and emitted power", a3, a1);
+        CHECK(fabs(phi3 / phi1 - 1) < 1e-9, "subdivision keeps the total "
+              "power arriving: %.12g vs %.12g", phi3, phi1);
+        CHECK(contiguous, "rows of a triangle contiguous");
+    }
+    CHECK(three->nelements == 9 * one->nelements, "subdiv 3: %zu elements",
+          three->nelements);
+    /* The corners of every element, located again from its centroid. */
+    int bad = 0;
+    for (size_t i = 0; i < edge->nelements; i++) {
+        const qr_Element *e = &edge->elements[i];
+        const qr_Triangle *t = &s->triangles[e->tri];
+        size_t first = i, K;
+        while (first > 0 && edge->elements[first - 1].tri == e->tri) first--;
+        size_t last = i;
+        while (last + 1 < edge->nelements && edge->elements[last + 1].tri == e->tri)
+            last++;
+        K = (size_t)llround(sqrt((double)(last - first + 1)));
+        /* Barycentric weights of the centroid by least squares on 2 edges. */
+        const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
+                     *c = s->vertices[t->v[2]];
+        double u[3], v[3], q[3];
+        for (int m = 0; m < 3; m++) {
+            u[m] = b[m] - a[m];
+            v[m] = c[m] - a[m];
+            q[m] = (e->p[0][m] + e->p[1][m] + e->p[2][m]) / 3 - a[m];
+        }
+        double uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2],
+               uv = u[0] * v[0] + u[1] * v[1] + u[2] * v[2],
+               vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2],
+               qu = q[0] * u[0] + q[1] * u[1] + q[2] * u[2],
+               qv = q[0] * v[0] + q[1] * v[1] + q[2] * v[2];
+        double det = uu * vv - uv * uv;
+        double b1 = (qu * vv - qv * uv) / det, b2 = (qv * uu - qu * uv) / det;
+        bad += qr_element_local((uint32_t)K, b1, b2) != i - first;
+    }
+    CHECK(bad == 0, "%d elements not found at their own centroid", bad);
+    qr_solution_free(one);
+    qr_solution_free(three);
+    qr_solution_free(edge);
+    qr_scene_free(s);
+
+    /* The furnace cut 2 x 2 is still uniform. */
+    if (qr_scene_load(&s, "scenes/furnace.obj", &err) != QR_OK) return;
+    opt = qr_options_default();
+    opt.paths = quick ? 400000 : 2000000;
+    opt.subdiv = 2;
+    qr_Solution *f;
+    if (qr_solve(&f, s, &opt, &err) == QR_OK) {
+        double worst = 0;
+        for (size_t i = 0; i < f->nelements; i++)
+            worst = fmax(worst, fabs(f->elements[i].L[0] / 2 - 1));
+        printf("furnace, subdiv 2, N = %llu: %zu elements, worst %.3f%%\n",
+               (unsigned long long)opt.paths, f->nelements, 100 * worst);
+        CHECK(worst < (quick ? 0.15 : 0.05), "furnace subdiv 2: worst %.3f%%",
+              100 * worst);
+        qr_solution_free(f);
+    }
+    qr_scene_free(s);
+
+    /* --subdiv 1 writes the same table as no --subdiv at all. */
+    char args[800], p1[300], p2[300];
+    snprintf(p1, sizeof p1, "%s/s0.elements", tmpdir);
+    snprintf(p2, sizeof p2, "%s/s1.elements", tmpdir);
+    snprintf(args, sizeof args, "-q -n 20000 --elements %s scenes/cornell.obj", p1);
+    run_cli(args, NULL, 0);
+    snprintf(args, sizeof args, "-q -n 20000 --subdiv 1 --elements %s "
+             "scenes/cornell.obj", p2);
+    run_cli(args, NULL, 0);
+    char *a = read_rows(p1), *b = read_rows(p2);
+    CHECK(a && b && !strcmp(a, b), "--subdiv 1 changes the table");
+    free(a);
+    free(b);
+}
+
+typedef struct Previews {
+    qr_Camera cam;
+    int calls;
+    uint64_t last_remaining;
+    qr_Image *last;
+} Previews;
+
+static int keep_preview(void *ud, const qr_Solution *partial, uint64_t remaining)
+{
+    Previews *p = ud;
+    qr_image_free(p->last);
+    p->last = render(partial, &p->cam);
+    p->calls++;
+    p->last_remaining = remaining;
+    return 0;
+}
+
+static void test_previews(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    Previews pv = {{{278, 273, -800}, {278, 273, 0}, {0, 1, 0}, 39.3, 64, 64},
+                   0, 1, NULL};
+    qr_Solution *plain, *prog;
+    opt.paths = 50000;
+    qr_solve(&plain, s, &opt, &err);
+    opt.preview_every = 7000;
+    opt.preview = keep_preview;
+    opt.preview_ud = &pv;
+    qr_solve(&prog, s, &opt, &err);
+    qr_Image *a = render(plain, &pv.cam), *b = render(prog, &pv.cam);
+    size_t bytes = 64 * 64 * 3 * sizeof(float);
+    CHECK(pv.calls == 8 && pv.last_remaining == 0, "%d previews", pv.calls);
+    CHECK(a && b && pv.last && !memcmp(a->rgb, b->rgb, bytes) &&
+          !memcmp(pv.last->rgb, b->rgb, bytes),
+          "last preview, final image and plain run differ");
+    int same = 1;
+    for (size_t i = 0; i < plain->nelements; i++)
+        for (int c = 0; c < 3; c++)
+            same &= plain->elements[i].phi[c] == prog->elements[i].phi[c];
+    CHECK(same, "progressive order changes the powers");
+    qr_image_free(a);
+    qr_image_free(b);
+    qr_image_free(pv.last);
+    qr_solution_free(plain);
+    qr_solution_free(prog);
+    qr_scene_free(s);
+
+    /* The CLI: a run with previews writes the same picture as one without,
+       and threads do not change a byte. */
+    char args[800], p1[300], p2[300];
+    snprintf(p1, sizeof p1, "%s/plain.ppm", tmpdir);
+    snprintf(p2, sizeof p2, "%s/prog.ppm", tmpdir);
+    snprintf(args, sizeof args, "-q -n 30000 -j 1 --size 48x40 -o %s "
+             "scenes/cornell.obj", p1);
+    CHECK(run_cli(args, NULL, 0) == 0, "plain picture");
+    snprintf(args, sizeof args, "-q -n 30000 -j 3 --size 48x40 "
+             "--preview-every 4000 -o %s scenes/cornell.obj", p2);
+    CHECK(run_cli(args, NULL, 0) == 0, "progressive picture");
+    char *x = NULL, *y = NULL;
+    size_t nx = 0, ny = 0;
+    qr_read_file(NULL, p1, &x, &nx);
+    qr_read_file(NULL, p2, &y, &ny);
+    CHECK(x && y && nx == ny && nx > 48 * 40 * 3 && !memcmp(x, y, nx),
+          "previews or threads change the picture");
+    free(x);
+    free(y);
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -666,6 +1156,11 @@ int main(void)
     test_form_factor();
     test_furnace();
     test_determinism();
+    test_raster();
+    test_images();
+    test_furnace_picture();
+    test_subdivision();
+    test_previews();
 
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
