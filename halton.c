@@ -13,8 +13,17 @@
    nothing while i < b^K: for every base below 2^16 (the first 6542 primes)
    b^K > 2^53 / b > 2^37, so all indices below QR_MAX_PATHS = 2^36 are exact.
 
+   Scrambling. A digit permutation pi_d of {0 .. b-1} with pi_d(0) = 0 may
+   be applied to every digit of dimension d: phi(i) = sum pi(a_k) b^(-k-1).
+   Keeping 0 fixed keeps the value of the infinitely many leading zero
+   digits 0, so the truncation and the exactness above are unchanged. Two
+   kinds: Faure's deterministic permutations [Fau92], and random ones
+   (Fisher-Yates on drand48, seeded), the remedy of ALGORITHM.md section 6
+   for the correlated high dimensions.
+
    Invariant of a qr_Halton: for every d, dig holds the base-b digits of
-   index (least significant first, K of them) and r[d] their reversal. */
+   index (least significant first, K of them) and r[d] the reversal of their
+   permuted values. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -34,6 +43,53 @@ static void first_primes(uint32_t *p, int n)
     }
 }
 
+/* Faure's permutation sigma_b [Fau92]: sigma_2 = (0 1); for b = 2c,
+   sigma_b(i) = 2 sigma_c(i) and sigma_b(c + i) = 2 sigma_c(i) + 1; for
+   b = 2c + 1, sigma_b(c) = c and the others are sigma_{2c}'s values, those
+   >= c raised by one, placed around the middle. Returns 0 or -1 (memory). */
+static int faure_perm(uint32_t b, uint16_t *out)
+{
+    if (b == 2) {
+        out[0] = 0;
+        out[1] = 1;
+        return 0;
+    }
+    uint32_t c = b / 2;
+    uint16_t *half = malloc(sizeof *half * (b % 2 ? b - 1 : c));
+    if (!half || faure_perm(b % 2 ? b - 1 : c, half)) {
+        free(half);
+        return -1;
+    }
+    if (b % 2 == 0) {
+        for (uint32_t i = 0; i < c; i++) {
+            out[i] = (uint16_t)(2 * half[i]);
+            out[c + i] = (uint16_t)(2 * half[i] + 1);
+        }
+    } else {
+        for (uint32_t i = 0; i < b - 1; i++) {
+            uint16_t v = half[i];
+            out[i < c ? i : i + 1] = (uint16_t)(v < c ? v : v + 1);
+        }
+        out[c] = (uint16_t)c;
+    }
+    free(half);
+    return 0;
+}
+
+/* A random permutation of 1 .. b-1 (0 stays), by Fisher-Yates on the
+   drand48 outputs d * 2^16 + 1, ... of the stream seeded by seed. */
+static void random_perm(uint32_t b, int d, uint64_t seed, uint16_t *out)
+{
+    uint64_t x = qr_lcg_skip(qr_lcg_seed(seed), (uint64_t)d << 16);
+    for (uint32_t i = 0; i < b; i++) out[i] = (uint16_t)i;
+    for (uint32_t i = b - 1; i > 1; i--) {
+        uint32_t j = 1 + (uint32_t)(qr_lcg_next(&x) * i);  /* 1 .. i */
+        uint16_t t = out[i];
+        out[i] = out[j];
+        out[j] = t;
+    }
+}
+
 /* K and the place values b^(K-1-k) of base b. */
 static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
 {
@@ -49,7 +105,8 @@ static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
     return K;
 }
 
-int qr_halton_table_init(qr_HaltonTable *t, int ndims)
+int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
+                         uint64_t seed)
 {
     QR_ASSERT(ndims >= 1 && ndims <= QR_MAX_DIMS);
     memset(t, 0, sizeof *t);
@@ -58,15 +115,26 @@ int qr_halton_table_init(qr_HaltonTable *t, int ndims)
     t->K = malloc(sizeof *t->K * ndims);
     t->bK = malloc(sizeof *t->bK * ndims);
     t->pw = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *t->pw);
-    if (!t->base || !t->K || !t->bK || !t->pw) {
-        qr_halton_table_free(t);
-        return QR_ENOMEM;
-    }
+    int scrambled = seq == QR_SEQ_HALTON_FAURE || seq == QR_SEQ_HALTON_SCRAMBLED;
+    if (scrambled) t->perm = calloc((size_t)ndims, sizeof *t->perm);
+    if (!t->base || !t->K || !t->bK || !t->pw || (scrambled && !t->perm))
+        goto nomem;
     first_primes(t->base, ndims);
-    for (int d = 0; d < ndims; d++)
+    for (int d = 0; d < ndims; d++) {
         t->K[d] = place_values(t->base[d], t->pw + (size_t)d * QR_HALTON_DIGITS,
                                &t->bK[d]);
+        if (!scrambled) continue;
+        t->perm[d] = malloc(sizeof *t->perm[d] * t->base[d]);
+        if (!t->perm[d]) goto nomem;
+        if (seq == QR_SEQ_HALTON_SCRAMBLED)
+            random_perm(t->base[d], d, seed, t->perm[d]);
+        else if (faure_perm(t->base[d], t->perm[d]))
+            goto nomem;
+    }
     return QR_OK;
+nomem:
+    qr_halton_table_free(t);
+    return QR_ENOMEM;
 }
 
 void qr_halton_table_free(qr_HaltonTable *t)
@@ -75,6 +143,8 @@ void qr_halton_table_free(qr_HaltonTable *t)
     free(t->K);
     free(t->bK);
     free(t->pw);
+    for (int d = 0; t->perm && d < t->ndims; d++) free(t->perm[d]);
+    free(t->perm);
     memset(t, 0, sizeof *t);
 }
 
@@ -83,12 +153,13 @@ static uint64_t reverse_digits(const qr_HaltonTable *t, int d, uint64_t index,
                                uint16_t *dig)
 {
     const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint16_t *pi = t->perm ? t->perm[d] : NULL;
     uint32_t b = t->base[d];
     uint64_t r = 0;
     for (int k = 0; k < t->K[d]; k++) {
         uint16_t a = (uint16_t)(index % b);
         if (dig) dig[k] = a;
-        r += a * pw[k];
+        r += (uint64_t)(pi ? pi[a] : a) * pw[k];
         index /= b;
     }
     return r;
@@ -150,25 +221,28 @@ void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
 /* [HW64]: adding 1 to i adds 1/b to phi_b(i) unless the lowest digits are
    b-1; those roll over to 0 and the next digit goes up. In integers: the
    digit k that is raised adds b^(K-1-k) to r, each rolled digit takes
-   (b-1) b^(K-1-k) away. */
+   (b-1) b^(K-1-k) away; with a permutation, pi of the new digit replaces
+   pi of the old one. */
 void qr_halton_step(qr_Halton *h)
 {
     const qr_HaltonTable *t = h->t;
     h->index++;
     for (int d = 0; d < h->ndims; d++) {
         const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+        const uint16_t *pi = t->perm ? t->perm[d] : NULL;
         uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
         uint16_t top = (uint16_t)(t->base[d] - 1);
         uint64_t r = h->r[d];
         int k = 0;
         while (k < t->K[d] && dig[k] == top) {
             dig[k] = 0;
-            r -= top * pw[k];
+            r -= (uint64_t)(pi ? pi[top] : top) * pw[k];  /* pi(0) = 0 */
             k++;
         }
         if (k < t->K[d]) {  /* else index reached b^K: wraps to 0, as direct */
-            dig[k]++;
-            r += pw[k];
+            uint16_t a = dig[k]++;
+            if (pi) r += ((uint64_t)pi[a + 1] - pi[a]) * pw[k];  /* mod 2^64 */
+            else r += pw[k];
         }
         h->r[d] = r;
     }

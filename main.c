@@ -22,8 +22,10 @@ static const char *usage_text =
     "  -n N              paths to trace, 1 .. 2^36 (default 1e6; 1000000 and\n"
     "                    1e6 both work)\n"
     "  --seq NAME        halton (default): the quasi-random walk;\n"
-    "                    random: the same walk on drand48 numbers\n"
-    "  --seed S          seed of --seq random (default 0)\n"
+    "                    random: the same walk on drand48 numbers;\n"
+    "                    halton-scrambled: Halton with random digit\n"
+    "                    permutations; halton-faure: with Faure's\n"
+    "  --seed S          seed of random and halton-scrambled (default 0)\n"
     "  --subdiv K        cut every triangle into K*K elements (default 1)\n"
     "  --max-edge X      instead, cut each triangle until no element edge is\n"
     "                    longer than X scene units\n"
@@ -202,10 +204,10 @@ static int parse_args(Cli *c, int argc, char **argv)
                     return usage_error("-o: '%s' must end in .ppm or .pfm", v);
                 c->image = v;
             } else if (!strcmp(a, "--seq")) {
-                if (!strcmp(v, "halton")) c->opt.sequence = QR_SEQ_HALTON;
-                else if (!strcmp(v, "random")) c->opt.sequence = QR_SEQ_RANDOM;
-                else return usage_error("--seq: unknown sequence '%s' (halton "
-                                        "or random)", v);
+                if (qr_sequence_parse(v, &c->opt.sequence))
+                    return usage_error("--seq: unknown sequence '%s' (halton, "
+                                       "random, halton-scrambled or "
+                                       "halton-faure)", v);
             } else if (!strcmp(a, "--seed")) {
                 if (parse_count(v, &c->opt.seed))
                     return usage_error("--seed: '%s' is not a whole number", v);
@@ -289,7 +291,7 @@ static void print_summary(const Cli *c, const qr_Scene *scene,
             "qmcrad: %llu paths (%s), %llu rays, rho_bar %.4f, %.2f s tracing "
             "(%.2f s in all), %.2f Mrays/s\n",
             (unsigned long long)sol->paths,
-            sol->sequence == QR_SEQ_RANDOM ? "random" : "halton",
+            qr_sequence_name(sol->sequence),
             (unsigned long long)sol->rays, sol->rho_bar, sol->trace_seconds,
             seconds,
             sol->trace_seconds > 0 ? (double)sol->rays / sol->trace_seconds / 1e6

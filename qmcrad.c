@@ -496,7 +496,7 @@ static void trace_range(const Walk *w, Tally *t, qr_Halton *h, double *v,
                         uint64_t begin, uint64_t end, int j)
 {
     int dims = 2 * j + 4;
-    if (w->opt->sequence == QR_SEQ_HALTON) {
+    if (w->opt->sequence != QR_SEQ_RANDOM) {
         qr_halton_seek(h, begin, dims);
         for (uint64_t i = begin; i < end; i++) {
             for (int d = 0; d < dims; d++) v[d] = qr_halton_value(h, d);
@@ -649,6 +649,8 @@ static int check_options(const qr_Scene *s, const qr_Options *opt,
                         "0 .. %llu", (unsigned long long)opt->shard_begin,
                         (unsigned long long)opt->shard_end,
                         (unsigned long long)opt->paths);
+    if (!qr_sequence_name(opt->sequence))
+        return qr_error(err, QR_EINPUT, "unknown sequence %d", (int)opt->sequence);
     if (opt->subdiv < 1 || opt->subdiv > 4096 || !(opt->max_edge >= 0) ||
         opt->threads < 0 || opt->threads > 64)
         return qr_error(err, QR_EINPUT, "%s: subdiv must be 1 .. 4096, "
@@ -685,7 +687,8 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     wk = calloc((size_t)nthreads, sizeof *wk);
     sum.phi = calloc(w.nelements + 1, sizeof *sum.phi);
     rc = !sol || !wk || !sum.phi ? QR_ENOMEM
-                                 : qr_halton_table_init(&w.halton, dims);
+                                 : qr_halton_table_init(&w.halton, dims, opt->sequence,
+                                                        opt->seed);
     for (int k = 0; rc == QR_OK && k < nthreads; k++) {
         wk[k].tally.phi = calloc(w.nelements + 1, sizeof *wk[k].tally.phi);
         wk[k].v = malloc(dims * sizeof *wk[k].v);
@@ -702,6 +705,7 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     }
     sol->nelements = w.nelements;
     sol->sequence = opt->sequence;
+    sol->seed = opt->seed;
     sol->paths = opt->paths;
     sol->untraced = w.untraced;
     sol->max_reflections = w.nranges > 0 ? w.nranges - 1 : 0;
@@ -810,9 +814,22 @@ int qr_out_close(qr_Out *o, qr_Error *err)
     return QR_OK;
 }
 
-static const char *sequence_name(qr_Sequence s)
+static const char *const sequence_names[] = {"halton", "random",
+                                             "halton-scrambled", "halton-faure"};
+
+const char *qr_sequence_name(qr_Sequence s)
 {
-    return s == QR_SEQ_RANDOM ? "random" : "halton";
+    return (unsigned)s < 4 ? sequence_names[s] : NULL;
+}
+
+int qr_sequence_parse(const char *name, qr_Sequence *seq)
+{
+    for (int k = 0; k < 4; k++)
+        if (!strcmp(name, sequence_names[k])) {
+            *seq = (qr_Sequence)k;
+            return 0;
+        }
+    return -1;
 }
 
 int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
@@ -823,7 +840,9 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     FILE *f = o.f;
     fprintf(f, "# qmcrad elements v1\n");
     fprintf(f, "# paths: %llu\n", (unsigned long long)sol->paths);
-    fprintf(f, "# sequence: %s\n", sequence_name(sol->sequence));
+    fprintf(f, "# sequence: %s\n", qr_sequence_name(sol->sequence));
+    if (sol->sequence == QR_SEQ_RANDOM || sol->sequence == QR_SEQ_HALTON_SCRAMBLED)
+        fprintf(f, "# seed: %llu\n", (unsigned long long)sol->seed);
     fprintf(f, "# rho_bar: %.9g\n", sol->rho_bar);
     fprintf(f, "# rays: %llu\n", (unsigned long long)sol->rays);
     fprintf(f, "# trace_seconds: %.3f\n", sol->trace_seconds);

@@ -109,9 +109,15 @@ int qr_read_file(void *ud, const char *path, char **data, size_t *len);
 /* ---- Solving ----------------------------------------------------------- */
 
 typedef enum qr_Sequence {
-    QR_SEQ_HALTON = 0,   /* the paper's quasi-random walk */
-    QR_SEQ_RANDOM = 1    /* the same walk on drand48 numbers (section 6) */
+    QR_SEQ_HALTON = 0,           /* the paper's quasi-random walk */
+    QR_SEQ_RANDOM = 1,           /* the same walk on drand48 numbers */
+    QR_SEQ_HALTON_SCRAMBLED = 2, /* Halton, random digit permutations (seed) */
+    QR_SEQ_HALTON_FAURE = 3      /* Halton, Faure's digit permutations */
 } qr_Sequence;
+
+/* "halton", "random", "halton-scrambled", "halton-faure"; NULL if unknown. */
+const char *qr_sequence_name(qr_Sequence seq);
+int qr_sequence_parse(const char *name, qr_Sequence *seq);
 
 typedef struct qr_Solution qr_Solution;
 
@@ -128,7 +134,7 @@ typedef int (*qr_PreviewFn)(void *ud, const qr_Solution *partial,
 typedef struct qr_Options {
     uint64_t paths;          /* N, 1 .. QR_MAX_PATHS */
     qr_Sequence sequence;
-    uint64_t seed;           /* for QR_SEQ_RANDOM: srand48(seed) */
+    uint64_t seed;           /* random, halton-scrambled: srand48(seed) */
     int threads;             /* 0: the online CPUs; results do not depend on it */
     int subdiv;              /* split each triangle into subdiv^2 elements */
     double max_edge;         /* > 0: instead, split so no element edge is longer */
@@ -155,6 +161,7 @@ struct qr_Solution {
     size_t nelements;        /* rows of one input triangle are contiguous */
     qr_Element *elements;
     qr_Sequence sequence;
+    uint64_t seed;
     uint64_t paths;          /* N */
     uint64_t rays;           /* rays cast */
     uint64_t untraced;       /* paths 0..untraced-1 left out by the scheduler */

@@ -29,6 +29,7 @@ typedef struct qr_HaltonTable {
     int *K;
     double *bK;              /* b^K, exact in a double */
     uint64_t *pw;            /* ndims rows of QR_HALTON_DIGITS */
+    uint16_t **perm;         /* per dimension a digit permutation, or NULL */
 } qr_HaltonTable;
 
 #define QR_HALTON_DIGITS 53  /* K <= 53, reached in base 2 */
@@ -43,7 +44,8 @@ typedef struct qr_Halton {
     uint16_t *dig;
 } qr_Halton;
 
-int qr_halton_table_init(qr_HaltonTable *t, int ndims);
+int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
+                         uint64_t seed);
 void qr_halton_table_free(qr_HaltonTable *t);
 int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims);
 void qr_halton_free(qr_Halton *h);

@@ -120,7 +120,8 @@ static void test_halton(void)
 
     qr_HaltonTable t;
     qr_Halton h;
-    CHECK(qr_halton_table_init(&t, 1000) == QR_OK, "table of 1000 primes");
+    CHECK(qr_halton_table_init(&t, 1000, QR_SEQ_HALTON, 0) == QR_OK,
+          "table of 1000 primes");
     CHECK(t.base[0] == 2 && t.base[1] == 3 && t.base[24] == 97 &&
           t.base[999] == 7919, "primes 1, 2, 25, 1000 are 2, 3, 97, 7919");
 
@@ -155,6 +156,55 @@ static void test_halton(void)
     CHECK(qr_halton_direct(&t, 0, (1ull << 53) - 1) < 1, "phi < 1");
     qr_halton_free(&h);
     qr_halton_table_free(&t);
+
+    /* The permuted variants: Faure's sigma_5 = (0 3 2 1 4) and sigma_7 =
+       (0 2 5 3 1 4 6) [Fau92]; random permutations fix 0 and differ by seed;
+       stepping is exact for both. */
+    qr_HaltonTable tf, ts, ts2;
+    qr_halton_table_init(&tf, 200, QR_SEQ_HALTON_FAURE, 0);
+    qr_halton_table_init(&ts, 200, QR_SEQ_HALTON_SCRAMBLED, 1);
+    qr_halton_table_init(&ts2, 200, QR_SEQ_HALTON_SCRAMBLED, 2);
+    const int s5[] = {0, 3, 2, 1, 4}, s7[] = {0, 2, 5, 3, 1, 4, 6};
+    int ok = 1;
+    for (int i = 0; i < 5; i++) ok &= qr_halton_direct(&tf, 2, i) == s5[i] / 5.0;
+    for (int i = 0; i < 7; i++) ok &= qr_halton_direct(&tf, 3, i) == s7[i] / 7.0;
+    /* 7 = 12 in base 5: sigma(2)/5 + sigma(1)/25. */
+    ok &= fabs(qr_halton_direct(&tf, 2, 7) - (2 / 5.0 + 3 / 25.0)) < 1e-16;
+    CHECK(ok, "Faure permutations");
+    int perms = 1, differ = 0;
+    for (int d = 0; d < 200; d++) {
+        uint32_t b = ts.base[d];
+        char *seen = calloc(2 * (size_t)b, 1);
+        for (uint32_t a = 0; a < b; a++) {
+            perms &= !seen[ts.perm[d][a]] && !seen[b + tf.perm[d][a]];
+            seen[ts.perm[d][a]] = seen[b + tf.perm[d][a]] = 1;
+        }
+        perms &= ts.perm[d][0] == 0 && tf.perm[d][0] == 0;
+        free(seen);
+        differ += memcmp(ts.perm[d], ts2.perm[d], b * sizeof *ts.perm[d]) != 0;
+    }
+    CHECK(perms, "digit permutations are permutations fixing 0");
+    CHECK(differ >= 190, "seeds 1 and 2 differ in only %d of 200 bases", differ);
+    const qr_HaltonTable *tabs[2] = {&tf, &ts};
+    for (int k = 0; k < 2; k++) {
+        qr_Halton g;
+        long bad = 0;
+        qr_halton_init(&g, tabs[k], 200);
+        uint64_t start = 987654321;
+        qr_halton_seek(&g, start, 200);
+        for (int n = 0; n < (quick ? 2000 : 50000); n++) {
+            for (int d = 0; d < 200; d++)
+                bad += qr_halton_value(&g, d) !=
+                       qr_halton_direct(tabs[k], d, start + (uint64_t)n);
+            qr_halton_step(&g);
+        }
+        CHECK(bad == 0, "%s: stepped != direct %ld times",
+              k ? "scrambled" : "faure", bad);
+        qr_halton_free(&g);
+    }
+    qr_halton_table_free(&tf);
+    qr_halton_table_free(&ts);
+    qr_halton_table_free(&ts2);
 
     /* drand48: skipping n steps equals stepping n times; srand48(0) gives
        the well-known first output 0.170828036106. */
@@ -561,8 +611,8 @@ static void test_furnace(void)
         CHECK(0, "%s", err.message);
         return;
     }
-    for (int q = 0; q < 2; q++) {
-        qr_Sequence seq = q ? QR_SEQ_RANDOM : QR_SEQ_HALTON;
+    for (int q = 0; q < 4; q++) {
+        qr_Sequence seq = (qr_Sequence)q;
         qr_Solution *sol = solve(s, quick ? 100000 : 1000000, seq);
         if (!sol) continue;
         double a = 0, m = 0, worst = 0;
@@ -574,7 +624,7 @@ static void test_furnace(void)
             CHECK(e->L[0] == e->L[1] && e->L[1] == e->L[2], "grey");
         }
         m /= a;
-        const char *name = q ? "random" : "halton";
+        const char *name = qr_sequence_name(seq);
         printf("furnace %s: %zu elements, mean L %.6f (%+.4f%%), worst "
                "element %.3f%%\n", name, sol->nelements, m, 100 * (m / 2 - 1),
                100 * worst);
