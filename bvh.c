@@ -9,7 +9,10 @@
    the same two sheared corners by the same formula in both triangles that
    share the edge, so the two results are exact negatives and a ray through
    the seam hits at least one of them. Boxes are tested conservatively
-   [Ize13], so no box culls a triangle the exact test would hit.
+   [Ize13], so no box culls a triangle the exact test would hit. Every hit
+   at t > 0 counts: the walk starts its rays strictly inside a triangle
+   (qmcrad.c, ray_origin), so a coplanar neighbour is never met near t = 0
+   and a wall meeting the floor at a corner is met at t > 0.
 
    Invariants: nodes are in depth-first order, the left child of inner node
    n is n + 1; a leaf holds tris[index .. index + count - 1]; every box
@@ -251,14 +254,11 @@ int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
     if (!B.tris || !B.cent || !B.nodes) goto nomem;
 
     size_t n = 0;
-    Box all;
-    box_empty(&all);
     for (size_t i = 0; i < scene->ntriangles; i++) {
         qr_BvhTri *t = &B.tris[n];
         for (int c = 0; c < 3; c++) {
             memcpy(t->p[c], scene->vertices[scene->triangles[i].v[c]],
                    sizeof t->p[c]);
-            box_add(&all, t->p[c]);
         }
         t->id = (int32_t)i;
         if (tri_area2(t) == 0) continue;  /* never hit, see README */
@@ -272,14 +272,6 @@ int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
     bvh->ntris = n;
     bvh->nodes = B.nodes;
     bvh->nnodes = B.nnodes;
-    /* A ray leaving a triangle can meet a coplanar neighbour at t ~ 1e-16
-       times the coordinates by rounding; a real hit that near is a set of
-       measure ~1e-9 of the rays. */
-    double diag = 0;
-    if (n > 0)
-        for (int k = 0; k < 3; k++)
-            diag = fmax(diag, all.hi[k] - all.lo[k]);
-    bvh->tmin = 1e-9 * diag;
     return QR_OK;
 nomem:
     free(B.tris);
@@ -304,11 +296,9 @@ typedef struct Ray {
     double o[3], inv[3];
     int kx, ky, kz;
     double sx, sy, sz;
-    double tmin;
 } Ray;
 
-static void ray_setup(Ray *r, const double o[3], const double d[3],
-                      double tmin)
+static void ray_setup(Ray *r, const double o[3], const double d[3])
 {
     memcpy(r->o, o, sizeof r->o);
     for (int k = 0; k < 3; k++)
@@ -324,7 +314,6 @@ static void ray_setup(Ray *r, const double o[3], const double d[3],
     r->sx = d[r->kx] / d[kz];
     r->sy = d[r->ky] / d[kz];
     r->sz = 1 / d[kz];
-    r->tmin = tmin;
 }
 
 /* [WBW13]; updates hit when the triangle is hit nearer than hit->t. */
@@ -347,7 +336,7 @@ static void tri_test(const Ray *r, const qr_BvhTri *tri, qr_Hit *hit)
     double det = u + v + w;
     if (det == 0) return;
     double t = (u * r->sz * a[kz] + v * r->sz * b[kz] + w * r->sz * c[kz]) / det;
-    if (!(t > r->tmin && t < hit->t)) return;
+    if (!(t > 0 && t < hit->t)) return;
     hit->t = t;
     hit->b1 = v / det;
     hit->b2 = w / det;
@@ -359,7 +348,7 @@ static void tri_test(const Ray *r, const qr_BvhTri *tri, qr_Hit *hit)
 static int box_test(const Ray *r, const qr_BvhNode *n, double tmax,
                     double *tnear)
 {
-    double t0 = r->tmin, t1 = tmax;
+    double t0 = 0, t1 = tmax;
     for (int k = 0; k < 3; k++) {
         double a = (n->lo[k] - r->o[k]) * r->inv[k];
         double b = (n->hi[k] - r->o[k]) * r->inv[k];
@@ -382,7 +371,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     hit->t = tmax;
     hit->tri = -1;
     if (bvh->nnodes == 0) return 0;
-    ray_setup(&r, o, d, bvh->tmin);
+    ray_setup(&r, o, d);
     if (!box_test(&r, &bvh->nodes[0], hit->t, &tn)) return 0;
     uint32_t ni = 0;
     for (;;) {
@@ -421,7 +410,7 @@ int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
     Ray r;
     hit->t = tmax;
     hit->tri = -1;
-    ray_setup(&r, o, d, bvh->tmin);
+    ray_setup(&r, o, d);
     for (size_t k = 0; k < bvh->ntris; k++)
         if (bvh->tris[k].id != skip) tri_test(&r, &bvh->tris[k], hit);
     return hit->tri >= 0;

@@ -403,9 +403,19 @@ static void cosine_dir(const double n[3], double u, double v, double d[3])
     for (int k = 0; k < 3; k++) d[k] = x * t[k] + y * bt[k] + z * n[k];
 }
 
-static void tri_point(const qr_Scene *s, int32_t tri, double b1, double b2,
-                      double x[3])
+/* A ray origin on triangle tri at barycentric (b1, b2), moved 1e-7 of the
+   way to the centroid. Low-discrepancy points land exactly on vertices and
+   edges (u = 0 when v_0 is a boundary of P, path 0 is all zeros), and a ray
+   from a room's corner edge would pass the floor at t = 0 and leak; inside
+   by 1e-7 of the triangle, the floor is met at t > 0, and a coplanar
+   neighbour is never met (its edge tests fail by a margin ~10^9 times the
+   rounding). The shift moves a sample by 1e-7 of an edge at most. */
+static void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
+                       double x[3])
 {
+    const double shrink = 1 - 3e-7;
+    b1 = 1e-7 + shrink * b1;
+    b2 = 1e-7 + shrink * b2;
     const qr_Triangle *t = &s->triangles[tri];
     const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
                  *c = s->vertices[t->v[2]];
@@ -447,7 +457,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 
     /* (u, v_1): start point, area preserving [SWZ96]; s = sqrt(u). */
     double sq = sqrt(u);
-    tri_point(s, tri, sq * (1 - v[1]), sq * v[1], x);
+    ray_origin(s, tri, sq * (1 - v[1]), sq * v[1], x);
     memcpy(power, w->w0[k], sizeof power);
 
     /* (v_2, v_3): first direction, about the emitter's front normal. */
@@ -474,7 +484,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 
         /* Reflect into the hemisphere the particle came from, with
            (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
-        tri_point(s, tri, hit.b1, hit.b2, x);
+        ray_origin(s, tri, hit.b1, hit.b2, x);
         double sgn = d[0] * w->normal[tri][0] + d[1] * w->normal[tri][1] +
                      d[2] * w->normal[tri][2] > 0 ? -1 : 1;
         for (int c = 0; c < 3; c++) n[c] = sgn * w->normal[tri][c];

@@ -73,7 +73,6 @@ typedef struct qr_Bvh {
     qr_BvhNode *nodes;
     size_t ntris;
     qr_BvhTri *tris;
-    double tmin;     /* hits nearer than this are ignored, see bvh.c */
 } qr_Bvh;
 
 typedef struct qr_Hit {
@@ -84,7 +83,7 @@ typedef struct qr_Hit {
 
 int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
 void qr_bvh_free(qr_Bvh *bvh);
-/* The closest hit along o + t d, tmin < t < tmax, ignoring triangle skip. */
+/* The closest hit along o + t d, 0 < t < tmax, ignoring triangle skip. */
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
                      double tmax, int32_t skip, qr_Hit *hit);
 /* The same, by testing every triangle: the reference for the tests. */

@@ -6,6 +6,7 @@
    QR_TEST_QUICK=1 (the sanitizer build) shrinks the loop counts, never the
    tolerances. Run from the repository root: the CLI tests call ./qmcrad. */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -1191,6 +1192,283 @@ static void test_previews(void)
     free(y);
 }
 
+/* ---- 11. Exact references: closed scenes, the sphere, energy ----------------------- */
+
+/* A scene written as OBJ text with one MTL, both in memory. */
+typedef struct Obj {
+    char *text;
+    size_t len, cap;
+    int nv;
+    const char *mtl;
+} Obj;
+
+static void obj_printf(Obj *o, const char *fmt, ...)
+{
+    va_list ap;
+    for (;;) {
+        va_start(ap, fmt);
+        int n = vsnprintf(o->text + o->len, o->cap - o->len, fmt, ap);
+        va_end(ap);
+        if ((size_t)n < o->cap - o->len) {
+            o->len += (size_t)n;
+            return;
+        }
+        o->cap = o->cap * 2 + (size_t)n + 256;
+        o->text = realloc(o->text, o->cap);
+    }
+}
+
+/* Quad cells of o + s u + t v, nu x nv of them, front along u x v. */
+static void obj_quad(Obj *o, const char *mat, const double org[3],
+                     const double u[3], const double v[3], int nu, int nv)
+{
+    obj_printf(o, "usemtl %s\n", mat);
+    for (int i = 0; i < nu; i++)
+        for (int j = 0; j < nv; j++) {
+            int di[4] = {0, 1, 1, 0}, dj[4] = {0, 0, 1, 1};
+            for (int k = 0; k < 4; k++) {
+                double a = (double)(i + di[k]) / nu, b = (double)(j + dj[k]) / nv;
+                obj_printf(o, "v %.17g %.17g %.17g\n", org[0] + a * u[0] + b * v[0],
+                           org[1] + a * u[1] + b * v[1], org[2] + a * u[2] + b * v[2]);
+            }
+            obj_printf(o, "f -4 -3 -2 -1\n");
+        }
+}
+
+/* An axis-aligned box [lo, hi]^3 of n x n x n cells; inward or outward. */
+static void obj_box(Obj *o, const char *mat, const double lo[3],
+                    const double hi[3], int n, int inward)
+{
+    for (int axis = 0; axis < 3; axis++)
+        for (int side = 0; side < 2; side++) {
+            int a = (axis + 1) % 3, b = (axis + 2) % 3;
+            double org[3], u[3] = {0, 0, 0}, v[3] = {0, 0, 0};
+            memcpy(org, lo, sizeof org);
+            org[axis] = side ? hi[axis] : lo[axis];
+            u[a] = hi[a] - lo[a];
+            v[b] = hi[b] - lo[b];
+            /* u x v points along +axis; flip for the faces that must not. */
+            int plus = inward ? !side : side;
+            if (plus) obj_quad(o, mat, org, u, v, n, n);
+            else obj_quad(o, mat, org, v, u, n, n);
+        }
+}
+
+static int mem_read(void *ud, const char *path, char **data, size_t *len)
+{
+    const char *mtl = ud;
+    (void)path;
+    if (!data) return 0;
+    *len = strlen(mtl);
+    *data = malloc(*len + 1);
+    memcpy(*data, mtl, *len + 1);
+    return 0;
+}
+
+static qr_Scene *obj_scene(Obj *o)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_parse(&s, "gen.obj", o->text, o->len, mem_read, (void *)o->mtl,
+                       &err) != QR_OK) {
+        printf("gen.obj: %s\n", err.message);
+        s = NULL;
+    }
+    free(o->text);
+    return s;
+}
+
+static const char *glow_mtl = "newmtl glow\nKd 0.5 0.5 0.5\nKe 1 1 1\n";
+
+static void check_furnace(const char *what, qr_Scene *s, uint64_t n)
+{
+    qr_Solution *sol = s ? solve(s, n, QR_SEQ_HALTON) : NULL;
+    if (!sol) {
+        CHECK(0, "%s: no solution", what);
+        return;
+    }
+    double a = 0, m = 0, worst = 0, absorbed = 0;
+    for (size_t i = 0; i < sol->nelements; i++) {
+        const qr_Element *e = &sol->elements[i];
+        a += e->area;
+        m += e->area * e->L[0];
+        worst = fmax(worst, fabs(e->L[0] / 2 - 1));
+        absorbed += (1 - e->rho[0]) * e->phi[0];
+    }
+    m /= a;
+    printf("%s: %zu elements, mean L %.6f, worst %.3f%%, absorbed / emitted "
+           "- 1 = %.2e\n", what, sol->nelements, m, 100 * worst,
+           absorbed / sol->emitted[0] - 1);
+    CHECK(fabs(m / 2 - 1) < 0.005 && worst < (quick ? 0.15 : 0.05),
+          "%s: mean %.6f, worst %.3f%%", what, m, 100 * worst);
+    /* Closed, uniform rho: every ray hits and carries P0/N, so what is
+       absorbed equals what is emitted up to the floors of the schedule. */
+    CHECK(fabs(absorbed / sol->emitted[0] - 1) < 50.0 / (double)n &&
+          sol->escaped[0] == 0, "%s: absorbed %.9g, emitted %.9g", what,
+          absorbed, sol->emitted[0]);
+    qr_solution_free(sol);
+}
+
+static void test_closed_scenes(void)
+{
+    uint64_t n = quick ? 100000 : 1000000;
+    double lo[3] = {0, 0, 0}, hi[3] = {2, 2, 2};
+    Obj o = {NULL, 0, 0, 0, glow_mtl};
+    obj_printf(&o, "mtllib glow.mtl\n");
+    obj_box(&o, "glow", lo, hi, 4, 1);
+    qr_Scene *cube = obj_scene(&o);
+    check_furnace("furnace, cube", cube, n);
+    qr_scene_free(cube);
+
+    /* A room with a box floating in it: not convex, not simply connected. */
+    double rlo[3] = {0, 0, 0}, rhi[3] = {4, 4, 4};
+    double blo[3] = {1.5, 1.2, 1.5}, bhi[3] = {2.5, 2.2, 2.5};
+    Obj p = {NULL, 0, 0, 0, glow_mtl};
+    obj_printf(&p, "mtllib glow.mtl\n");
+    obj_box(&p, "glow", rlo, rhi, 4, 1);
+    obj_box(&p, "glow", blo, bhi, 2, 0);
+    qr_Scene *s = obj_scene(&p);
+    check_furnace("furnace, room with a floating box", s, n);
+    qr_scene_free(s);
+    qr_Scene *f;
+    qr_Error err;
+    if (qr_scene_load(&f, "scenes/furnace.obj", &err) == QR_OK)
+        check_furnace("furnace, room with a pillar", f, n);
+    qr_scene_free(f);
+}
+
+/* An icosphere of radius 1 subdivided level times, normals inward; the cap
+   y > 0.8 emits Le = 1; rho = 0.5 everywhere. */
+static qr_Scene *sphere(int level)
+{
+    static const double t = 1.6180339887498949;
+    double (*v)[3] = malloc(sizeof *v * 12);
+    int (*f)[3] = malloc(sizeof *f * 20), nv = 12, nf = 20;
+    double base[12][3] = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
+                          {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
+                          {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+    int faces[20][3] = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11},
+                        {1, 5, 9}, {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                        {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8}, {3, 8, 9},
+                        {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+    memcpy(v, base, sizeof base);
+    memcpy(f, faces, sizeof faces);
+    for (int l = 0; l < level; l++) {
+        /* Split every triangle in four; midpoints are made per face, so
+           shared edges are duplicated: harmless for the walk. */
+        double (*v2)[3] = malloc(sizeof *v2 * (size_t)(nv + 3 * nf));
+        int (*f2)[3] = malloc(sizeof *f2 * (size_t)(4 * nf)), m = nv;
+        memcpy(v2, v, sizeof *v * (size_t)nv);
+        for (int k = 0; k < nf; k++) {
+            int mid[3];
+            for (int e = 0; e < 3; e++) {
+                int a = f[k][e], b = f[k][(e + 1) % 3];
+                for (int c = 0; c < 3; c++) v2[m][c] = (v[a][c] + v[b][c]) / 2;
+                mid[e] = m++;
+            }
+            int q[4][3] = {{f[k][0], mid[0], mid[2]}, {mid[0], f[k][1], mid[1]},
+                           {mid[2], mid[1], f[k][2]}, {mid[0], mid[1], mid[2]}};
+            memcpy(f2[4 * k], q, sizeof q);
+        }
+        free(v);
+        free(f);
+        v = v2;
+        f = f2;
+        nv = m;
+        nf *= 4;
+    }
+    Obj o = {NULL, 0, 0, 0,
+             "newmtl wall\nKd 0.5 0.5 0.5\nnewmtl cap\nKd 0.5 0.5 0.5\nKe 1 1 1\n"};
+    obj_printf(&o, "mtllib s.mtl\n");
+    for (int k = 0; k < nv; k++) {
+        double r = sqrt(v[k][0] * v[k][0] + v[k][1] * v[k][1] + v[k][2] * v[k][2]);
+        obj_printf(&o, "v %.17g %.17g %.17g\n", v[k][0] / r, v[k][1] / r,
+                   v[k][2] / r);
+    }
+    for (int k = 0; k < nf; k++) {
+        double cy = 0;
+        for (int c = 0; c < 3; c++) {
+            const double *p = v[f[k][c]];
+            cy += p[1] / sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) / 3;
+        }
+        /* The icosahedron's faces wind outward; reversed, they face in. */
+        obj_printf(&o, "usemtl %s\nf %d %d %d\n", cy > 0.8 ? "cap" : "wall",
+                   f[k][0] + 1, f[k][2] + 1, f[k][1] + 1);
+    }
+    free(v);
+    free(f);
+    return obj_scene(&o);
+}
+
+static void test_sphere(void)
+{
+    /* On a true sphere E = P / (A (1 - rho)) at every point. Measured: the
+       mean irradiance of the lower half (y < 0, far from the cap), where a
+       faceted sphere's bias shows; it must fall with refinement and be small
+       at the finest level. */
+    double err[5];
+    int top = quick ? 3 : 4;
+    for (int level = 1; level <= top; level++) {
+        qr_Scene *s = sphere(level);
+        qr_Solution *sol = s ? solve(s, quick ? 1000000 : 2000000,
+                                     QR_SEQ_HALTON_FAURE) : NULL;
+        if (!sol) {
+            CHECK(0, "sphere level %d", level);
+            qr_scene_free(s);
+            return;
+        }
+        double area = 0, low_phi = 0, low_area = 0;
+        for (size_t i = 0; i < sol->nelements; i++) {
+            const qr_Element *e = &sol->elements[i];
+            double cy = (e->p[0][1] + e->p[1][1] + e->p[2][1]) / 3;
+            area += e->area;
+            if (cy < 0) {
+                low_phi += e->phi[0];
+                low_area += e->area;
+            }
+        }
+        double exact = sol->emitted[0] / (area * (1 - 0.5));
+        err[level] = low_phi / low_area / exact - 1;
+        printf("sphere level %d: %zu triangles, lower-half E / exact - 1 = "
+               "%+.5f\n", level, sol->nelements, err[level]);
+        qr_solution_free(sol);
+        qr_scene_free(s);
+    }
+    /* Levels 1 to 3: the faceting bias falls about 7-fold a level; at level
+       4 (5120 triangles) it is below the walk's own error at this N. */
+    for (int level = 2; level <= 3; level++)
+        CHECK(fabs(err[level]) < fabs(err[level - 1]) / 3,
+              "sphere: error does not fall from level %d to %d", level - 1,
+              level);
+    CHECK(fabs(err[top]) < 1e-3, "sphere level %d: %+.5f", top, err[top]);
+}
+
+/* Open scene: emitted = absorbed + escaped (within the walk's error). */
+static void test_energy(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    for (int q = 0; q < 4; q++) {
+        qr_Solution *sol = solve(s, quick ? 100000 : 1000000, (qr_Sequence)q);
+        if (!sol) continue;
+        double worst = 0;
+        for (int c = 0; c < 3; c++) {
+            double absorbed = 0;
+            for (size_t i = 0; i < sol->nelements; i++)
+                absorbed += (1 - sol->elements[i].rho[c]) * sol->elements[i].phi[c];
+            worst = fmax(worst, fabs((absorbed + sol->escaped[c]) /
+                                     sol->emitted[c] - 1));
+        }
+        printf("cornell %s: (absorbed + escaped) / emitted - 1, worst channel "
+               "%.2e\n", qr_sequence_name((qr_Sequence)q), worst);
+        CHECK(worst < 0.005, "energy %s: %.2e", qr_sequence_name((qr_Sequence)q),
+              worst);
+        qr_solution_free(sol);
+    }
+    qr_scene_free(s);
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -1211,6 +1489,9 @@ int main(void)
     test_furnace_picture();
     test_subdivision();
     test_previews();
+    test_closed_scenes();
+    test_sphere();
+    test_energy();
 
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
