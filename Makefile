@@ -13,18 +13,19 @@ SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
 
 LIB_SRC  = qmcrad.c obj.c halton.c bvh.c raster.c ppm.c
 LIB_HDR  = qmcrad.h qr_internal.h
-TEST_SRC = tests/test.c
+TEST_SRC = tests/test.c experiments/study.c
+EXP_SRC  = experiments/converge.c experiments/study.c experiments/study.h
 
 all: qmcrad
 
 qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
 
-tests/run: $(TEST_SRC) $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -I. -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+tests/run: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
-tests/run-san: $(TEST_SRC) $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+tests/run-san: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
 # First the header as C++ (if there is a C++ compiler), then the suite under
@@ -45,7 +46,14 @@ demo: qmcrad
 	./qmcrad -n 4e6 --aa 3 --eye 278,273,-800 --at 278,273,0 --fov 39.3 \
 	    -o cornell.ppm --elements cornell.elements scenes/cornell.obj
 
-clean:
-	rm -f qmcrad tests/run tests/run-san cornell.elements cornell.ppm
+# The paper's experiment 2: convergence on the Cornell box (docs/EXPERIMENTS.md).
+experiments/converge: $(EXP_SRC) $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -o $@ experiments/converge.c experiments/study.c $(LIB_SRC) $(LDLIBS)
 
-.PHONY: all test check demo clean
+experiments: experiments/converge
+	./experiments/converge --out docs/experiments scenes/cornell.obj
+
+clean:
+	rm -f qmcrad tests/run tests/run-san experiments/converge cornell.elements cornell.ppm
+
+.PHONY: all test check demo experiments clean

@@ -13,13 +13,15 @@
    nothing while i < b^K: for every base below 2^16 (the first 6542 primes)
    b^K > 2^53 / b > 2^37, so all indices below QR_MAX_PATHS = 2^36 are exact.
 
-   Scrambling. A digit permutation pi_d of {0 .. b-1} with pi_d(0) = 0 may
-   be applied to every digit of dimension d: phi(i) = sum pi(a_k) b^(-k-1).
-   Keeping 0 fixed keeps the value of the infinitely many leading zero
-   digits 0, so the truncation and the exactness above are unchanged. Two
-   kinds: Faure's deterministic permutations [Fau92], and random ones
-   (Fisher-Yates on drand48, seeded), the remedy of ALGORITHM.md section 6
-   for the correlated high dimensions.
+   Scrambling. A digit permutation pi_d of {0 .. b-1} may be applied to
+   each of the K digits of dimension d: phi(i) = sum_{k<K} pi(a_k) b^(-k-1),
+   still an integer over b^K, so stepped and direct values stay identical.
+   Two kinds: Faure's deterministic permutations [Fau92], which fix 0, and
+   random ones (Fisher-Yates on drand48, seeded), the remedy of ALGORITHM.md
+   section 6 for the correlated high dimensions. A random pi(0) is usually
+   not 0: then the digits beyond the K-th, all pi(0), are dropped, which
+   moves a value by less than b^-K < 2^-37; it also moves vector 0 away from
+   the origin, where plain Halton puts it.
 
    Invariant of a qr_Halton: for every d, dig holds the base-b digits of
    index (least significant first, K of them) and r[d] the reversal of their
@@ -76,14 +78,14 @@ static int faure_perm(uint32_t b, uint16_t *out)
     return 0;
 }
 
-/* A random permutation of 1 .. b-1 (0 stays), by Fisher-Yates on the
-   drand48 outputs d * 2^16 + 1, ... of the stream seeded by seed. */
+/* A random permutation of 0 .. b-1, by Fisher-Yates on the drand48
+   outputs d * 2^16 + 1, ... of the stream seeded by seed. */
 static void random_perm(uint32_t b, int d, uint64_t seed, uint16_t *out)
 {
     uint64_t x = qr_lcg_skip(qr_lcg_seed(seed), (uint64_t)d << 16);
     for (uint32_t i = 0; i < b; i++) out[i] = (uint16_t)i;
-    for (uint32_t i = b - 1; i > 1; i--) {
-        uint32_t j = 1 + (uint32_t)(qr_lcg_next(&x) * i);  /* 1 .. i */
+    for (uint32_t i = b - 1; i > 0; i--) {
+        uint32_t j = (uint32_t)(qr_lcg_next(&x) * (i + 1));  /* 0 .. i */
         uint16_t t = out[i];
         out[i] = out[j];
         out[j] = t;
@@ -236,7 +238,9 @@ void qr_halton_step(qr_Halton *h)
         int k = 0;
         while (k < t->K[d] && dig[k] == top) {
             dig[k] = 0;
-            r -= (uint64_t)(pi ? pi[top] : top) * pw[k];  /* pi(0) = 0 */
+            /* mod 2^64, exact: the final r is below 2^53 */
+            if (pi) r += ((uint64_t)pi[0] - pi[top]) * pw[k];
+            else r -= (uint64_t)top * pw[k];
             k++;
         }
         if (k < t->K[d]) {  /* else index reached b^K: wraps to 0, as direct */

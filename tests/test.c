@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include "qr_internal.h"
+#include "study.h"
 
 static int passed, failed, quick;
 
@@ -159,8 +160,8 @@ static void test_halton(void)
     qr_halton_table_free(&t);
 
     /* The permuted variants: Faure's sigma_5 = (0 3 2 1 4) and sigma_7 =
-       (0 2 5 3 1 4 6) [Fau92]; random permutations fix 0 and differ by seed;
-       stepping is exact for both. */
+       (0 2 5 3 1 4 6) [Fau92]; random permutations are permutations and
+       differ by seed; stepping is exact for both. */
     qr_HaltonTable tf, ts, ts2;
     qr_halton_table_init(&tf, 200, QR_SEQ_HALTON_FAURE, 0);
     qr_halton_table_init(&ts, 200, QR_SEQ_HALTON_SCRAMBLED, 1);
@@ -180,11 +181,11 @@ static void test_halton(void)
             perms &= !seen[ts.perm[d][a]] && !seen[b + tf.perm[d][a]];
             seen[ts.perm[d][a]] = seen[b + tf.perm[d][a]] = 1;
         }
-        perms &= ts.perm[d][0] == 0 && tf.perm[d][0] == 0;
+        perms &= tf.perm[d][0] == 0;
         free(seen);
         differ += memcmp(ts.perm[d], ts2.perm[d], b * sizeof *ts.perm[d]) != 0;
     }
-    CHECK(perms, "digit permutations are permutations fixing 0");
+    CHECK(perms, "digit permutations are permutations, Faure's fixing 0");
     CHECK(differ >= 190, "seeds 1 and 2 differ in only %d of 200 bases", differ);
     const qr_HaltonTable *tabs[2] = {&tf, &ts};
     for (int k = 0; k < 2; k++) {
@@ -1469,6 +1470,89 @@ static void test_energy(void)
     qr_scene_free(s);
 }
 
+/* ---- 12. The convergence study, reduced --------------------------------------------- */
+
+static void test_study(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    /* Master: two scrambled solutions at N = 10^6; runs 10^4 .. 10^5. */
+    StudyRef ref;
+    for (int k = 0; k < 2; k++) {
+        qr_Options opt = qr_options_default();
+        qr_Solution *m;
+        opt.sequence = QR_SEQ_HALTON_SCRAMBLED;
+        opt.seed = 101 + (uint64_t)k;
+        qr_solve(&m, s, &opt, &err);
+        if (k == 0) study_ref_init(&ref, m);
+        study_ref_add(&ref, m, 0.5);
+        qr_solution_free(m);
+    }
+    study_ref_finish(&ref);
+    uint64_t n[5];
+    double x[5];
+    study_sizes(4, 5, 5, n);
+    CHECK(n[0] == 10000 && n[2] == 31623 && n[4] == 100000, "study sizes");
+    for (int q = 0; q < 6; q++) {
+        qr_Sequence seq = q < 3 ? (qr_Sequence)(q == 0 ? QR_SEQ_HALTON : q + 1)
+                                : QR_SEQ_RANDOM;
+        double wrms[5], rms[5];
+        for (int k = 0; k < 5; k++) {
+            qr_Options opt = qr_options_default();
+            qr_Solution *sol;
+            double norms[NORMS];
+            opt.paths = n[k];
+            opt.sequence = seq;
+            opt.seed = q < 3 ? 1 : (uint64_t)q - 2;
+            qr_solve(&sol, s, &opt, &err);
+            study_norms(&ref, sol, norms);
+            wrms[k] = norms[NORM_WRMS];
+            rms[k] = norms[NORM_RMS];
+            x[k] = (double)n[k];
+            qr_solution_free(sol);
+        }
+        double slope = study_slope(x, wrms, 5);
+        printf("study, %s%s: wrms %.3e at 1e4, %.3e at 1e5, slope %.2f\n",
+               qr_sequence_name(seq), q >= 3 ? " seed" : "", wrms[0], wrms[4],
+               slope);
+        CHECK(wrms[4] < wrms[0] / 2 && rms[4] < rms[0] / 2 && slope < -0.3,
+              "study %s: errors do not fall (%.3e -> %.3e, slope %.2f)",
+              qr_sequence_name(seq), wrms[0], wrms[4], slope);
+    }
+    study_ref_free(&ref);
+    qr_scene_free(s);
+
+    /* The norms on a hand-made case: M = (1, 3) on areas (1, 3), L = (2, 3). */
+    qr_Element el[2];
+    memset(el, 0, sizeof el);
+    el[0].area = 1;
+    el[1].area = 3;
+    for (int c = 0; c < 3; c++) {
+        el[0].L[c] = 1;
+        el[1].L[c] = 3;
+    }
+    qr_Solution fake;
+    memset(&fake, 0, sizeof fake);
+    fake.nelements = 2;
+    fake.elements = el;
+    StudyRef r2;
+    study_ref_init(&r2, &fake);
+    study_ref_add(&r2, &fake, 1);
+    study_ref_finish(&r2);  /* weighted mean (1 + 9) / 4 = 2.5 */
+    for (int c = 0; c < 3; c++) el[0].L[c] = 2;
+    double nm[NORMS];
+    study_norms(&r2, &fake, nm);
+    CHECK(fabs(nm[NORM_MEAN] - 0.5 / 2.5) < 1e-15 &&
+          fabs(nm[NORM_WMEAN] - 0.25 / 2.5) < 1e-15 &&
+          fabs(nm[NORM_RMS] - sqrt(0.5) / 2.5) < 1e-15 &&
+          fabs(nm[NORM_WRMS] - sqrt(0.25) / 2.5) < 1e-15 &&
+          fabs(nm[NORM_MAX] - 1 / 2.5) < 1e-15, "norms by hand");
+    double sx[3] = {10, 100, 1000}, sy[3] = {1, 0.1, 0.01};
+    CHECK(fabs(study_slope(sx, sy, 3) + 1) < 1e-12, "slope of 1/N");
+    study_ref_free(&r2);
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -1492,6 +1576,7 @@ int main(void)
     test_closed_scenes();
     test_sphere();
     test_energy();
+    test_study();
 
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);

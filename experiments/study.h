@@ -1,0 +1,44 @@
+/* study.h - the convergence study of the paper's section 4 (experiment 2):
+   runs of the walk at several N against a master solution, measured by the
+   paper's five error norms. Shared by experiments/converge.c (make
+   experiments) and the reduced study in tests/test.c. */
+#ifndef QR_STUDY_H
+#define QR_STUDY_H
+
+#include "qmcrad.h"
+
+enum { NORM_MEAN, NORM_WMEAN, NORM_RMS, NORM_WRMS, NORM_MAX, NORMS };
+
+extern const char *const study_norm_names[NORMS];
+
+/* The per-element scalar s(L_k) (channel mean) and areas of a solution. */
+typedef struct StudyRef {
+    size_t n;
+    double *value;     /* M_k */
+    double *area;
+    double wmean;      /* sum A M / sum A: the errors are relative to it */
+} StudyRef;
+
+int study_ref_init(StudyRef *ref, const qr_Solution *sol);
+/* Adds another solution to the reference with weight 1/count (averaging
+   several masters); sol must have the same elements. */
+void study_ref_add(StudyRef *ref, const qr_Solution *sol, double weight);
+void study_ref_finish(StudyRef *ref);
+void study_ref_free(StudyRef *ref);
+
+/* The five norms of s(L) - M, each divided by ref->wmean:
+   mean:  |mean_k s(L_k) - mean_k M_k|
+   wmean: |sum A s(L) / sum A - sum A M / sum A|
+   rms:   sqrt(mean_k (s(L_k) - M_k)^2)
+   wrms:  sqrt(sum A (s(L) - M)^2 / sum A)
+   max:   max_k |s(L_k) - M_k| */
+void study_norms(const StudyRef *ref, const qr_Solution *sol,
+                 double norms[NORMS]);
+
+/* The least-squares slope of log err against log N. */
+double study_slope(const double *n, const double *err, int count);
+
+/* N_k = round(10^(lo + k (hi - lo) / (count - 1))), k = 0 .. count-1. */
+void study_sizes(double lo, double hi, int count, uint64_t *n);
+
+#endif
