@@ -35,7 +35,7 @@ static const qr_Sequence det_seq[NDET] = {QR_SEQ_HALTON, QR_SEQ_HALTON_FAURE,
 static const uint64_t det_first[NDET] = {0, 0, 0, 1};
 static const char *const det_name[NDET] = {"halton", "halton-faure",
                                            "halton-scrambled",
-                                           "halton, paths 1..N-1"};
+                                           "halton without path 0"};
 static const char *const det_colour[NDET] = {"#1f5fa8", "#2a9a3a", "#8a4fb0",
                                              "#e08a00"};
 
