@@ -53,7 +53,24 @@ experiments/converge: $(EXP_SRC) $(LIB_SRC) $(LIB_HDR)
 experiments: experiments/converge
 	./experiments/converge --out docs/experiments scenes/cornell.obj
 
-clean:
-	rm -f qmcrad tests/run tests/run-san experiments/converge cornell.elements cornell.ppm
+# Speed figures (docs/PERFORMANCE.md). With Embree 3 installed (Debian:
+# libembree-dev) the bench also times the same rays through rtcIntersect1.
+EMBREE  != if [ -f /usr/include/embree3/rtcore.h ]; then echo "-DQR_HAVE_EMBREE -lembree3"; fi
+CONF     = ../shared/scenes-real/conference.obj.gz
 
-.PHONY: all test check demo experiments clean
+bench/bench: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE)
+
+bench: bench/bench
+	@mkdir -p bench/conference
+	@if [ -f $(CONF) ] && [ ! -f bench/conference/conference.obj ]; then \
+	    gzip -dc $(CONF) > bench/conference/conference.obj.tmp && \
+	    mv bench/conference/conference.obj.tmp bench/conference/conference.obj && \
+	    cp ../shared/scenes-real/conference.mtl bench/conference/; fi
+	./bench/bench bench/conference/conference.obj
+
+clean:
+	rm -f qmcrad tests/run tests/run-san experiments/converge bench/bench cornell.elements cornell.ppm
+	rm -rf bench/conference
+
+.PHONY: all test check demo experiments bench clean

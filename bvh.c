@@ -281,6 +281,11 @@ nomem:
                     scene->name);
 }
 
+size_t qr_bvh_bytes(const qr_Bvh *bvh)
+{
+    return bvh->nnodes * sizeof *bvh->nodes + bvh->ntris * sizeof *bvh->tris;
+}
+
 void qr_bvh_free(qr_Bvh *bvh)
 {
     if (!bvh) return;

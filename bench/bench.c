@@ -1,0 +1,413 @@
+/* bench.c - `make bench`: how fast qmcrad's ray caster and walk are.
+
+   Scenes: the Cornell box, two procedural rooms full of icospheres (about
+   10^5 and 10^6 triangles, lit by panels under the ceiling), and the
+   conference room of the paper's figure 6 from ../shared/scenes-real when it
+   is there (331k triangles as an exporter wrote them; panels added). Per
+   scene: BVH build time, nodes and bytes per triangle; closest-hit rays per
+   second for two kinds of incoherent rays (random origins in the scene's box
+   with random directions, and diffuse bounce rays: cosine directions from
+   random points on the surfaces), on one thread and on all; the walk's
+   paths and rays per second; and, when built with Embree 3 (bench/embree.c,
+   optional), the same rays through rtcIntersect1 and qmcrad's ratio to it.
+
+   Figures only: nothing here passes or fails. */
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "qr_internal.h"
+#include "bench.h"
+
+#define PI 3.14159265358979323846
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static uint64_t rng = 0x9E3779B97F4A7C15ull;
+static double rnd(void)  /* xorshift64*: bench inputs only */
+{
+    rng ^= rng >> 12;
+    rng ^= rng << 25;
+    rng ^= rng >> 27;
+    return (double)((rng * 2685821657736338717ull) >> 11) * 0x1p-53;
+}
+
+/* ---- Building scenes ------------------------------------------------------- */
+
+typedef struct Builder {
+    qr_Scene *s;
+    size_t vcap, tcap;
+} Builder;
+
+static int32_t add_vertex(Builder *b, double x, double y, double z)
+{
+    qr_Scene *s = b->s;
+    if (s->nvertices == b->vcap) {
+        b->vcap = b->vcap ? 2 * b->vcap : 1024;
+        s->vertices = realloc(s->vertices, b->vcap * sizeof *s->vertices);
+    }
+    s->vertices[s->nvertices][0] = x;
+    s->vertices[s->nvertices][1] = y;
+    s->vertices[s->nvertices][2] = z;
+    return (int32_t)s->nvertices++;
+}
+
+static void add_tri(Builder *b, int32_t v0, int32_t v1, int32_t v2, int32_t m)
+{
+    qr_Scene *s = b->s;
+    if (s->ntriangles == b->tcap) {
+        b->tcap = b->tcap ? 2 * b->tcap : 1024;
+        s->triangles = realloc(s->triangles, b->tcap * sizeof *s->triangles);
+    }
+    qr_Triangle *t = &s->triangles[s->ntriangles++];
+    t->v[0] = v0;
+    t->v[1] = v1;
+    t->v[2] = v2;
+    t->material = m;
+}
+
+static int32_t add_material(qr_Scene *s, const char *name, double kd, double ke)
+{
+    s->materials = realloc(s->materials, (s->nmaterials + 1) * sizeof *s->materials);
+    qr_Material *m = &s->materials[s->nmaterials];
+    memset(m, 0, sizeof *m);
+    snprintf(m->name, sizeof m->name, "%s", name);
+    for (int c = 0; c < 3; c++) {
+        m->kd[c] = kd;
+        m->ke[c] = ke;
+    }
+    return (int32_t)s->nmaterials++;
+}
+
+/* A quad a, a+u, a+u+v, a+v, front along u x v. */
+static void add_quad(Builder *b, const double a[3], const double u[3],
+                     const double v[3], int32_t m)
+{
+    int32_t p = add_vertex(b, a[0], a[1], a[2]);
+    add_vertex(b, a[0] + u[0], a[1] + u[1], a[2] + u[2]);
+    add_vertex(b, a[0] + u[0] + v[0], a[1] + u[1] + v[1], a[2] + u[2] + v[2]);
+    add_vertex(b, a[0] + v[0], a[1] + v[1], a[2] + v[2]);
+    add_tri(b, p, p + 1, p + 2, m);
+    add_tri(b, p, p + 2, p + 3, m);
+}
+
+/* An icosphere of 20 * 4^level faces, outward, centre c, radius r. */
+static void add_sphere(Builder *b, const double c[3], double r, int level,
+                       int32_t m)
+{
+    static const double t = 1.6180339887498949;
+    static const double base[12][3] = {
+        {-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+        {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+    static const int faces[20][3] = {
+        {0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9},
+        {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2},
+        {3, 2, 6}, {3, 6, 8}, {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10},
+        {8, 6, 7}, {9, 8, 1}};
+    int n = 1 << level;  /* each face as an n x n triangular grid */
+    for (int f = 0; f < 20; f++) {
+        const double *A = base[faces[f][0]], *B = base[faces[f][1]],
+                     *C = base[faces[f][2]];
+        int32_t first = (int32_t)b->s->nvertices;
+        for (int j = 0; j <= n; j++)
+            for (int i = 0; i + j <= n; i++) {
+                double p[3], len = 0;
+                for (int k = 0; k < 3; k++) {
+                    p[k] = A[k] + (B[k] - A[k]) * i / n + (C[k] - A[k]) * j / n;
+                    len += p[k] * p[k];
+                }
+                len = sqrt(len);
+                add_vertex(b, c[0] + r * p[0] / len, c[1] + r * p[1] / len,
+                           c[2] + r * p[2] / len);
+            }
+        /* Index of grid point (i, j): rows j hold n - j + 1 points. */
+#define AT(i, j) (first + (j) * (n + 1) - (j) * ((j) - 1) / 2 + (i))
+        for (int j = 0; j < n; j++)
+            for (int i = 0; i + j < n; i++) {
+                add_tri(b, AT(i, j), AT(i + 1, j), AT(i, j + 1), m);
+                if (i + j + 1 < n)
+                    add_tri(b, AT(i + 1, j), AT(i + 1, j + 1), AT(i, j + 1), m);
+            }
+#undef AT
+    }
+}
+
+/* A 20 x 5 x 20 room, y up, with spheres of 1280 triangles resting in a
+   jittered grid, and 6 light panels under the ceiling. */
+static qr_Scene *procedural_room(size_t target)
+{
+    Builder b = {calloc(1, sizeof(qr_Scene)), 0, 0};
+    snprintf(b.s->name, sizeof b.s->name, "room-%zuk", target / 1000);
+    int32_t wall = add_material(b.s, "wall", 0.7, 0), obj = add_material(b.s, "obj", 0.5, 0),
+            lamp = add_material(b.s, "lamp", 0.8, 20);
+    double X = 20, Y = 5, Z = 20;
+    double o[3] = {0, 0, 0}, ex[3] = {X, 0, 0}, ey[3] = {0, Y, 0}, ez[3] = {0, 0, Z};
+    double top[3] = {0, Y, 0}, right[3] = {X, 0, 0}, back[3] = {0, 0, Z};
+    add_quad(&b, o, ez, ex, wall);     /* floor, +y */
+    add_quad(&b, top, ex, ez, wall);   /* ceiling, -y */
+    add_quad(&b, o, ey, ez, wall);     /* x = 0, +x */
+    add_quad(&b, right, ez, ey, wall); /* x = X, -x */
+    add_quad(&b, o, ex, ey, wall);     /* z = 0, +z */
+    add_quad(&b, back, ey, ex, wall);  /* z = Z, -z */
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 2; k++) {
+            double a[3] = {3 + 6 * i, Y - 0.01, 5 + 8 * k}, u[3] = {2, 0, 0},
+                   w[3] = {0, 0, 2};
+            add_quad(&b, a, u, w, lamp);  /* u x w = -y: facing down */
+        }
+    size_t count = target / 1280 + 1;
+    int side = (int)ceil(sqrt((double)count));
+    double cell = X / side;
+    for (size_t n = 0; n < count; n++) {
+        double r = cell * (0.2 + 0.2 * rnd());
+        double c[3] = {cell * ((double)(n % (size_t)side) + 0.5) + 0.1 * cell * (rnd() - 0.5),
+                       r + (Y - 2 * r) * 0.6 * rnd(),
+                       cell * ((double)(n / (size_t)side) + 0.5) + 0.1 * cell * (rnd() - 0.5)};
+        add_sphere(&b, c, r, 3, obj);
+    }
+    return b.s;
+}
+
+/* The conference room with 6 panels added under its ceiling (z up). */
+static qr_Scene *conference(const char *path)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, path, &err) != QR_OK) {
+        fprintf(stderr, "bench: %s\n", err.message);
+        return NULL;
+    }
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+    for (size_t i = 0; i < s->nvertices; i++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fmin(lo[k], s->vertices[i][k]);
+            hi[k] = fmax(hi[k], s->vertices[i][k]);
+        }
+    Builder b = {s, s->nvertices, s->ntriangles};
+    int32_t lamp = add_material(s, "panel", 0.8, 20);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 2; j++) {
+            double dx = (hi[0] - lo[0]) / 3, dy = (hi[1] - lo[1]) / 2;
+            double a[3] = {lo[0] + dx * (i + 0.35), lo[1] + dy * (j + 0.35),
+                           hi[2] - 0.02 * (hi[2] - lo[2])};
+            double u[3] = {0, 0.3 * dy, 0}, w[3] = {0.3 * dx, 0, 0};
+            add_quad(&b, a, u, w, lamp);  /* y x x = -z: facing down */
+        }
+    return s;
+}
+
+/* ---- Rays ------------------------------------------------------------------ */
+
+/* Kind 0: random origins in the box, random directions. Kind 1: diffuse
+   bounce rays from random points on the triangles (area-weighted), cosine
+   distributed about the normal, either side. */
+static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
+{
+    r->n = n;
+    r->o = malloc(n * sizeof *r->o);
+    r->d = malloc(n * sizeof *r->d);
+    r->skip = malloc(n * sizeof *r->skip);
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+    for (size_t i = 0; i < s->nvertices; i++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fmin(lo[k], s->vertices[i][k]);
+            hi[k] = fmax(hi[k], s->vertices[i][k]);
+        }
+    double *cdf = malloc(s->ntriangles * sizeof *cdf), total = 0;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const double *a = s->vertices[s->triangles[t].v[0]],
+                     *b = s->vertices[s->triangles[t].v[1]],
+                     *c = s->vertices[s->triangles[t].v[2]];
+        double u[3], v[3];
+        for (int k = 0; k < 3; k++) {
+            u[k] = b[k] - a[k];
+            v[k] = c[k] - a[k];
+        }
+        double x = u[1] * v[2] - u[2] * v[1], y = u[2] * v[0] - u[0] * v[2],
+               z = u[0] * v[1] - u[1] * v[0];
+        total += 0.5 * sqrt(x * x + y * y + z * z);
+        cdf[t] = total;
+    }
+    for (size_t i = 0; i < n; i++) {
+        double *o = r->o[i], *d = r->d[i];
+        r->skip[i] = -1;
+        if (kind == 0) {
+            for (int k = 0; k < 3; k++) o[k] = lo[k] + rnd() * (hi[k] - lo[k]);
+            double z = 2 * rnd() - 1, p = 2 * PI * rnd(), q = sqrt(1 - z * z);
+            d[0] = q * cos(p);
+            d[1] = q * sin(p);
+            d[2] = z;
+            continue;
+        }
+        double x = rnd() * total;
+        size_t a = 0, b = s->ntriangles - 1;
+        while (a < b) {
+            size_t m = (a + b) / 2;
+            if (x < cdf[m]) b = m;
+            else a = m + 1;
+        }
+        const qr_Triangle *t = &s->triangles[a];
+        const double *A = s->vertices[t->v[0]], *B = s->vertices[t->v[1]],
+                     *C = s->vertices[t->v[2]];
+        double u = rnd(), v = rnd(), nrm[3], e1[3], e2[3];
+        if (u + v > 1) { u = 1 - u; v = 1 - v; }
+        for (int k = 0; k < 3; k++) {
+            o[k] = (1 - u - v) * A[k] + u * B[k] + v * C[k];
+            e1[k] = B[k] - A[k];
+            e2[k] = C[k] - A[k];
+        }
+        nrm[0] = e1[1] * e2[2] - e1[2] * e2[1];
+        nrm[1] = e1[2] * e2[0] - e1[0] * e2[2];
+        nrm[2] = e1[0] * e2[1] - e1[1] * e2[0];
+        double len = sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+        if (rnd() < 0.5) len = -len;
+        for (int k = 0; k < 3; k++) nrm[k] /= len;
+        /* Cosine about nrm in a frame by Duff et al. */
+        double sg = copysign(1.0, nrm[2]), aa = -1 / (sg + nrm[2]),
+               bb = nrm[0] * nrm[1] * aa;
+        double tt[3] = {1 + sg * nrm[0] * nrm[0] * aa, sg * bb, -sg * nrm[0]};
+        double bt[3] = {bb, sg + nrm[1] * nrm[1] * aa, -nrm[1]};
+        double q = rnd(), ph = 2 * PI * rnd(), rr = sqrt(q), zz = sqrt(1 - q);
+        for (int k = 0; k < 3; k++)
+            d[k] = rr * cos(ph) * tt[k] + rr * sin(ph) * bt[k] + zz * nrm[k];
+        r->skip[i] = (int32_t)a;
+    }
+    free(cdf);
+}
+
+static void free_rays(BenchRays *r)
+{
+    free(r->o);
+    free(r->d);
+    free(r->skip);
+}
+
+typedef struct Slice {
+    const qr_Bvh *bvh;
+    const BenchRays *r;
+    size_t a, b;
+    size_t hits;
+} Slice;
+
+static void *cast_slice(void *arg)
+{
+    Slice *s = arg;
+    qr_Hit h;
+    for (size_t i = s->a; i < s->b; i++)
+        s->hits += (size_t)qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
+                                            INFINITY, s->r->skip[i], &h);
+    return NULL;
+}
+
+/* Mrays/s of the rays on T threads; sets *hits. */
+static double cast(const qr_Bvh *bvh, const BenchRays *r, int threads,
+                   size_t *hits)
+{
+    pthread_t tid[64];
+    Slice sl[64];
+    double t0 = now();
+    for (int k = 0; k < threads; k++) {
+        sl[k] = (Slice){bvh, r, r->n * (size_t)k / (size_t)threads,
+                        r->n * (size_t)(k + 1) / (size_t)threads, 0};
+        if (k > 0) pthread_create(&tid[k], NULL, cast_slice, &sl[k]);
+    }
+    cast_slice(&sl[0]);
+    for (int k = 1; k < threads; k++) pthread_join(tid[k], NULL);
+    double t = now() - t0;
+    *hits = 0;
+    for (int k = 0; k < threads; k++) *hits += sl[k].hits;
+    return (double)r->n / t / 1e6;
+}
+
+/* ---- The report -------------------------------------------------------------- */
+
+static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
+{
+    qr_Error err;
+    qr_Bvh bvh;
+    printf("\n== %s: %zu triangles\n", s->name, s->ntriangles);
+    double t0 = now();
+    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+        printf("build: %s\n", err.message);
+        return;
+    }
+    double build = now() - t0;
+    size_t bytes = qr_bvh_bytes(&bvh);
+    printf("BVH build %.1f ms (1 thread), %zu nodes, %.1f bytes per triangle\n",
+           1e3 * build, bvh.nnodes, (double)bytes / (double)s->ntriangles);
+    const char *kinds[2] = {"random rays in the box", "diffuse bounce rays"};
+    for (int kind = 0; kind < 2; kind++) {
+        BenchRays r;
+        size_t hits1, hitsT;
+        make_rays(s, kind, nrays, &r);
+        double m1 = cast(&bvh, &r, 1, &hits1);
+        double mt = cast(&bvh, &r, threads, &hitsT);
+        printf("%-24s 1 thread %6.2f Mrays/s, %d threads %6.2f Mrays/s "
+               "(x%.2f), %.1f%% hit", kinds[kind], m1, threads, mt, mt / m1,
+               100.0 * (double)hits1 / (double)nrays);
+        double me;
+        size_t agree;
+        if (bench_embree(s, &r, &bvh, &me, &agree) == 0)
+            printf(", Embree %.2f Mrays/s: ratio %.2f (same hit on %.3f%%)", me,
+                   m1 / me, 100.0 * (double)agree / (double)nrays);
+        printf("\n");
+        free_rays(&r);
+    }
+    qr_bvh_free(&bvh);
+
+    for (int pass = 0; pass < 2; pass++) {
+        qr_Options opt = qr_options_default();
+        qr_Solution *sol;
+        opt.paths = paths;
+        opt.threads = pass ? threads : 1;
+        if (qr_solve(&sol, s, &opt, &err) != QR_OK) {
+            printf("walk: %s\n", err.message);
+            return;
+        }
+        printf("walk, %d thread%s: %llu paths, %llu rays, %.2f s: %.3f Mpaths/s, "
+               "%.2f Mrays/s (rho_bar %.3f)\n", opt.threads, pass ? "s" : "",
+               (unsigned long long)paths, (unsigned long long)sol->rays,
+               sol->trace_seconds, (double)paths / sol->trace_seconds / 1e6,
+               (double)sol->rays / sol->trace_seconds / 1e6, sol->rho_bar);
+        qr_solution_free(sol);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
+    size_t nrays = 2000000;
+    const char *conf = argc > 1 ? argv[1] : "../shared/scenes-real/conference.obj";
+    if (threads < 1) threads = 1;
+    if (threads > 64) threads = 64;
+    printf("qmcrad %s bench, %d threads; %zu rays per kind\n", QR_VERSION,
+           threads, nrays);
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) == QR_OK) {
+        bench_scene(s, nrays, 1000000, threads);
+        qr_scene_free(s);
+    }
+    s = procedural_room(100000);
+    bench_scene(s, nrays, 1000000, threads);
+    qr_scene_free(s);
+    s = procedural_room(1000000);
+    bench_scene(s, nrays, 1000000, threads);
+    qr_scene_free(s);
+    if ((s = conference(conf)) != NULL) {
+        bench_scene(s, nrays, 1000000, threads);
+        qr_scene_free(s);
+    } else {
+        printf("\n(no conference room at %s: skipped)\n", conf);
+    }
+    return 0;
+}

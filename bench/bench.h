@@ -1,0 +1,19 @@
+/* bench.h - what bench.c shares with the optional Embree comparison. */
+#ifndef QR_BENCH_H
+#define QR_BENCH_H
+
+#include "qr_internal.h"
+
+typedef struct BenchRays {
+    size_t n;
+    double (*o)[3], (*d)[3];
+    int32_t *skip;       /* the triangle a ray leaves, -1 for none */
+} BenchRays;
+
+/* Casts the rays through Embree 3's rtcIntersect1 on one thread: sets
+   Mrays/s and how many rays hit the same triangle as qmcrad's caster (or
+   miss in both). Returns -1 when the bench was built without Embree. */
+int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
+                 double *mrays, size_t *agree);
+
+#endif
