@@ -1,21 +1,33 @@
 /* bvh.c - the ray caster h(x, w) of (3.2): the first surface point hit by
    the ray from x in direction w.
 
-   A bounding volume hierarchy over the scene's triangles of non-zero area,
-   built top-down with the surface area heuristic over binned centroids
-   [Wal07], traversed nearer child first. Triangles are intersected with the
-   watertight test of Woop, Benthin and Wald [WBW13]: the ray is sheared so
-   that it runs along +z, and each edge's 2D cross product is computed from
-   the same two sheared corners by the same formula in both triangles that
-   share the edge, so the two results are exact negatives and a ray through
-   the seam hits at least one of them. Boxes are tested conservatively
-   [Ize13], so no box culls a triangle the exact test would hit. Every hit
-   at t > 0 counts: the walk starts its rays strictly inside a triangle
-   (qmcrad.c, ray_origin), so a coplanar neighbour is never met near t = 0
-   and a wall meeting the floor at a corner is met at t > 0.
+   A bounding volume hierarchy over the scene's triangles of non-zero area.
+   It is built as a binary tree, top-down, with the surface area heuristic
+   over binned centroids [Wal07], then collapsed into 4-wide nodes, each
+   holding its children's boxes as four floats per coordinate, so that one
+   loop over the four lanes tests all four boxes and the compiler turns it
+   into vector instructions. Children are visited nearest first; a box
+   further than the hit found is not entered.
 
-   Invariants: nodes are in depth-first order, the left child of inner node
-   n is n + 1; a leaf holds tris[index .. index + count - 1]; every box
+   Triangles are intersected in double precision with the watertight test of
+   Woop, Benthin and Wald [WBW13]: the ray is sheared to run along +z, and
+   each edge's 2D cross product is computed from the same two sheared
+   corners by the same formula in both triangles that share the edge, so the
+   two results are exact negatives and a ray through the seam hits at least
+   one of them. Every hit at t > 0 counts: the walk starts its rays strictly
+   inside a triangle (qmcrad.c, ray_origin), so a coplanar neighbour is never
+   met near t = 0, and a wall meeting the floor at a corner is met at t > 0.
+
+   Box tests must never miss a box the exact test would enter. Boxes are
+   rounded outward to floats and widened by a margin of 2^-19 of the
+   scene's largest coordinate, which covers the rounding of the ray's origin
+   and direction to floats along the whole scene (each at most 2^-24 of
+   it); the far slab distance is widened by 2^-20, which covers the rounding
+   of the slab arithmetic [Ize13].
+
+   Invariants: node 0 is the root; child[k] >= 0 is an inner node, child[k]
+   = LEAF(first, count) a leaf holding tris[first .. first + count - 1], and
+   EMPTY an unused lane whose box is empty (lo = +inf, hi = -inf); every box
    contains the corners of all triangles below it. */
 #include <float.h>
 #include <math.h>
@@ -25,20 +37,35 @@
 #include "qr_internal.h"
 
 #define BINS 16
-#define LEAF_MAX 16        /* a larger node is always split */
+#define LEAF_MAX 8         /* a larger node is always split */
 #define TRAVERSAL_COST 1.0 /* SAH cost of a box test, per triangle test */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
-#define STACK 128          /* >= MEDIAN_DEPTH + log2(QR_MAX_TRIANGLES) */
+#define STACK 256          /* 3 per level of a tree at most ~80 deep */
+#define EMPTY INT32_MIN
+#define LEAF(first, count) (-1 - (int32_t)((first) * LEAF_MAX + (count) - 1))
+#define LEAF_FIRST(c) ((uint32_t)(-1 - (c)) / LEAF_MAX)
+#define LEAF_COUNT(c) ((uint32_t)(-1 - (c)) % LEAF_MAX + 1)
 
 typedef struct Box {
     double lo[3], hi[3];
 } Box;
 
+/* A node of the binary tree, before the collapse. */
+typedef struct BNode {
+    Box box;
+    uint32_t left, right;  /* children; for a leaf, right = 0 */
+    uint32_t first, count; /* leaf: idx[first .. first + count - 1] */
+} BNode;
+
 typedef struct Builder {
-    qr_BvhTri *tris;
+    uint32_t *idx;         /* triangles, permuted as the tree is built */
+    Box *box;              /* per triangle */
     double (*cent)[3];
+    BNode *bnodes;
+    size_t nb;
     qr_BvhNode *nodes;
-    size_t nnodes;
+    size_t nn;
+    float margin;
 } Builder;
 
 static void box_empty(Box *b)
@@ -72,80 +99,18 @@ static double box_area(const Box *b)
     return 2 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
 }
 
-static void tri_box(const qr_BvhTri *t, Box *b)
+/* ---- The binary build ------------------------------------------------------ */
+
+static int bin_of(double c, double lo, double scale)
 {
-    box_empty(b);
-    for (int c = 0; c < 3; c++) box_add(b, t->p[c]);
+    int k = (int)((c - lo) * scale);
+    return k < 0 ? 0 : k >= BINS ? BINS - 1 : k;
 }
 
-static void swap_tris(Builder *B, size_t i, size_t j)
-{
-    qr_BvhTri t = B->tris[i];
-    double c[3];
-    memcpy(c, B->cent[i], sizeof c);
-    B->tris[i] = B->tris[j];
-    memcpy(B->cent[i], B->cent[j], sizeof c);
-    B->tris[j] = t;
-    memcpy(B->cent[j], c, sizeof c);
-}
-
-/* Puts the triangles whose centroid bin is < split first; returns how many. */
-static size_t partition(Builder *B, size_t first, size_t n, int axis,
-                        double lo, double scale, int split)
-{
-    size_t i = first, j = first + n;
-    while (i < j) {
-        int bin = (int)((B->cent[i][axis] - lo) * scale);
-        if (bin >= BINS) bin = BINS - 1;
-        if (bin < split) i++;
-        else swap_tris(B, i, --j);
-    }
-    return i - first;
-}
-
-typedef struct Key {
-    double c;   /* the centroid's coordinate on the split axis */
-    size_t i;
-} Key;
-
-static int cmp_key(const void *a, const void *b)
-{
-    double x = ((const Key *)a)->c, y = ((const Key *)b)->c;
-    return (x > y) - (x < y);
-}
-
-/* The rare fallback for pathological inputs: sort by centroid along the
-   axis and split at the median index. Returns 0 when out of memory. */
-static size_t median_split(Builder *B, size_t first, size_t n, int axis)
-{
-    Key *key = malloc(n * sizeof *key);
-    qr_BvhTri *tris = malloc(n * sizeof *tris);
-    double (*cent)[3] = malloc(n * sizeof *cent);
-    size_t half = 0;
-    if (key && tris && cent) {
-        for (size_t k = 0; k < n; k++) {
-            key[k].c = B->cent[first + k][axis];
-            key[k].i = first + k;
-        }
-        qsort(key, n, sizeof *key, cmp_key);
-        for (size_t k = 0; k < n; k++) {
-            tris[k] = B->tris[key[k].i];
-            memcpy(cent[k], B->cent[key[k].i], sizeof cent[k]);
-        }
-        memcpy(B->tris + first, tris, n * sizeof *tris);
-        memcpy(B->cent + first, cent, n * sizeof *cent);
-        half = n / 2;
-    }
-    free(key);
-    free(tris);
-    free(cent);
-    return half;
-}
-
-/* Best SAH split of the node's centroids over BINS bins per axis. Returns
-   the cost (in triangle tests) and sets axis and split bin. */
-static double best_split(Builder *B, size_t first, size_t n, const Box *cb,
-                         const Box *nb, int *axis, int *split)
+/* Best SAH split of idx[first .. first+n-1] over BINS bins per axis. Returns
+   its cost in triangle tests (DBL_MAX: no split) and sets axis and bin. */
+static double best_split(const Builder *B, size_t first, size_t n,
+                         const Box *cb, const Box *nb, int *axis, int *split)
 {
     double best = DBL_MAX, area = box_area(nb);
     for (int a = 0; a < 3; a++) {
@@ -156,11 +121,9 @@ static double best_split(Builder *B, size_t first, size_t n, const Box *cb,
         size_t count[BINS] = {0};
         for (int k = 0; k < BINS; k++) box_empty(&bins[k]);
         for (size_t i = first; i < first + n; i++) {
-            Box tb;
-            int k = (int)((B->cent[i][a] - cb->lo[a]) * scale);
-            if (k >= BINS) k = BINS - 1;
-            tri_box(&B->tris[i], &tb);
-            box_merge(&bins[k], &tb);
+            uint32_t t = B->idx[i];
+            int k = bin_of(B->cent[t][a], cb->lo[a], scale);
+            box_merge(&bins[k], &B->box[t]);
             count[k]++;
         }
         /* Sweep from the right, then from the left over split positions. */
@@ -188,55 +151,149 @@ static double best_split(Builder *B, size_t first, size_t n, const Box *cb,
     return best;
 }
 
-static int build(Builder *B, size_t first, size_t n, int depth)
+typedef struct Key {
+    double c;   /* the centroid's coordinate on the split axis */
+    uint32_t t;
+} Key;
+
+static int cmp_key(const void *a, const void *b)
 {
-    if (depth >= STACK - 1) return QR_ENOMEM;  /* cannot happen, see STACK */
-    size_t me = B->nnodes++;
-    qr_BvhNode *node = &B->nodes[me];
+    const Key *x = a, *y = b;
+    if (x->c != y->c) return x->c < y->c ? -1 : 1;
+    return (x->t > y->t) - (x->t < y->t);  /* a total order: deterministic */
+}
+
+/* The rare fallback for inputs that defeat the bins: sort along the axis
+   and split at the median. Returns 0 when out of memory. */
+static size_t median_split(Builder *B, size_t first, size_t n, int axis)
+{
+    Key *key = malloc(n * sizeof *key);
+    if (!key) return 0;
+    for (size_t k = 0; k < n; k++) {
+        key[k].t = B->idx[first + k];
+        key[k].c = B->cent[key[k].t][axis];
+    }
+    qsort(key, n, sizeof *key, cmp_key);
+    for (size_t k = 0; k < n; k++) B->idx[first + k] = key[k].t;
+    free(key);
+    return n / 2;
+}
+
+/* Builds the subtree of idx[first .. first+n-1]; returns its node or -1. */
+static long build(Builder *B, size_t first, size_t n, int depth)
+{
+    size_t me = B->nb++;
     Box nb, cb;
     box_empty(&nb);
     box_empty(&cb);
     for (size_t i = first; i < first + n; i++) {
-        Box tb;
-        tri_box(&B->tris[i], &tb);
-        box_merge(&nb, &tb);
-        box_add(&cb, B->cent[i]);
+        box_merge(&nb, &B->box[B->idx[i]]);
+        box_add(&cb, B->cent[B->idx[i]]);
     }
-    memcpy(node->lo, nb.lo, sizeof nb.lo);
-    memcpy(node->hi, nb.hi, sizeof nb.hi);
-    node->index = (uint32_t)first;
-    node->count = (uint32_t)n;
-    if (n <= 2) return QR_OK;
+    B->bnodes[me] = (BNode){nb, 0, 0, (uint32_t)first, (uint32_t)n};
+    if (n <= 1) return (long)me;
 
     int axis = 0, split = 0;
     double cost = best_split(B, first, n, &cb, &nb, &axis, &split);
     size_t nl;
     if (cost == DBL_MAX || depth >= MEDIAN_DEPTH) {
         /* All centroids equal, or an input that defeats the bins. */
-        if (n <= LEAF_MAX && cost == DBL_MAX) return QR_OK;
+        if (n <= LEAF_MAX && cost == DBL_MAX) return (long)me;
         int a = 0;
         for (int k = 1; k < 3; k++)
             if (cb.hi[k] - cb.lo[k] > cb.hi[a] - cb.lo[a]) a = k;
-        nl = median_split(B, first, n, a);
-        if (nl == 0) return QR_ENOMEM;
+        if ((nl = median_split(B, first, n, a)) == 0) return -1;
     } else {
-        if (cost >= (double)n && n <= LEAF_MAX) return QR_OK;
-        double scale = BINS / (cb.hi[axis] - cb.lo[axis]);
-        nl = partition(B, first, n, axis, cb.lo[axis], scale, split);
+        if (cost >= (double)n && n <= LEAF_MAX) return (long)me;
+        double lo = cb.lo[axis], scale = BINS / (cb.hi[axis] - cb.lo[axis]);
+        size_t i = first, j = first + n;
+        while (i < j) {
+            uint32_t t = B->idx[i];
+            if (bin_of(B->cent[t][axis], lo, scale) < split) i++;
+            else {
+                B->idx[i] = B->idx[--j];
+                B->idx[j] = t;
+            }
+        }
+        nl = i - first;
     }
-    int rc = build(B, first, nl, depth + 1);
-    if (rc != QR_OK) return rc;
-    B->nodes[me].count = 0;
-    B->nodes[me].index = (uint32_t)B->nnodes;
-    return build(B, first + nl, n - nl, depth + 1);
+    long l = build(B, first, nl, depth + 1);
+    if (l < 0) return -1;
+    long r = build(B, first + nl, n - nl, depth + 1);
+    if (r < 0) return -1;
+    B->bnodes[me].left = (uint32_t)l;
+    B->bnodes[me].right = (uint32_t)r;
+    return (long)me;
 }
 
-static double tri_area2(const qr_BvhTri *t)
+/* ---- The collapse into 4-wide nodes ---------------------------------------- */
+
+static int is_leaf(const BNode *b)
+{
+    return b->right == 0;
+}
+
+/* A float at most x (lo) or at least x (hi), widened by the margin. */
+static float round_out(double x, float margin, int up)
+{
+    double y = up ? x + margin : x - margin;
+    float f = (float)y;
+    if (up ? (double)f < y : (double)f > y)
+        f = nextafterf(f, up ? INFINITY : -INFINITY);
+    return f;
+}
+
+/* Makes the 4-wide node whose lanes are the binary nodes kids[0 .. n-1];
+   returns its index. */
+static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
+{
+    /* Open the inner child of largest area until there are four. */
+    while (n < 4) {
+        int pick = -1;
+        double best = -1;
+        for (int k = 0; k < n; k++) {
+            const BNode *c = &B->bnodes[kids[k]];
+            if (!is_leaf(c) && box_area(&c->box) > best) {
+                best = box_area(&c->box);
+                pick = k;
+            }
+        }
+        if (pick < 0) break;
+        uint32_t c = kids[pick];
+        kids[pick] = B->bnodes[c].left;
+        kids[n++] = B->bnodes[c].right;
+    }
+    uint32_t me = (uint32_t)B->nn++;  /* B->nodes has room: see build_all */
+    qr_BvhNode *node = &B->nodes[me];
+    for (int k = 0; k < 4; k++) {
+        for (int a = 0; a < 3; a++) {
+            node->b[a][k] = INFINITY;       /* empty: lo = +inf, hi = -inf */
+            node->b[3 + a][k] = -INFINITY;
+        }
+        node->child[k] = EMPTY;
+    }
+    for (int k = 0; k < n; k++) {
+        const BNode *c = &B->bnodes[kids[k]];
+        for (int a = 0; a < 3; a++) {
+            node->b[a][k] = round_out(c->box.lo[a], B->margin, 0);
+            node->b[3 + a][k] = round_out(c->box.hi[a], B->margin, 1);
+        }
+        if (is_leaf(c)) {
+            node->child[k] = LEAF(c->first, c->count);
+        } else {
+            uint32_t sub[4] = {c->left, c->right};
+            node->child[k] = (int32_t)make_node(B, sub, 2);
+        }
+    }
+    return me;
+}
+
+static double twice_area2(const double a[3], const double b[3], const double c[3])
 {
     double e1[3], e2[3];
     for (int k = 0; k < 3; k++) {
-        e1[k] = t->p[1][k] - t->p[0][k];
-        e2[k] = t->p[2][k] - t->p[0][k];
+        e1[k] = b[k] - a[k];
+        e2[k] = c[k] - a[k];
     }
     double x = e1[1] * e2[2] - e1[2] * e2[1];
     double y = e1[2] * e2[0] - e1[0] * e2[2];
@@ -244,39 +301,66 @@ static double tri_area2(const qr_BvhTri *t)
     return x * x + y * y + z * z;
 }
 
+static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
+{
+    size_t nt = s->ntriangles, n = 0;
+    double big = 0;
+    B->idx = malloc((nt + 1) * sizeof *B->idx);
+    B->box = malloc((nt + 1) * sizeof *B->box);
+    B->cent = malloc((nt + 1) * sizeof *B->cent);
+    B->bnodes = malloc((2 * nt + 1) * sizeof *B->bnodes);
+    B->nodes = malloc((nt + 1) * sizeof *B->nodes);
+    if (!B->idx || !B->box || !B->cent || !B->bnodes || !B->nodes) return -1;
+    for (size_t i = 0; i < nt; i++) {
+        const double *p[3];
+        for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
+        if (twice_area2(p[0], p[1], p[2]) == 0) continue;  /* never hit */
+        box_empty(&B->box[i]);
+        for (int c = 0; c < 3; c++) {
+            box_add(&B->box[i], p[c]);
+            for (int k = 0; k < 3; k++) big = fmax(big, fabs(p[c][k]));
+        }
+        for (int k = 0; k < 3; k++) B->cent[i][k] = (p[0][k] + p[1][k] + p[2][k]) / 3;
+        B->idx[n++] = (uint32_t)i;
+    }
+    B->margin = (float)ldexp(big, -19);
+    bvh->ntris = n;
+    bvh->tris = malloc((n + 1) * sizeof *bvh->tris);
+    if (!bvh->tris) return -1;
+    if (n == 0) return 0;
+    if (build(B, 0, n, 0) < 0) return -1;
+    /* The root: the binary root's children, or the root itself if it is a
+       leaf (one lane used). At most one 4-wide node per binary inner node
+       plus this one: B->nodes has room for nt + 1. */
+    uint32_t kids[4] = {B->bnodes[0].left, B->bnodes[0].right};
+    if (is_leaf(&B->bnodes[0])) make_node(B, (uint32_t[4]){0}, 1);
+    else make_node(B, kids, 2);
+    for (size_t i = 0; i < n; i++) {
+        qr_BvhTri *t = &bvh->tris[i];
+        uint32_t id = B->idx[i];
+        for (int c = 0; c < 3; c++)
+            memcpy(t->p[c], s->vertices[s->triangles[id].v[c]], sizeof t->p[c]);
+        t->id = (int32_t)id;
+    }
+    bvh->nodes = B->nodes;
+    bvh->nnodes = B->nn;
+    B->nodes = NULL;
+    return 0;
+}
+
 int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
 {
-    Builder B = {0};
+    Builder B;
+    memset(&B, 0, sizeof B);
     memset(bvh, 0, sizeof *bvh);
-    B.tris = malloc((scene->ntriangles + 1) * sizeof *B.tris);
-    B.cent = malloc((scene->ntriangles + 1) * sizeof *B.cent);
-    B.nodes = malloc((2 * scene->ntriangles + 1) * sizeof *B.nodes);
-    if (!B.tris || !B.cent || !B.nodes) goto nomem;
-
-    size_t n = 0;
-    for (size_t i = 0; i < scene->ntriangles; i++) {
-        qr_BvhTri *t = &B.tris[n];
-        for (int c = 0; c < 3; c++) {
-            memcpy(t->p[c], scene->vertices[scene->triangles[i].v[c]],
-                   sizeof t->p[c]);
-        }
-        t->id = (int32_t)i;
-        if (tri_area2(t) == 0) continue;  /* never hit, see README */
-        for (int k = 0; k < 3; k++)
-            B.cent[n][k] = (t->p[0][k] + t->p[1][k] + t->p[2][k]) / 3;
-        n++;
-    }
-    if (n > 0 && build(&B, 0, n, 0) != QR_OK) goto nomem;
+    int rc = build_all(&B, scene, bvh);
+    free(B.idx);
+    free(B.box);
     free(B.cent);
-    bvh->tris = B.tris;
-    bvh->ntris = n;
-    bvh->nodes = B.nodes;
-    bvh->nnodes = B.nnodes;
-    return QR_OK;
-nomem:
-    free(B.tris);
-    free(B.cent);
+    free(B.bnodes);
     free(B.nodes);
+    if (rc == 0) return QR_OK;
+    qr_bvh_free(bvh);
     return qr_error(err, QR_ENOMEM, "%s: out of memory building the BVH",
                     scene->name);
 }
@@ -294,21 +378,21 @@ void qr_bvh_free(qr_Bvh *bvh)
     memset(bvh, 0, sizeof *bvh);
 }
 
-/* ---- Queries ------------------------------------------------------------ */
+/* ---- Queries ------------------------------------------------------------------ */
 
-/* The ray, prepared once for the watertight test [WBW13] and the slabs. */
+/* The ray, prepared once: sheared for the watertight test [WBW13], and in
+   floats for the boxes, with the slab planes to use first per axis. */
 typedef struct Ray {
-    double o[3], inv[3];
+    double o[3];
     int kx, ky, kz;
     double sx, sy, sz;
+    float fo[3], finv[3];
+    int nearp[3], farp[3];   /* rows of qr_BvhNode.b: lo (0..2) or hi (3..5) */
 } Ray;
 
 static void ray_setup(Ray *r, const double o[3], const double d[3])
 {
     memcpy(r->o, o, sizeof r->o);
-    for (int k = 0; k < 3; k++)
-        /* A zero component gives slab distances 0 or +-huge, never NaN. */
-        r->inv[k] = d[k] != 0 ? 1 / d[k] : copysign(1e300, d[k]);
     int kz = 0;
     for (int k = 1; k < 3; k++)
         if (fabs(d[k]) > fabs(d[kz])) kz = k;
@@ -319,6 +403,14 @@ static void ray_setup(Ray *r, const double o[3], const double d[3])
     r->sx = d[r->kx] / d[kz];
     r->sy = d[r->ky] / d[kz];
     r->sz = 1 / d[kz];
+    for (int k = 0; k < 3; k++) {
+        float df = (float)d[k];
+        r->fo[k] = (float)o[k];
+        /* A zero component gives slab distances 0 or +-huge, never NaN. */
+        r->finv[k] = df != 0 ? 1 / df : copysignf(1e30f, df);
+        r->nearp[k] = r->finv[k] >= 0 ? k : 3 + k;
+        r->farp[k] = r->finv[k] >= 0 ? 3 + k : k;
+    }
 }
 
 /* [WBW13]; updates hit when the triangle is hit nearer than hit->t. */
@@ -348,64 +440,85 @@ static void tri_test(const Ray *r, const qr_BvhTri *tri, qr_Hit *hit)
     hit->tri = tri->id;
 }
 
-/* Slab test; the far distance is widened by 4 eps >= 2 gamma_3 [Ize13]
-   because each slab distance carries at most 1.5 ulp of rounding. */
-static int box_test(const Ray *r, const qr_BvhNode *n, double tmax,
-                    double *tnear)
+/* The four slab tests of a node: a bit per lane whose box the ray enters
+   before tmax, and the entry distances. One loop over the lanes, so that it
+   compiles to vector instructions. */
+static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
+                     float tnear[4])
 {
-    double t0 = 0, t1 = tmax;
-    for (int k = 0; k < 3; k++) {
-        double a = (n->lo[k] - r->o[k]) * r->inv[k];
-        double b = (n->hi[k] - r->o[k]) * r->inv[k];
-        if (a > b) { double s = a; a = b; b = s; }
-        b *= 1 + 4 * DBL_EPSILON;
-        if (a > t0) t0 = a;
-        if (b < t1) t1 = b;
+    const float *nx = n->b[r->nearp[0]], *ny = n->b[r->nearp[1]],
+                *nz = n->b[r->nearp[2]], *fx = n->b[r->farp[0]],
+                *fy = n->b[r->farp[1]], *fz = n->b[r->farp[2]];
+    float t0[4], t1[4];
+    for (int k = 0; k < 4; k++) {
+        float a = (nx[k] - r->fo[0]) * r->finv[0];
+        float b = (ny[k] - r->fo[1]) * r->finv[1];
+        float c = (nz[k] - r->fo[2]) * r->finv[2];
+        float d = (fx[k] - r->fo[0]) * r->finv[0];
+        float e = (fy[k] - r->fo[1]) * r->finv[1];
+        float f = (fz[k] - r->fo[2]) * r->finv[2];
+        float lo = a > b ? a : b, hi = d < e ? d : e;
+        lo = lo > c ? lo : c;
+        hi = hi < f ? hi : f;
+        t0[k] = lo > 0 ? lo : 0;
+        t1[k] = (hi < tmax ? hi : tmax) * (1 + 0x1p-20f);
     }
-    *tnear = t0;
-    return t0 <= t1;
+    unsigned mask = 0;
+    for (int k = 0; k < 4; k++) {
+        tnear[k] = t0[k];
+        mask |= (unsigned)(t0[k] <= t1[k]) << k;
+    }
+    return mask;
+}
+
+static float float_above(double t)
+{
+    float f = (float)t;
+    return (double)f < t ? nextafterf(f, INFINITY) : f;
 }
 
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
                      double tmax, int32_t skip, qr_Hit *hit)
 {
     Ray r;
-    uint32_t stack[STACK];
+    int32_t stack[STACK];
+    float dist[STACK];
     int top = 0;
-    double tn;
     hit->t = tmax;
     hit->tri = -1;
     if (bvh->nnodes == 0) return 0;
     ray_setup(&r, o, d);
-    if (!box_test(&r, &bvh->nodes[0], hit->t, &tn)) return 0;
-    uint32_t ni = 0;
-    for (;;) {
-        const qr_BvhNode *n = &bvh->nodes[ni];
-        if (n->count > 0) {
-            for (uint32_t k = n->index; k < n->index + n->count; k++)
+    stack[top] = 0;
+    dist[top++] = 0;
+    while (top > 0) {
+        int32_t c = stack[--top];
+        if (dist[top] > float_above(hit->t)) continue;  /* beyond the hit */
+        if (c < 0) {
+            uint32_t first = LEAF_FIRST(c), end = first + LEAF_COUNT(c);
+            for (uint32_t k = first; k < end; k++)
                 if (bvh->tris[k].id != skip) tri_test(&r, &bvh->tris[k], hit);
-        } else {
-            uint32_t l = ni + 1, rr = n->index;
-            double tl, tr;
-            int hl = box_test(&r, &bvh->nodes[l], hit->t, &tl);
-            int hr = box_test(&r, &bvh->nodes[rr], hit->t, &tr);
-            if (hl && hr) {
-                /* Visit the nearer child first; the other waits. */
-                if (tr < tl) { uint32_t s = l; l = rr; rr = s; }
-                stack[top++] = rr;
-                ni = l;
-                continue;
-            }
-            if (hl) { ni = l; continue; }
-            if (hr) { ni = rr; continue; }
+            continue;
         }
-        /* Pop, skipping boxes that now lie beyond the hit found. */
-        for (;;) {
-            if (top == 0) return hit->tri >= 0;
-            ni = stack[--top];
-            if (box_test(&r, &bvh->nodes[ni], hit->t, &tn)) break;
+        const qr_BvhNode *n = &bvh->nodes[c];
+        float tn[4];
+        unsigned mask = box4(&r, n, float_above(hit->t), tn);
+        /* Push the lanes hit, farthest first, so the nearest pops next. */
+        int order[4], m = 0;
+        for (int k = 0; k < 4; k++)
+            if (mask >> k & 1) {
+                int j = m++;
+                while (j > 0 && tn[order[j - 1]] < tn[k]) {
+                    order[j] = order[j - 1];
+                    j--;
+                }
+                order[j] = k;
+            }
+        for (int j = 0; j < m; j++) {
+            stack[top] = n->child[order[j]];
+            dist[top++] = tn[order[j]];
         }
     }
+    return hit->tri >= 0;
 }
 
 int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],

@@ -56,11 +56,11 @@ double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);
 
 /* ---- bvh.c ------------------------------------------------------------- */
 
+/* A 4-wide node: the boxes of its four lanes, rows lo x, y, z, hi x, y, z
+   (floats rounded outward), and what each lane holds (bvh.c). */
 typedef struct qr_BvhNode {
-    double lo[3], hi[3];
-    uint32_t index;  /* inner: the right child (the left is the next node);
-                        leaf: the first of its triangles */
-    uint32_t count;  /* leaf: its triangle count; inner: 0 */
+    float b[6][4];
+    int32_t child[4];
 } qr_BvhNode;
 
 typedef struct qr_BvhTri {
