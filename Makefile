@@ -13,7 +13,7 @@ SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
 
 LIB_SRC  = qmcrad.c obj.c halton.c bvh.c raster.c ppm.c
 LIB_HDR  = qmcrad.h qr_internal.h
-TEST_SRC = tests/test.c experiments/study.c
+TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 EXP_SRC  = experiments/converge.c experiments/study.c experiments/study.h
 
 all: qmcrad
@@ -22,15 +22,18 @@ qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
 
 tests/run: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+	$(CC) $(ALL_CFLAGS) -DQR_TEST_ALLOC -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 tests/run-san: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -DQR_TEST_ALLOC -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
 # First the header as C++ (if there is a C++ compiler), then the suite under
 # the sanitizers with smaller loops, then the whole suite.
-test: qmcrad tests/run tests/run-san
+test: qmcrad tests/run tests/run-san $(REPLAYS)
+	./tests/fuzz/replay_obj tests/corpus/obj
+	./tests/fuzz/replay_mtl tests/corpus/mtl
+	./tests/fuzz/replay_image tests/corpus/image
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -45,6 +48,14 @@ check: qmcrad tests/run-san
 demo: qmcrad
 	./qmcrad -n 4e6 --aa 3 --eye 278,273,-800 --at 278,273,0 --fov 39.3 \
 	    -o cornell.ppm --elements cornell.elements scenes/cornell.obj
+
+# One end-to-end run under valgrind's memcheck: no errors, no leaks.
+valgrind: qmcrad
+	valgrind --error-exitcode=1 --leak-check=full --errors-for-leak-kinds=all \
+	    ./qmcrad -q -n 2e4 -j 2 --subdiv 2 --aa 2 --size 64x64 \
+	    --preview-every 5000 -o /tmp/qmcrad-valgrind.ppm \
+	    --elements /tmp/qmcrad-valgrind.elements scenes/cornell.obj
+	rm -f /tmp/qmcrad-valgrind.ppm /tmp/qmcrad-valgrind.elements
 
 # The paper's experiment 2: convergence on the Cornell box (docs/EXPERIMENTS.md).
 experiments/converge: $(EXP_SRC) $(LIB_SRC) $(LIB_HDR)
@@ -69,8 +80,32 @@ bench: bench/bench
 	    cp ../shared/scenes-real/conference.mtl bench/conference/; fi
 	./bench/bench bench/conference/conference.obj
 
+# Fuzzing with libFuzzer (clang). `make fuzz` builds the three harnesses and
+# runs each for FUZZ_SECONDS over a scratch corpus seeded from tests/corpus;
+# findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
+# run tests/corpus through the same harnesses in `make test`.
+FUZZ_CC      ?= clang
+FUZZ_SECONDS ?= 60
+FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
+FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image
+REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image
+
+tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c $(LIB_SRC) $(LIB_HDR)
+	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
+
+tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(LIB_SRC) $(LDLIBS)
+
+fuzz: $(FUZZERS)
+	@mkdir -p tests/fuzz/work
+	for f in obj mtl image; do \
+	    mkdir -p tests/fuzz/work/$$f && \
+	    ./tests/fuzz/fuzz_$$f -max_total_time=$(FUZZ_SECONDS) -timeout=10 \
+	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \
+	        tests/fuzz/work/$$f tests/corpus/$$f || exit 1; done
+
 clean:
 	rm -f qmcrad tests/run tests/run-san experiments/converge bench/bench cornell.elements cornell.ppm
-	rm -rf bench/conference
+	rm -rf bench/conference tests/fuzz/work $(FUZZERS) $(REPLAYS)
 
-.PHONY: all test check demo experiments bench clean
+.PHONY: all test check demo experiments bench fuzz valgrind clean

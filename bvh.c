@@ -505,7 +505,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
         /* Push the lanes hit, farthest first, so the nearest pops next. */
         int order[4], m = 0;
         for (int k = 0; k < 4; k++)
-            if (mask >> k & 1) {
+            if (mask >> k & 1 && n->child[k] != EMPTY) {
                 int j = m++;
                 while (j > 0 && tn[order[j - 1]] < tn[k]) {
                     order[j] = order[j - 1];

@@ -3,6 +3,8 @@
    outputs. Exit status: 0 ok, 1 bad input (or a failed write), 2 bad usage. */
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -34,8 +36,8 @@ static const char *usage_text =
     "\n"
     "Outputs:\n"
     "  --elements FILE   the element table ('-': stdout)\n"
-    "  -o FILE           the picture: FILE.ppm (8-bit sRGB) or FILE.pfm\n"
-    "                    (linear radiance, unscaled)\n"
+    "  -o FILE           the picture: 8-bit sRGB PPM, or linear, unscaled\n"
+    "                    radiance as PFM if FILE ends in .pfm\n"
     "  --preview-every K trace paths N-1 down to 0 and rewrite the picture\n"
     "                    every K paths (the paper's figure 5)\n"
     "\n"
@@ -69,6 +71,25 @@ typedef struct Cli {
     int tty;
 } Cli;
 
+/* SIGINT and SIGTERM set this; the walk stops at its next block of paths,
+   and outputs are written with both signals blocked, so that an interrupt
+   never leaves a partial file. */
+static volatile sig_atomic_t interrupted;
+
+static void on_signal(int sig)
+{
+    interrupted = sig;
+}
+
+static void block_signals(int block)
+{
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(block ? SIG_BLOCK : SIG_UNBLOCK, &set, NULL);
+}
+
 static double now(void)
 {
     struct timespec ts;
@@ -76,16 +97,18 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static void on_progress(void *ud, uint64_t done, uint64_t total)
+static int on_progress(void *ud, uint64_t done, uint64_t total)
 {
     Cli *p = ud;
     double t = now();
+    if (interrupted) return 1;
     /* On a terminal: a line redrawn 4 times a second; in a log: every 10 s. */
-    if (t - p->last < (p->tty ? 0.25 : 10) || done == total) return;
+    if (p->quiet || t - p->last < (p->tty ? 0.25 : 10) || done == total) return 0;
     p->last = t;
     fprintf(stderr, "%sqmcrad: %5.1f%% of %llu paths, %.0f s%s",
             p->tty ? "\r" : "", 100.0 * (double)done / (double)total,
             (unsigned long long)total, t - p->start, p->tty ? "" : "\n");
+    return 0;
 }
 
 static int usage_error(const char *fmt, const char *arg)
@@ -148,7 +171,9 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
         return QR_EINPUT;
     }
     *stops = cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
+    block_signals(1);
     int rc = qr_image_save(img, cli->image, *stops, &err);
+    block_signals(0);
     if (rc != QR_OK) fprintf(stderr, "%s\n", err.message);
     qr_image_free(img);
     return rc;
@@ -198,10 +223,6 @@ static int parse_args(Cli *c, int argc, char **argv)
             } else if (!strcmp(a, "--elements")) {
                 c->elements = v;
             } else if (!strcmp(a, "-o")) {
-                size_t len = strlen(v);
-                if (len < 4 || (strcmp(v + len - 4, ".ppm") &&
-                                strcmp(v + len - 4, ".pfm")))
-                    return usage_error("-o: '%s' must end in .ppm or .pfm", v);
                 c->image = v;
             } else if (!strcmp(a, "--seq")) {
                 if (qr_sequence_parse(v, &c->opt.sequence))
@@ -308,6 +329,14 @@ static void print_summary(const Cli *c, const qr_Scene *scene,
 
 int main(int argc, char **argv)
 {
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    block_signals(0);  /* a signal pending since before the start counts too */
+
     Cli c;
     memset(&c, 0, sizeof c);
     c.opt = qr_options_default();
@@ -329,10 +358,8 @@ int main(int argc, char **argv)
     if (!c.quiet) print_warnings(scene->warnings);
     c.start = c.last = now();
     c.tty = isatty(2);
-    if (!c.quiet) {
-        c.opt.progress = on_progress;
-        c.opt.progress_ud = &c;
-    }
+    c.opt.progress = on_progress;  /* also when quiet: it answers interrupts */
+    c.opt.progress_ud = &c;
     if (c.opt.preview_every) {
         c.opt.preview = on_preview;
         c.opt.preview_ud = &c;
@@ -340,16 +367,30 @@ int main(int argc, char **argv)
     rc = qr_solve(&sol, scene, &c.opt, &err);
     if (c.tty && !c.quiet && now() - c.start >= 0.25)
         fprintf(stderr, "\r%60s\r", "");
+    if (rc == QR_ESTOPPED && interrupted) {
+        fprintf(stderr, "qmcrad: interrupted by signal %d: %s; no table or "
+                        "picture written%s\n", (int)interrupted, err.message,
+                c.opt.preview_every ? " (the last preview stays)" : "");
+        goto done;
+    }
     if (rc != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         goto done;
     }
-    if (c.elements && qr_solution_save(sol, c.elements, &err) != QR_OK) {
+    block_signals(1);
+    rc = c.elements ? qr_solution_save(sol, c.elements, &err) : QR_OK;
+    block_signals(0);
+    if (rc != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         goto done;
     }
     double stops = 0;
     if (c.image && render_and_save(&c, sol, &stops) != QR_OK) goto done;
+    if (interrupted) {
+        fprintf(stderr, "qmcrad: interrupted by signal %d after the outputs "
+                        "were written complete\n", (int)interrupted);
+        goto done;
+    }
     if (!c.quiet) {
         print_summary(&c, scene, sol, now() - t0);
         if (c.image)

@@ -33,9 +33,18 @@ typedef struct Parser {
     int default_material;        /* index of "(default)", -1 until used */
     char unknown[8][16];         /* keywords warned about already */
     int nunknown;
+    int oom;                     /* a warning could not be stored */
 } Parser;
 
 /* ---- Small helpers ------------------------------------------------------ */
+
+/* Bytes that are not printable ASCII (control codes, non-UTF-8 input) are
+   shown as '?', so that a message is always one clean line. */
+static void printable(char *s)
+{
+    for (; *s; s++)
+        if ((unsigned char)*s < 0x20 || (unsigned char)*s > 0x7e) *s = '?';
+}
 
 static int fail(Parser *p, int code, const char *fmt, ...)
 {
@@ -44,6 +53,7 @@ static int fail(Parser *p, int code, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
+    printable(msg);
     return qr_error(p->err, code, "%s:%d: %s", p->file, p->line, msg);
 }
 
@@ -61,12 +71,16 @@ static void warn(Parser *p, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(msg + n, sizeof msg - (size_t)n, fmt, ap);
     va_end(ap);
+    printable(msg);
     size_t len = strlen(msg);
     qr_Scene *s = p->scene;
     if (p->wlen + len + 2 > p->wcap) {
         size_t cap = (p->wlen + len + 2) * 2;
         char *w = realloc(s->warnings, cap);
-        if (!w) return;  /* a warning lost to low memory is not an error */
+        if (!w) {
+            p->oom = 1;  /* reported when the load ends */
+            return;
+        }
         s->warnings = w;
         p->wcap = cap;
     }
@@ -146,6 +160,11 @@ static int each_line(Parser *p, const char *buf, size_t len,
         while (j < len && buf[j] != '\n') j++;
         size_t n = j - i;
         p->line++;
+        if (n > QR_MAX_LINE) {
+            rc = fail(p, QR_EINPUT, "line of %zu bytes (limit %d)", n,
+                      QR_MAX_LINE);
+            break;
+        }
         if (n + 1 > cap) {
             char *l = realloc(line, n + 1);
             if (!l) { rc = nomem(p); break; }
@@ -280,14 +299,31 @@ static int mtl_line(Parser *p, char *line, void *ud)
     return QR_OK;
 }
 
+/* A name that leaves the scene's folder: absolute, or with a ".." part. */
+static int outside(const char *name)
+{
+    if (name[0] == '/' || name[0] == '\\') return 1;
+    for (const char *s = name; *s;) {
+        size_t n = strcspn(s, "/\\");
+        if (n == 2 && s[0] == '.' && s[1] == '.') return 1;
+        s += n;
+        if (*s) s++;
+    }
+    return 0;
+}
+
 static int load_mtl(Parser *p, const char *dir, const char *name,
                     qr_ReadFn read, void *ud)
 {
     char path[1024];
     char *data = NULL;
     size_t len = 0;
+    if (outside(name))
+        return fail(p, QR_EINPUT, "material library '%.200s' is outside the "
+                    "scene's folder", name);
     snprintf(path, sizeof path, "%s%s", dir, name);
     int e = read ? read(ud, path, &data, &len) : ENOENT;
+    if (e == ENOMEM) return nomem(p);
     if (e) return fail(p, QR_EIO, "cannot read material library '%s': %s",
                        path, strerror(e));
     const char *obj_file = p->file;
@@ -388,6 +424,8 @@ static int obj_line(Parser *p, char *line, void *ud)
     char *tok[MAX_TOKENS_PER_LINE];
     int n = tokenize(line, tok, MAX_TOKENS_PER_LINE);
     if (n == 0) return QR_OK;
+    if (n > MAX_TOKENS_PER_LINE)
+        return fail(p, QR_EINPUT, "too many values for '%.40s'", tok[0]);
     const char *kw = tok[0];
     if (!strcmp(kw, "v")) {
         if (n != 4 && n != 5)
@@ -399,8 +437,12 @@ static int obj_line(Parser *p, char *line, void *ud)
                  sizeof *s->vertices))
             return nomem(p);
         for (int k = 0; k < 3; k++) {
-            int rc = parse_number(p, tok[1 + k], &s->vertices[s->nvertices][k]);
+            double *x = &s->vertices[s->nvertices][k];
+            int rc = parse_number(p, tok[1 + k], x);
             if (rc) return rc;
+            if (fabs(*x) > QR_MAX_COORD)
+                return fail(p, QR_EINPUT, "coordinate %g is too large (limit "
+                            "%g)", *x, QR_MAX_COORD);
         }
         s->nvertices++;
     } else if (!strcmp(kw, "f")) {
@@ -476,6 +518,10 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",
              s->ndegenerate);
     }
+    if (p.oom) {
+        qr_scene_free(s);
+        return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+    }
     *out = s;
     return QR_OK;
 }
@@ -523,6 +569,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
     size_t len;
     *out = NULL;
     int e = qr_read_file(NULL, path, &data, &len);
+    if (e == ENOMEM) return qr_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (e) return qr_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
     int rc = qr_scene_parse(out, path, data, len, qr_read_file, NULL, err);
     free(data);

@@ -242,6 +242,11 @@ static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
             w->cdf[w->nemit++] = emitted;
         }
     }
+    if (nt == 0 || s->ndegenerate == nt) {
+        walk_free(w);
+        return qr_error(err, QR_EINPUT, nt ? "%s: all %zu triangles have zero "
+                        "area" : "%s: the scene has no triangles", s->name, nt);
+    }
     if (w->nemit == 0) {
         walk_free(w);
         return qr_error(err, QR_EINPUT,
@@ -529,6 +534,7 @@ typedef struct Job {
     const Walk *w;
     uint64_t a, b, next;
     uint64_t *done, total;   /* for progress reports */
+    int stop;                /* the progress callback asked to stop */
     pthread_mutex_t lock;
 } Job;
 
@@ -549,8 +555,9 @@ static void *worker_run(void *arg)
         uint64_t lo = job->next;
         uint64_t hi = job->b - lo > BLOCK ? lo + BLOCK : job->b;
         job->next = hi;
+        int stop = job->stop;
         pthread_mutex_unlock(&job->lock);
-        if (lo >= job->b) return NULL;
+        if (lo >= job->b || stop) return NULL;
         for (int r = 0; r < w->nranges; r++) {
             uint64_t b = w->ranges[r].begin > lo ? w->ranges[r].begin : lo;
             uint64_t e = w->ranges[r].end < hi ? w->ranges[r].end : hi;
@@ -558,21 +565,22 @@ static void *worker_run(void *arg)
                 trace_range(w, &wk->tally, &wk->h, wk->v, b, e,
                             w->ranges[r].reflections);
         }
-        if (w->opt->progress) {
-            pthread_mutex_lock(&job->lock);
-            *job->done += hi - lo;
-            w->opt->progress(w->opt->progress_ud, *job->done, job->total);
-            pthread_mutex_unlock(&job->lock);
-        }
+        pthread_mutex_lock(&job->lock);
+        *job->done += hi - lo;
+        if (w->opt->progress &&
+            w->opt->progress(w->opt->progress_ud, *job->done, job->total))
+            job->stop = 1;
+        pthread_mutex_unlock(&job->lock);
     }
 }
 
-/* Traces paths a .. b-1 on the workers and adds their tallies to sum. */
-static void trace_interval(const Walk *w, Worker *wk, int nthreads, Tally *sum,
-                           uint64_t a, uint64_t b, uint64_t *done,
-                           uint64_t total)
+/* Traces paths a .. b-1 on the workers and adds their tallies to sum.
+   Returns non-zero if the progress callback stopped it. */
+static int trace_interval(const Walk *w, Worker *wk, int nthreads, Tally *sum,
+                          uint64_t a, uint64_t b, uint64_t *done,
+                          uint64_t total)
 {
-    Job job = {w, a, b, a, done, total, PTHREAD_MUTEX_INITIALIZER};
+    Job job = {w, a, b, a, done, total, 0, PTHREAD_MUTEX_INITIALIZER};
     pthread_t tid[64];
     int started = 0;
     for (int k = 0; k < nthreads; k++) wk[k].job = &job;
@@ -596,6 +604,7 @@ static void trace_interval(const Walk *w, Worker *wk, int nthreads, Tally *sum,
         sum->rays += t->rays;
         t->rays = 0;
     }
+    return job.stop;
 }
 
 /* ---- Results ------------------------------------------------------------------ */
@@ -733,26 +742,29 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
            scaled up, N / (N - N'). */
         for (uint64_t b = hi; b > lo;) {
             uint64_t a = b - lo > opt->preview_every ? b - opt->preview_every : lo;
-            trace_interval(&w, wk, nthreads, &sum, a, b, &done, hi - lo);
+            if (trace_interval(&w, wk, nthreads, &sum, a, b, &done, hi - lo))
+                goto stopped;
             b = a;
             if (opt->preview) {
                 solution_fill(sol, &w, &sum, (double)n / (double)(n - a));
                 sol->trace_seconds = now_seconds() - t0;
-                if ((rc = opt->preview(opt->preview_ud, sol, a)) != 0) {
-                    qr_error(err, rc, "%s: stopped by the preview at path %llu",
-                             s->name, (unsigned long long)a);
-                    goto done;
-                }
+                if (opt->preview(opt->preview_ud, sol, a) != 0) goto stopped;
             }
         }
-    } else {
-        trace_interval(&w, wk, nthreads, &sum, lo, hi, &done, hi - lo);
+    } else if (trace_interval(&w, wk, nthreads, &sum, lo, hi, &done, hi - lo)) {
+        goto stopped;
     }
     sol->trace_seconds = now_seconds() - t0;
     solution_fill(sol, &w, &sum, 1);
     *out = sol;
     sol = NULL;
     rc = QR_OK;
+    goto done;
+stopped:
+    rc = qr_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu paths "
+                  "(%.1f%%)", s->name, (unsigned long long)done,
+                  (unsigned long long)(hi - lo),
+                  100.0 * (double)done / (double)(hi - lo));
 done:
     qr_solution_free(sol);
     workers_free(wk, nthreads);

@@ -39,6 +39,14 @@
 #endif
 /* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
    reflections needs 2j + 4 of them (ALGORITHM.md section 3). */
+/* The largest vertex coordinate accepted; float boxes and squared lengths
+   stay far from overflow below it. */
+#ifndef QR_MAX_COORD
+#define QR_MAX_COORD 1e18
+#endif
+#ifndef QR_MAX_LINE
+#define QR_MAX_LINE (64 << 20)   /* bytes in one line of an OBJ or MTL file */
+#endif
 #ifndef QR_MAX_IMAGE
 #define QR_MAX_IMAGE 16384   /* pixels per side */
 #endif
@@ -59,7 +67,8 @@ enum {
     QR_OK = 0,
     QR_EINPUT = -1,   /* a bad scene file or bad options */
     QR_ENOMEM = -2,   /* an allocation failed */
-    QR_EIO = -3       /* a file could not be read or written */
+    QR_EIO = -3,      /* a file could not be read or written */
+    QR_ESTOPPED = -4  /* the progress or preview callback asked to stop */
 };
 
 typedef struct qr_Error {
@@ -121,13 +130,14 @@ int qr_sequence_parse(const char *name, qr_Sequence *seq);
 
 typedef struct qr_Solution qr_Solution;
 
-/* Called now and then from qr_solve: paths traced so far of all. With
-   several threads it is called from any of them, one call at a time. */
-typedef void (*qr_ProgressFn)(void *ud, uint64_t done, uint64_t total);
+/* Called after every block of paths: paths traced so far of all. With
+   several threads it is called from any of them, one call at a time. A
+   non-zero return stops the solve (QR_ESTOPPED), for an interrupt. */
+typedef int (*qr_ProgressFn)(void *ud, uint64_t done, uint64_t total);
 /* Progressive preview (figure 5 of [Kel96]): called after paths
    N-1 .. remaining have been traced, with the partial powers scaled by
    N / (N - remaining); the last call (remaining = 0) is the final result.
-   A non-zero return stops the solve with that code. */
+   A non-zero return stops the solve (QR_ESTOPPED). */
 typedef int (*qr_PreviewFn)(void *ud, const qr_Solution *partial,
                             uint64_t remaining);
 

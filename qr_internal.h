@@ -9,6 +9,19 @@
 #include <stdio.h>
 #include "qmcrad.h"
 
+/* Built with -DQR_TEST_ALLOC, every allocation of the library goes through
+   hooks that a test can make fail at the n-th call (tests/alloc.c). Every
+   .c file includes <stdlib.h> before this header. */
+#ifdef QR_TEST_ALLOC
+#include <stdlib.h>
+void *qr_test_malloc(size_t n);
+void *qr_test_calloc(size_t n, size_t size);
+void *qr_test_realloc(void *p, size_t n);
+#define malloc(n) qr_test_malloc(n)
+#define calloc(n, s) qr_test_calloc(n, s)
+#define realloc(p, n) qr_test_realloc(p, n)
+#endif
+
 /* A broken invariant is a bug in qmcrad, not a user mistake. */
 #include <assert.h>
 #define QR_ASSERT(c) assert(c)

@@ -5,7 +5,9 @@
 
    QR_TEST_QUICK=1 (the sanitizer build) shrinks the loop counts, never the
    tolerances. Run from the repository root: the CLI tests call ./qmcrad. */
+#include <errno.h>
 #include <math.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -1262,6 +1264,7 @@ static int mem_read(void *ud, const char *path, char **data, size_t *len)
     if (!data) return 0;
     *len = strlen(mtl);
     *data = malloc(*len + 1);
+    if (!*data) return ENOMEM;
     memcpy(*data, mtl, *len + 1);
     return 0;
 }
@@ -1553,6 +1556,270 @@ static void test_study(void)
     study_ref_free(&r2);
 }
 
+/* ---- 13. Out of memory: every allocation failing in turn ------------------------- */
+
+extern long qr_alloc_fail_at, qr_alloc_count;
+
+/* Load, solve, render and save a small scene with allocation k failing:
+   returns the status, QR_OK once k is past the last allocation. */
+static int run_with_failure(long k, const char *ppm, int *reached)
+{
+    const char *obj = "mtllib m.mtl\nusemtl lamp\nv 0 0 0\nv 1 0 0\nv 1 1 0\n"
+                      "v 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 2 3 4\n"
+                      "usemtl wall\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\n"
+                      "f 4 8 5 1\nf 1 1 2\n";
+    const char *mtl = "newmtl lamp\nKd 0.5 0.5 0.5\nKe 1 1 1\nnewmtl wall\n"
+                      "Kd 0.7 0.7 0.7\nmap_Kd nowhere.png\n";
+    qr_Scene *s = NULL;
+    qr_Solution *sol = NULL;
+    qr_Image *img = NULL;
+    qr_Error err;
+    qr_alloc_count = 0;
+    qr_alloc_fail_at = k;
+    int rc = qr_scene_parse(&s, "oom.obj", obj, strlen(obj), mem_read,
+                            (void *)mtl, &err);
+    if (rc == QR_OK) {
+        qr_Options opt = qr_options_default();
+        opt.paths = 2000;
+        opt.threads = 1;
+        opt.subdiv = 2;
+        opt.preview_every = 900;
+        rc = qr_solve(&sol, s, &opt, &err);
+    }
+    if (rc == QR_OK) {
+        qr_RenderOptions ro = qr_render_options_default();
+        ro.camera = qr_camera_default(sol, 16, 12, 40);
+        ro.aa = 2;
+        rc = qr_render(&img, sol, &ro, &err);
+    }
+    if (rc == QR_OK) rc = qr_image_save(img, ppm, 0, &err);
+    *reached = qr_alloc_count <= k;  /* the failure was never reached */
+    qr_alloc_fail_at = -1;
+    if (rc != QR_OK && (rc != QR_ENOMEM || !strstr(err.message, "out of memory")))
+        printf("allocation %ld: code %d, '%s'\n", k, rc, err.message);
+    qr_image_free(img);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+    return rc;
+}
+
+static void test_out_of_memory(void)
+{
+    char ppm[300];
+    snprintf(ppm, sizeof ppm, "%s/oom.ppm", tmpdir);
+    int bad = 0, reached = 0;
+    long k;
+    for (k = 0; k < 100000 && !reached; k++) {
+        int rc = run_with_failure(k, ppm, &reached);
+        if (reached) bad += rc != QR_OK;
+        else bad += rc != QR_ENOMEM;
+    }
+    printf("out of memory: each of the %ld allocations failed in turn\n", k - 1);
+    CHECK(bad == 0 && reached && k > 20, "out of memory: %d runs did not fail "
+          "cleanly with QR_ENOMEM (of %ld)", bad, k);
+}
+
+/* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
+
+/* Runs ./qmcrad with args (NULL-terminated) and sends it sig at once. The
+   signal is blocked across fork and exec, so it stays pending until qmcrad
+   has installed its handler: the outcome does not depend on timing. */
+static int run_interrupted(char *const *args, int sig, char *errbuf, size_t len)
+{
+    char errpath[300];
+    snprintf(errpath, sizeof errpath, "%s/int.txt", tmpdir);
+    sigset_t set, old;
+    sigemptyset(&set);
+    sigaddset(&set, sig);
+    sigprocmask(SIG_BLOCK, &set, &old);
+    pid_t pid = fork();
+    if (pid == 0) {
+        FILE *f = freopen(errpath, "w", stderr);
+        (void)f;
+        execv("./qmcrad", args);
+        _exit(127);
+    }
+    sigprocmask(SIG_SETMASK, &old, NULL);
+    kill(pid, sig);
+    int st;
+    waitpid(pid, &st, 0);
+    FILE *f = fopen(errpath, "rb");
+    size_t n = f ? fread(errbuf, 1, len - 1, f) : 0;
+    errbuf[n] = 0;
+    if (f) fclose(f);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+}
+
+static int folder_has(const char *prefix)
+{
+    char cmd[600];
+    snprintf(cmd, sizeof cmd, "ls %s* >/dev/null 2>&1", prefix);
+    return system(cmd) == 0;
+}
+
+static void test_interrupts(void)
+{
+    char table[300], image[300], errs[2048];
+    snprintf(table, sizeof table, "%s/int.elements", tmpdir);
+    snprintf(image, sizeof image, "%s/int.ppm", tmpdir);
+    char *a1[] = {"qmcrad", "-n", "1e9", "--elements", table, "-o", image,
+                  "scenes/cornell.obj", NULL};
+    int st = run_interrupted(a1, SIGINT, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "interrupted by signal 2") &&
+          strstr(errs, "stopped after") && !folder_has(table) &&
+          !folder_has(image), "SIGINT: status %d, '%s'", st, errs);
+    char *a2[] = {"qmcrad", "-q", "-n", "1e9", "-j", "2", "--elements", table,
+                  "scenes/furnace.obj", NULL};
+    st = run_interrupted(a2, SIGTERM, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "interrupted by signal 15") &&
+          !folder_has(table), "SIGTERM: status %d, '%s'", st, errs);
+
+    /* A full disk: /dev/full is written in place and fails; a regular file
+       is never left half-written (nothing is there after the failure). */
+    st = run_cli("-q -n 1e4 --elements /dev/full scenes/squares.obj", errs,
+                 sizeof errs);
+    CHECK(st == 1 && strstr(errs, "/dev/full: write failed"), "/dev/full "
+          "table: %d '%s'", st, errs);
+    st = run_cli("-q -n 1e4 -o /dev/full scenes/squares.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "/dev/full: write failed"), "/dev/full "
+          "picture: %d '%s'", st, errs);
+    qr_Image img = {4, 4, NULL};
+    img.rgb = calloc(48, sizeof *img.rgb);
+    qr_Error err;
+    CHECK(qr_image_save(&img, "/dev/full", 0, &err) == QR_EIO &&
+          strstr(err.message, "No space left"), "qr_image_save to /dev/full");
+    free(img.rgb);
+    /* A table to standard output through a pipe. */
+    st = run_cli("-q -n 1e3 --elements - scenes/squares.obj", NULL, 0);
+    CHECK(st == 0, "table to stdout: %d", st);
+}
+
+static void test_hostile(void)
+{
+    char obj[4096], errs[2048], args[1200];
+    const char *tri = "mtllib bad.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\n";
+#define HOSTILE(extra, mtl, want)                                             \
+    do {                                                                      \
+        snprintf(obj, sizeof obj, "%s%s", tri, extra);                        \
+        bad_input(obj, mtl, want);                                            \
+    } while (0)
+    HOSTILE("f 1 2 99999999999999999999999\n", NULL,
+            "bad.obj:6: vertex index 99999999999999999999999 out of range");
+    HOSTILE("f 1 2 -99999999999999999999\n", NULL, "out of range");
+    HOSTILE("v 1e300 0 0\nf 1 2 3\n", NULL,
+            "bad.obj:6: coordinate 1e+300 is too large");
+    HOSTILE("f 1 1 1\nf 2 2 2\n", NULL, "all 2 triangles have zero area");
+    HOSTILE("f 1 2 3\n", "newmtl m\nKd 1 1 1\nKe 1 1 1\n",
+            "every surface reflects all light");
+    HOSTILE("f 1 2 3\n", "newmtl m\nKd 0.5 0.5 0.5\nKe 0 0 0\nKe 1 nan 1\n",
+            "bad.mtl:4: number 'nan' is not finite");
+    bad_input("mtllib ../outside.mtl\nv 0 0 0\n", NULL,
+              "bad.obj:1: material library '../outside.mtl' is outside the "
+              "scene's folder");
+    bad_input("mtllib /etc/passwd\nv 0 0 0\n", NULL,
+              "bad.obj:1: material library '/etc/passwd' is outside");
+    char dir[300];
+    snprintf(dir, sizeof dir, "%s/adir.mtl", tmpdir);
+    mkdir(dir, 0700);
+    bad_input("mtllib adir.mtl\nv 0 0 0\n", NULL,
+              "cannot read material library");
+    /* An emitter of zero area, the only one. */
+    HOSTILE("v 2 0 0\nf 1 2 4\nusemtl w\nf 1 2 3\n",
+            "newmtl m\nKd 0.5 0.5 0.5\nKe 1 1 1\nnewmtl w\nKd 0.5 0.5 0.5\n",
+            "the scene has no light");
+#undef HOSTILE
+
+    /* Non-UTF-8 bytes are shown as '?' in a message; an unknown statement
+       made of them is a warning. */
+    write_text("bad.mtl", "newmtl m\n\xff\xfe\x80 1 2\nKd 0.5\nKe 1\n");
+    write_text("bad.obj", "mtllib bad.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\n"
+                          "v 0 1 0\nf 1 2 3\n");
+    snprintf(args, sizeof args, "-n 100 %s/bad.obj", tmpdir);
+    int st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 0 && strstr(errs, "bad.mtl:2: unknown statement '\?\?\?' ignored"),
+          "non-UTF-8 statement: %d %s", st, errs);
+    write_text("bad.mtl", "newmtl m\nKd 0.5 0.5 0.5\nKe 1 1 1\n");
+    write_text("bad.obj", "mtllib bad.mtl\nusemtl \xff\xfe\n");
+    snprintf(args, sizeof args, "-q %s/bad.obj", tmpdir);
+    st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "unknown material '\?\?'"), "non-UTF-8: %s",
+          errs);
+
+    /* Big inputs: a face of 10^5 corners; 10^6 vertices and no face. */
+    size_t cap = 64u << 20, n = 0;
+    char *big = malloc(cap);
+    n += (size_t)sprintf(big + n, "mtllib bad.mtl\nusemtl m\n");
+    for (int k = 0; k < 100000; k++) {
+        double a = 2 * PI * k / 100000;
+        n += (size_t)sprintf(big + n, "v %.9f %.9f 0\n", cos(a), sin(a));
+    }
+    n += (size_t)sprintf(big + n, "f");
+    for (int k = 1; k <= 100000; k++) n += (size_t)sprintf(big + n, " %d", k);
+    n += (size_t)sprintf(big + n, "\n");
+    write_text("big.obj", big);
+    snprintf(args, sizeof args, "./qmcrad -q -n 2000 --elements - %s/big.obj | "
+             "wc -l", tmpdir);
+    FILE *p = popen(args, "r");
+    long lines = 0;
+    if (p && fscanf(p, "%ld", &lines) != 1) lines = -1;
+    if (p) pclose(p);
+    CHECK(lines > 99998, "face of 10^5 corners: %ld table lines", lines);
+    n = (size_t)sprintf(big, "mtllib bad.mtl\nusemtl m\n");
+    for (int k = 0; k < 1000000; k++)
+        n += (size_t)sprintf(big + n, "v %d 0 0\n", k);
+    write_text("verts.obj", big);
+    snprintf(args, sizeof args, "-q %s/verts.obj", tmpdir);
+    st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "the scene has no triangles"), "10^6 vertices, "
+          "no face: %d %s", st, errs);
+    free(big);
+}
+
+/* ---- 15. Numerics: scale and offset --------------------------------------------- */
+
+static void test_numerics(void)
+{
+    const double scales[4] = {1e-6, 1e6, 1, 1e-3}, offsets[4] = {0, 0, 1e5, -3e4};
+    for (int k = 0; k < 4; k++) {
+        qr_Scene *s;
+        qr_Error err;
+        if (qr_scene_load(&s, "scenes/furnace.obj", &err) != QR_OK) return;
+        for (size_t i = 0; i < s->nvertices; i++)
+            for (int c = 0; c < 3; c++)
+                s->vertices[i][c] = s->vertices[i][c] * scales[k] + offsets[k];
+        qr_Solution *sol = solve(s, quick ? 100000 : 1000000, QR_SEQ_HALTON);
+        if (!sol) {
+            CHECK(0, "numerics %d", k);
+            qr_scene_free(s);
+            continue;
+        }
+        double a = 0, m = 0, worst = 0;
+        int finite = 1;
+        for (size_t i = 0; i < sol->nelements; i++) {
+            const qr_Element *e = &sol->elements[i];
+            a += e->area;
+            m += e->area * e->L[0];
+            worst = fmax(worst, fabs(e->L[0] / 2 - 1));
+            finite &= isfinite(e->area);
+            for (int c = 0; c < 3; c++)
+                finite &= isfinite(e->phi[c]) && isfinite(e->L[c]) &&
+                          isfinite(e->le[c]) && isfinite(e->rho[c]);
+        }
+        m /= a;
+        printf("furnace x %g + %g: mean L %.6f, worst %.3f%%, escaped %g\n",
+               scales[k], offsets[k], m, 100 * worst,
+               sol->escaped[0] / sol->emitted[0]);
+        CHECK(finite, "numerics %g + %g: a value is not finite", scales[k],
+              offsets[k]);
+        CHECK(fabs(m / 2 - 1) < 0.005 && worst < (quick ? 0.15 : 0.05) &&
+              sol->escaped[0] == 0, "furnace x %g + %g: mean %.6f, worst %.3f%%, "
+              "escaped %g", scales[k], offsets[k], m, 100 * worst,
+              sol->escaped[0]);
+        qr_solution_free(sol);
+        qr_scene_free(s);
+    }
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -1577,6 +1844,10 @@ int main(void)
     test_sphere();
     test_energy();
     test_study();
+    test_out_of_memory();
+    test_interrupts();
+    test_hostile();
+    test_numerics();
 
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
