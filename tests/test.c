@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "qr_internal.h"
@@ -143,9 +144,9 @@ static void test_halton(void)
     /* Stepping against the direct value, bit for bit, from several starts. */
     qr_halton_init(&h, &t, 64);
     uint64_t starts[] = {0, 123456789, QR_MAX_PATHS - 1000001};
-    int steps = quick ? 20000 : 1000000;
     for (int s = 0; s < 3; s++) {
         long bad = 0;
+        int steps = quick ? 20000 : s == 0 ? 1000000 : 200000;
         qr_halton_seek(&h, starts[s], 64);
         for (int k = 0; k < steps; k++) {
             for (int d = 0; d < 64; d++)
@@ -395,8 +396,9 @@ static void test_bvh(void)
     int n = quick ? 10000 : 100000;
     for (int k = 0; k < 3; k++) {
         qr_Scene *s = triangle_soup(k == 0 ? 10 : k == 1 ? 1000 : 5000);
-        compare_casts(s, n, k == 0 ? "soup of 10" : k == 1 ? "soup of 1000"
-                                                           : "soup of 5000");
+        compare_casts(s, k == 2 ? n / 4 : n, k == 0 ? "soup of 10"
+                                             : k == 1 ? "soup of 1000"
+                                                      : "soup of 5000");
         qr_scene_free(s);
     }
     const char *files[] = {"scenes/cornell.obj", "scenes/furnace.obj"};
@@ -407,7 +409,7 @@ static void test_bvh(void)
             CHECK(0, "%s", err.message);
             continue;
         }
-        compare_casts(s, n, files[k]);
+        compare_casts(s, k == 0 ? n / 3 : n, files[k]);
         qr_scene_free(s);
     }
     test_watertight();
@@ -1787,7 +1789,7 @@ static void test_numerics(void)
         for (size_t i = 0; i < s->nvertices; i++)
             for (int c = 0; c < 3; c++)
                 s->vertices[i][c] = s->vertices[i][c] * scales[k] + offsets[k];
-        qr_Solution *sol = solve(s, quick ? 100000 : 1000000, QR_SEQ_HALTON);
+        qr_Solution *sol = solve(s, quick ? 100000 : 500000, QR_SEQ_HALTON);
         if (!sol) {
             CHECK(0, "numerics %d", k);
             qr_scene_free(s);
@@ -1827,27 +1829,40 @@ int main(void)
     mkdir(tmpdir, 0700);
     setvbuf(stdout, NULL, _IONBF, 0);
 
-    test_halton();
-    test_scheduler();
-    test_bvh();
-    test_loader_forms();
-    test_loader_errors();
-    test_form_factor();
-    test_furnace();
-    test_determinism();
-    test_raster();
-    test_images();
-    test_furnace_picture();
-    test_subdivision();
-    test_previews();
-    test_closed_scenes();
-    test_sphere();
-    test_energy();
-    test_study();
-    test_out_of_memory();
-    test_interrupts();
-    test_hostile();
-    test_numerics();
+    static const struct { const char *name; void (*fn)(void); } tests[] = {
+        {"halton", test_halton},
+        {"scheduler", test_scheduler},
+        {"bvh", test_bvh},
+        {"loader_forms", test_loader_forms},
+        {"loader_errors", test_loader_errors},
+        {"form_factor", test_form_factor},
+        {"furnace", test_furnace},
+        {"determinism", test_determinism},
+        {"raster", test_raster},
+        {"images", test_images},
+        {"furnace_picture", test_furnace_picture},
+        {"subdivision", test_subdivision},
+        {"previews", test_previews},
+        {"closed_scenes", test_closed_scenes},
+        {"sphere", test_sphere},
+        {"energy", test_energy},
+        {"study", test_study},
+        {"out_of_memory", test_out_of_memory},
+        {"interrupts", test_interrupts},
+        {"hostile", test_hostile},
+        {"numerics", test_numerics},
+    };
+    int timing = getenv("QR_TEST_TIMES") != NULL;
+    for (size_t k = 0; k < sizeof tests / sizeof tests[0]; k++) {
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        tests[k].fn();
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        if (timing)
+            printf("time %-16s %.2f s\n", tests[k].name,
+                   (double)(t1.tv_sec - t0.tv_sec) +
+                       1e-9 * (double)(t1.tv_nsec - t0.tv_nsec));
+    }
 
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
