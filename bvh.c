@@ -46,21 +46,30 @@
 #define LEAF_FIRST(c) ((uint32_t)(-1 - (c)) / LEAF_MAX)
 #define LEAF_COUNT(c) ((uint32_t)(-1 - (c)) % LEAF_MAX + 1)
 
+/* Boxes of the build are floats, rounded outward from the triangles'
+   double corners, so that every union of them is conservative too. */
 typedef struct Box {
-    double lo[3], hi[3];
+    float lo[3], hi[3];
 } Box;
+
+/* A triangle as the build sees it: its box, its centroid, its index. The
+   array of them is permuted in place as the tree is built, so the inner
+   loops read it in order. */
+typedef struct Prim {
+    Box box;
+    float c[3];
+    uint32_t id;
+} Prim;
 
 /* A node of the binary tree, before the collapse. */
 typedef struct BNode {
     Box box;
     uint32_t left, right;  /* children; for a leaf, right = 0 */
-    uint32_t first, count; /* leaf: idx[first .. first + count - 1] */
+    uint32_t first, count; /* leaf: prim[first .. first + count - 1] */
 } BNode;
 
 typedef struct Builder {
-    uint32_t *idx;         /* triangles, permuted as the tree is built */
-    Box *box;              /* per triangle */
-    double (*cent)[3];
+    Prim *prim;
     BNode *bnodes;
     size_t nb;
     qr_BvhNode *nodes;
@@ -71,73 +80,91 @@ typedef struct Builder {
 static void box_empty(Box *b)
 {
     for (int k = 0; k < 3; k++) {
-        b->lo[k] = DBL_MAX;
-        b->hi[k] = -DBL_MAX;
+        b->lo[k] = FLT_MAX;
+        b->hi[k] = -FLT_MAX;
     }
 }
 
-static void box_add(Box *b, const double p[3])
+/* Branch-free minima and maxima: the build's inner loops are made of them. */
+static void box_add(Box *b, const float p[3])
 {
     for (int k = 0; k < 3; k++) {
-        if (p[k] < b->lo[k]) b->lo[k] = p[k];
-        if (p[k] > b->hi[k]) b->hi[k] = p[k];
+        b->lo[k] = p[k] < b->lo[k] ? p[k] : b->lo[k];
+        b->hi[k] = p[k] > b->hi[k] ? p[k] : b->hi[k];
     }
 }
 
+/* An empty c (lo = FLT_MAX, hi = -FLT_MAX) changes nothing. */
 static void box_merge(Box *b, const Box *c)
 {
-    if (c->lo[0] > c->hi[0]) return;  /* empty */
-    box_add(b, c->lo);
-    box_add(b, c->hi);
+    for (int k = 0; k < 3; k++) {
+        b->lo[k] = c->lo[k] < b->lo[k] ? c->lo[k] : b->lo[k];
+        b->hi[k] = c->hi[k] > b->hi[k] ? c->hi[k] : b->hi[k];
+    }
 }
 
 static double box_area(const Box *b)
 {
     double e[3];
     if (b->lo[0] > b->hi[0]) return 0;
-    for (int k = 0; k < 3; k++) e[k] = b->hi[k] - b->lo[k];
+    for (int k = 0; k < 3; k++) e[k] = (double)b->hi[k] - b->lo[k];
     return 2 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
+}
+
+/* A float at most x (up = 0) or at least x (up = 1), widened by margin. */
+static float round_out(double x, float margin, int up)
+{
+    double y = up ? x + margin : x - margin;
+    float f = (float)y;
+    if (up ? (double)f < y : (double)f > y)
+        f = nextafterf(f, up ? INFINITY : -INFINITY);
+    return f;
 }
 
 /* ---- The binary build ------------------------------------------------------ */
 
-static int bin_of(double c, double lo, double scale)
+static int bin_of(float c, double lo, double scale)
 {
     int k = (int)((c - lo) * scale);
     return k < 0 ? 0 : k >= BINS ? BINS - 1 : k;
 }
 
-/* Best SAH split of idx[first .. first+n-1] over BINS bins per axis. Returns
-   its cost in triangle tests (DBL_MAX: no split) and sets axis and bin. */
+/* Best SAH split of prim[first .. first+n-1] over BINS bins per axis. Returns
+   its cost in triangle tests (DBL_MAX: no split) and sets axis and bin.
+   One pass over the triangles fills the bins of all three axes. */
 static double best_split(const Builder *B, size_t first, size_t n,
                          const Box *cb, const Box *nb, int *axis, int *split)
 {
-    double best = DBL_MAX, area = box_area(nb);
+    Box bins[3][BINS];
+    size_t count[3][BINS] = {{0}};
+    double scale[3], best = DBL_MAX, area = box_area(nb);
     for (int a = 0; a < 3; a++) {
-        double extent = cb->hi[a] - cb->lo[a];
-        if (!(extent > 0)) continue;
-        double scale = BINS / extent;
-        Box bins[BINS], right[BINS];
-        size_t count[BINS] = {0};
-        for (int k = 0; k < BINS; k++) box_empty(&bins[k]);
-        for (size_t i = first; i < first + n; i++) {
-            uint32_t t = B->idx[i];
-            int k = bin_of(B->cent[t][a], cb->lo[a], scale);
-            box_merge(&bins[k], &B->box[t]);
-            count[k]++;
+        double extent = (double)cb->hi[a] - cb->lo[a];
+        scale[a] = extent > 0 ? BINS / extent : 0;
+        for (int k = 0; k < BINS; k++) box_empty(&bins[a][k]);
+    }
+    for (size_t i = first; i < first + n; i++) {
+        const Prim *p = &B->prim[i];
+        for (int a = 0; a < 3; a++) {
+            int k = bin_of(p->c[a], cb->lo[a], scale[a]);
+            box_merge(&bins[a][k], &p->box);
+            count[a][k]++;
         }
+    }
+    for (int a = 0; a < 3; a++) {
+        if (scale[a] == 0) continue;  /* all centroids in one plane */
         /* Sweep from the right, then from the left over split positions. */
-        right[BINS - 1] = bins[BINS - 1];
+        Box right[BINS], left;
+        right[BINS - 1] = bins[a][BINS - 1];
         for (int k = BINS - 2; k >= 0; k--) {
             right[k] = right[k + 1];
-            box_merge(&right[k], &bins[k]);
+            box_merge(&right[k], &bins[a][k]);
         }
-        Box left;
         size_t nl = 0;
         box_empty(&left);
         for (int s = 1; s < BINS; s++) {
-            box_merge(&left, &bins[s - 1]);
-            nl += count[s - 1];
+            box_merge(&left, &bins[a][s - 1]);
+            nl += count[a][s - 1];
             if (nl == 0 || nl == n) continue;
             double c = TRAVERSAL_COST + (box_area(&left) * (double)nl +
                         box_area(&right[s]) * (double)(n - nl)) / area;
@@ -151,35 +178,29 @@ static double best_split(const Builder *B, size_t first, size_t n,
     return best;
 }
 
-typedef struct Key {
-    double c;   /* the centroid's coordinate on the split axis */
-    uint32_t t;
-} Key;
-
-static int cmp_key(const void *a, const void *b)
-{
-    const Key *x = a, *y = b;
-    if (x->c != y->c) return x->c < y->c ? -1 : 1;
-    return (x->t > y->t) - (x->t < y->t);  /* a total order: deterministic */
-}
+/* qsort has no context argument: one comparator per axis, ties broken by
+   the triangle's index so that the order is total and deterministic. */
+#define CMP_AXIS(name, a)                                                     \
+    static int name(const void *x, const void *y)                             \
+    {                                                                         \
+        const Prim *p = x, *q = y;                                            \
+        if (p->c[a] != q->c[a]) return p->c[a] < q->c[a] ? -1 : 1;            \
+        return (p->id > q->id) - (p->id < q->id);                             \
+    }
+CMP_AXIS(cmp_x, 0)
+CMP_AXIS(cmp_y, 1)
+CMP_AXIS(cmp_z, 2)
 
 /* The rare fallback for inputs that defeat the bins: sort along the axis
-   and split at the median. Returns 0 when out of memory. */
+   and split at the median. */
 static size_t median_split(Builder *B, size_t first, size_t n, int axis)
 {
-    Key *key = malloc(n * sizeof *key);
-    if (!key) return 0;
-    for (size_t k = 0; k < n; k++) {
-        key[k].t = B->idx[first + k];
-        key[k].c = B->cent[key[k].t][axis];
-    }
-    qsort(key, n, sizeof *key, cmp_key);
-    for (size_t k = 0; k < n; k++) B->idx[first + k] = key[k].t;
-    free(key);
+    int (*cmp[3])(const void *, const void *) = {cmp_x, cmp_y, cmp_z};
+    qsort(B->prim + first, n, sizeof *B->prim, cmp[axis]);
     return n / 2;
 }
 
-/* Builds the subtree of idx[first .. first+n-1]; returns its node or -1. */
+/* Builds the subtree of prim[first .. first+n-1]; returns its node or -1. */
 static long build(Builder *B, size_t first, size_t n, int depth)
 {
     size_t me = B->nb++;
@@ -187,8 +208,8 @@ static long build(Builder *B, size_t first, size_t n, int depth)
     box_empty(&nb);
     box_empty(&cb);
     for (size_t i = first; i < first + n; i++) {
-        box_merge(&nb, &B->box[B->idx[i]]);
-        box_add(&cb, B->cent[B->idx[i]]);
+        box_merge(&nb, &B->prim[i].box);
+        box_add(&cb, B->prim[i].c);
     }
     B->bnodes[me] = (BNode){nb, 0, 0, (uint32_t)first, (uint32_t)n};
     if (n <= 1) return (long)me;
@@ -202,17 +223,18 @@ static long build(Builder *B, size_t first, size_t n, int depth)
         int a = 0;
         for (int k = 1; k < 3; k++)
             if (cb.hi[k] - cb.lo[k] > cb.hi[a] - cb.lo[a]) a = k;
-        if ((nl = median_split(B, first, n, a)) == 0) return -1;
+        nl = median_split(B, first, n, a);
     } else {
         if (cost >= (double)n && n <= LEAF_MAX) return (long)me;
-        double lo = cb.lo[axis], scale = BINS / (cb.hi[axis] - cb.lo[axis]);
+        double lo = cb.lo[axis], scale = BINS / ((double)cb.hi[axis] - cb.lo[axis]);
         size_t i = first, j = first + n;
         while (i < j) {
-            uint32_t t = B->idx[i];
-            if (bin_of(B->cent[t][axis], lo, scale) < split) i++;
-            else {
-                B->idx[i] = B->idx[--j];
-                B->idx[j] = t;
+            if (bin_of(B->prim[i].c[axis], lo, scale) < split) {
+                i++;
+            } else {
+                Prim t = B->prim[i];
+                B->prim[i] = B->prim[--j];
+                B->prim[j] = t;
             }
         }
         nl = i - first;
@@ -231,16 +253,6 @@ static long build(Builder *B, size_t first, size_t n, int depth)
 static int is_leaf(const BNode *b)
 {
     return b->right == 0;
-}
-
-/* A float at most x (lo) or at least x (hi), widened by the margin. */
-static float round_out(double x, float margin, int up)
-{
-    double y = up ? x + margin : x - margin;
-    float f = (float)y;
-    if (up ? (double)f < y : (double)f > y)
-        f = nextafterf(f, up ? INFINITY : -INFINITY);
-    return f;
 }
 
 /* Makes the 4-wide node whose lanes are the binary nodes kids[0 .. n-1];
@@ -305,23 +317,24 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
     double big = 0;
-    B->idx = malloc((nt + 1) * sizeof *B->idx);
-    B->box = malloc((nt + 1) * sizeof *B->box);
-    B->cent = malloc((nt + 1) * sizeof *B->cent);
+    B->prim = malloc((nt + 1) * sizeof *B->prim);
     B->bnodes = malloc((2 * nt + 1) * sizeof *B->bnodes);
     B->nodes = malloc((nt + 1) * sizeof *B->nodes);
-    if (!B->idx || !B->box || !B->cent || !B->bnodes || !B->nodes) return -1;
+    if (!B->prim || !B->bnodes || !B->nodes) return -1;
     for (size_t i = 0; i < nt; i++) {
         const double *p[3];
         for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
         if (twice_area2(p[0], p[1], p[2]) == 0) continue;  /* never hit */
-        box_empty(&B->box[i]);
-        for (int c = 0; c < 3; c++) {
-            box_add(&B->box[i], p[c]);
-            for (int k = 0; k < 3; k++) big = fmax(big, fabs(p[c][k]));
+        Prim *q = &B->prim[n++];
+        for (int k = 0; k < 3; k++) {
+            double lo = fmin(p[0][k], fmin(p[1][k], p[2][k]));
+            double hi = fmax(p[0][k], fmax(p[1][k], p[2][k]));
+            q->box.lo[k] = round_out(lo, 0, 0);
+            q->box.hi[k] = round_out(hi, 0, 1);
+            q->c[k] = (float)((p[0][k] + p[1][k] + p[2][k]) / 3);
+            big = fmax(big, fmax(fabs(lo), fabs(hi)));
         }
-        for (int k = 0; k < 3; k++) B->cent[i][k] = (p[0][k] + p[1][k] + p[2][k]) / 3;
-        B->idx[n++] = (uint32_t)i;
+        q->id = (uint32_t)i;
     }
     B->margin = (float)ldexp(big, -19);
     bvh->ntris = n;
@@ -337,7 +350,7 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     else make_node(B, kids, 2);
     for (size_t i = 0; i < n; i++) {
         qr_BvhTri *t = &bvh->tris[i];
-        uint32_t id = B->idx[i];
+        uint32_t id = B->prim[i].id;
         for (int c = 0; c < 3; c++)
             memcpy(t->p[c], s->vertices[s->triangles[id].v[c]], sizeof t->p[c]);
         t->id = (int32_t)id;
@@ -354,9 +367,7 @@ int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
     memset(&B, 0, sizeof B);
     memset(bvh, 0, sizeof *bvh);
     int rc = build_all(&B, scene, bvh);
-    free(B.idx);
-    free(B.box);
-    free(B.cent);
+    free(B.prim);
     free(B.bnodes);
     free(B.nodes);
     if (rc == 0) return QR_OK;
