@@ -11,6 +11,12 @@ LDLIBS   = -lm -lpthread
 SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
            -fno-sanitize-recover=all
 
+FUZZ_CC      ?= clang
+FUZZ_SECONDS ?= 60
+FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
+FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image
+REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image
+
 LIB_SRC  = qmcrad.c obj.c halton.c bvh.c raster.c ppm.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
@@ -84,11 +90,6 @@ bench: bench/bench
 # runs each for FUZZ_SECONDS over a scratch corpus seeded from tests/corpus;
 # findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
 # run tests/corpus through the same harnesses in `make test`.
-FUZZ_CC      ?= clang
-FUZZ_SECONDS ?= 60
-FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
-FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image
-REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image
 
 tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
