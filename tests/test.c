@@ -681,6 +681,23 @@ static void test_determinism(void)
         free(b);
     }
 
+    /* Threads: 1, 2 and 3 give byte-identical tables (subdivided Cornell
+       box, halton-scrambled: a non-trivial scene and sequence). */
+    char *rows[3] = {NULL, NULL, NULL};
+    for (int j = 1; j <= 3; j++) {
+        snprintf(args, sizeof args, "-q -n 60000 -j %d --subdiv 2 --seq "
+                 "halton-scrambled --seed 3 --elements %s scenes/cornell.obj",
+                 j, p1);
+        CHECK(run_cli(args, NULL, 0) == 0, "-j %d", j);
+        rows[j - 1] = read_rows(p1);
+        /* The threads line differs by design; blank it. */
+        char *th = rows[j - 1] ? strstr(rows[j - 1], "# threads:") : NULL;
+        if (th) for (; *th != '\n'; th++) *th = ' ';
+    }
+    CHECK(rows[0] && rows[1] && rows[2] && !strcmp(rows[0], rows[1]) &&
+          !strcmp(rows[0], rows[2]), "-j 1, 2, 3 tables differ");
+    for (int j = 0; j < 3; j++) free(rows[j]);
+
     /* Shards: paths [0, k) and [k, N) traced alone add up to the whole. */
     qr_Scene *s;
     qr_Error err;
