@@ -123,7 +123,9 @@ static float round_out(double x, float margin, int up)
 
 /* ---- The binary build ------------------------------------------------------ */
 
-static int bin_of(float c, double lo, double scale)
+/* The bin of a centroid coordinate; in floats, like the coordinates. The
+   clamps absorb the rounding at both ends. */
+static int bin_of(float c, float lo, float scale)
 {
     int k = (int)((c - lo) * scale);
     return k < 0 ? 0 : k >= BINS ? BINS - 1 : k;
@@ -137,10 +139,11 @@ static double best_split(const Builder *B, size_t first, size_t n,
 {
     Box bins[3][BINS];
     size_t count[3][BINS] = {{0}};
-    double scale[3], best = DBL_MAX, area = box_area(nb);
+    float scale[3];
+    double best = DBL_MAX, area = box_area(nb);
     for (int a = 0; a < 3; a++) {
         double extent = (double)cb->hi[a] - cb->lo[a];
-        scale[a] = extent > 0 ? BINS / extent : 0;
+        scale[a] = extent > 0 ? (float)(BINS / extent) : 0;
         for (int k = 0; k < BINS; k++) box_empty(&bins[a][k]);
     }
     for (size_t i = first; i < first + n; i++) {
@@ -200,48 +203,69 @@ static size_t median_split(Builder *B, size_t first, size_t n, int axis)
     return n / 2;
 }
 
-/* Builds the subtree of prim[first .. first+n-1]; returns its node or -1. */
-static long build(Builder *B, size_t first, size_t n, int depth)
+/* The box and the centroid box of prim[first .. first+n-1]. */
+static void bounds(const Builder *B, size_t first, size_t n, Box *nb, Box *cb)
+{
+    box_empty(nb);
+    box_empty(cb);
+    for (size_t i = first; i < first + n; i++) {
+        box_merge(nb, &B->prim[i].box);
+        box_add(cb, B->prim[i].c);
+    }
+}
+
+/* Builds the subtree of prim[first .. first+n-1], whose box and centroid
+   box are nb and cb; returns its node or -1. The partition computes the
+   children's boxes on the way, so each level reads the triangles twice
+   (binning, partition), not three times. */
+static long build(Builder *B, size_t first, size_t n, int depth, const Box *nb,
+                  const Box *cb)
 {
     size_t me = B->nb++;
-    Box nb, cb;
-    box_empty(&nb);
-    box_empty(&cb);
-    for (size_t i = first; i < first + n; i++) {
-        box_merge(&nb, &B->prim[i].box);
-        box_add(&cb, B->prim[i].c);
-    }
-    B->bnodes[me] = (BNode){nb, 0, 0, (uint32_t)first, (uint32_t)n};
+    B->bnodes[me] = (BNode){*nb, 0, 0, (uint32_t)first, (uint32_t)n};
     if (n <= 1) return (long)me;
 
     int axis = 0, split = 0;
-    double cost = best_split(B, first, n, &cb, &nb, &axis, &split);
+    double cost = best_split(B, first, n, cb, nb, &axis, &split);
     size_t nl;
+    Box lb, lc, rb, rc;
     if (cost == DBL_MAX || depth >= MEDIAN_DEPTH) {
         /* All centroids equal, or an input that defeats the bins. */
         if (n <= LEAF_MAX && cost == DBL_MAX) return (long)me;
         int a = 0;
         for (int k = 1; k < 3; k++)
-            if (cb.hi[k] - cb.lo[k] > cb.hi[a] - cb.lo[a]) a = k;
+            if (cb->hi[k] - cb->lo[k] > cb->hi[a] - cb->lo[a]) a = k;
         nl = median_split(B, first, n, a);
+        bounds(B, first, nl, &lb, &lc);
+        bounds(B, first + nl, n - nl, &rb, &rc);
     } else {
         if (cost >= (double)n && n <= LEAF_MAX) return (long)me;
-        double lo = cb.lo[axis], scale = BINS / ((double)cb.hi[axis] - cb.lo[axis]);
+        float lo = cb->lo[axis];
+        float scale = (float)(BINS / ((double)cb->hi[axis] - cb->lo[axis]));
         size_t i = first, j = first + n;
+        box_empty(&lb);
+        box_empty(&lc);
+        box_empty(&rb);
+        box_empty(&rc);
         while (i < j) {
-            if (bin_of(B->prim[i].c[axis], lo, scale) < split) {
+            Prim *p = &B->prim[i];
+            if (bin_of(p->c[axis], lo, scale) < split) {
+                box_merge(&lb, &p->box);
+                box_add(&lc, p->c);
                 i++;
             } else {
-                Prim t = B->prim[i];
-                B->prim[i] = B->prim[--j];
+                box_merge(&rb, &p->box);
+                box_add(&rc, p->c);
+                Prim t = *p;
+                *p = B->prim[--j];
                 B->prim[j] = t;
             }
         }
         nl = i - first;
     }
-    long l = build(B, first, nl, depth + 1);
+    long l = build(B, first, nl, depth + 1, &lb, &lc);
     if (l < 0) return -1;
-    long r = build(B, first + nl, n - nl, depth + 1);
+    long r = build(B, first + nl, n - nl, depth + 1, &rb, &rc);
     if (r < 0) return -1;
     B->bnodes[me].left = (uint32_t)l;
     B->bnodes[me].right = (uint32_t)r;
@@ -341,7 +365,9 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     bvh->tris = malloc((n + 1) * sizeof *bvh->tris);
     if (!bvh->tris) return -1;
     if (n == 0) return 0;
-    if (build(B, 0, n, 0) < 0) return -1;
+    Box nb, cb;
+    bounds(B, 0, n, &nb, &cb);
+    if (build(B, 0, n, 0, &nb, &cb) < 0) return -1;
     /* The root: the binary root's children, or the root itself if it is a
        leaf (one lane used). At most one 4-wide node per binary inner node
        plus this one: B->nodes has room for nt + 1. */
