@@ -503,7 +503,7 @@ static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
     unsigned mask = 0;
     for (int k = 0; k < 4; k++) {
         tnear[k] = t0[k];
-        mask |= (unsigned)(t0[k] <= t1[k]) << k;
+        mask |= (unsigned)(t0[k] <= t1[k] && n->child[k] != EMPTY) << k;
     }
     return mask;
 }
@@ -539,10 +539,17 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
         const qr_BvhNode *n = &bvh->nodes[c];
         float tn[4];
         unsigned mask = box4(&r, n, float_above(hit->t), tn);
+        if (mask == 0) continue;
+        if ((mask & (mask - 1)) == 0) {  /* one lane, the common case */
+            int k = mask == 1 ? 0 : mask == 2 ? 1 : mask == 4 ? 2 : 3;
+            stack[top] = n->child[k];
+            dist[top++] = tn[k];
+            continue;
+        }
         /* Push the lanes hit, farthest first, so the nearest pops next. */
         int order[4], m = 0;
         for (int k = 0; k < 4; k++)
-            if (mask >> k & 1 && n->child[k] != EMPTY) {
+            if (mask >> k & 1) {
                 int j = m++;
                 while (j > 0 && tn[order[j - 1]] < tn[k]) {
                     order[j] = order[j - 1];
