@@ -1,6 +1,10 @@
 /* main.c - the qmcrad command: a thin layer over the API of qmcrad.h that
    reads options, prints progress and a summary to stderr, and writes the
    outputs. Exit status: 0 ok, 1 bad input (or a failed write), 2 bad usage. */
+/* clock_gettime, sysconf, sigaction: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
 #include <errno.h>
 #include <math.h>
 #include <pthread.h>

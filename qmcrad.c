@@ -26,6 +26,10 @@
    [Ize13]  T. Ize, Robust BVH ray traversal, JCGT 2(2), 2013 (bvh.c).
    [Wal07]  I. Wald, On fast construction of SAH-based bounding volume
             hierarchies, IEEE RT 2007 (bvh.c). */
+/* clock_gettime, sysconf, sigaction: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
 #include <errno.h>
 #include <math.h>
 #include <pthread.h>
