@@ -324,19 +324,6 @@ static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
     return me;
 }
 
-static double twice_area2(const double a[3], const double b[3], const double c[3])
-{
-    double e1[3], e2[3];
-    for (int k = 0; k < 3; k++) {
-        e1[k] = b[k] - a[k];
-        e2[k] = c[k] - a[k];
-    }
-    double x = e1[1] * e2[2] - e1[2] * e2[1];
-    double y = e1[2] * e2[0] - e1[0] * e2[2];
-    double z = e1[0] * e2[1] - e1[1] * e2[0];
-    return x * x + y * y + z * z;
-}
-
 static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
@@ -347,8 +334,9 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     if (!B->prim || !B->bnodes || !B->nodes) return -1;
     for (size_t i = 0; i < nt; i++) {
         const double *p[3];
+        double nrm[3];
         for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
-        if (twice_area2(p[0], p[1], p[2]) == 0) continue;  /* never hit */
+        if (qr_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
         Prim *q = &B->prim[n++];
         for (int k = 0; k < 3; k++) {
             double lo = fmin(p[0][k], fmin(p[1][k], p[2][k]));

@@ -470,21 +470,6 @@ static int obj_line(Parser *p, char *line, void *ud)
 
 /* ---- Public ---------------------------------------------------------------- */
 
-static double twice_area(const qr_Scene *s, const qr_Triangle *t)
-{
-    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
-                 *c = s->vertices[t->v[2]];
-    double e1[3], e2[3];
-    for (int k = 0; k < 3; k++) {
-        e1[k] = b[k] - a[k];
-        e2[k] = c[k] - a[k];
-    }
-    double x = e1[1] * e2[2] - e1[2] * e2[1];
-    double y = e1[2] * e2[0] - e1[0] * e2[2];
-    double z = e1[0] * e2[1] - e1[1] * e2[0];
-    return sqrt(x * x + y * y + z * z);
-}
-
 int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
                    size_t len, qr_ReadFn read, void *ud, qr_Error *err)
 {
@@ -511,8 +496,13 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
         qr_scene_free(s);
         return rc;
     }
-    for (size_t i = 0; i < s->ntriangles; i++)
-        if (twice_area(s, &s->triangles[i]) == 0) s->ndegenerate++;
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        const int32_t *v = s->triangles[i].v;
+        double n[3];
+        if (qr_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
+                           s->vertices[v[2]], n) == 0)
+            s->ndegenerate++;
+    }
     if (s->ndegenerate) {
         p.line = 0;  /* the count is about the whole file */
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",

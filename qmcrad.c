@@ -142,10 +142,9 @@ static double mean3(const double v[3])
     return (v[0] + v[1] + v[2]) / 3;  /* s(.), the scalar of an RGB value */
 }
 
-static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
+double qr_unit_normal(const double a[3], const double b[3], const double c[3],
+                      double n[3])
 {
-    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
-                 *c = s->vertices[t->v[2]];
     double e1[3], e2[3];
     for (int k = 0; k < 3; k++) {
         e1[k] = b[k] - a[k];
@@ -156,7 +155,14 @@ static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
     n[2] = e1[0] * e2[1] - e1[1] * e2[0];
     double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
-    return len / 2;
+    return len;
+}
+
+/* The area of triangle t and its unit front normal n. */
+static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
+{
+    return qr_unit_normal(s->vertices[t->v[0]], s->vertices[t->v[1]],
+                          s->vertices[t->v[2]], n) / 2;
 }
 
 static double longest_edge(const qr_Scene *s, const qr_Triangle *t)
@@ -401,7 +407,7 @@ static void element_corners(const qr_Scene *s, int32_t t, uint32_t K,
 
 /* Cosine-distributed direction about n [ALGORITHM.md section 3]: theta =
    asin(sqrt(u)), phi = 2 pi v, in the frame of [Duff17]. */
-static void cosine_dir(const double n[3], double u, double v, double d[3])
+void qr_cosine_dir(const double n[3], double u, double v, double d[3])
 {
     double sign = copysign(1.0, n[2]);
     double a = -1 / (sign + n[2]), b = n[0] * n[1] * a;
@@ -470,7 +476,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
     memcpy(power, w->w0[k], sizeof power);
 
     /* (v_2, v_3): first direction, about the emitter's front normal. */
-    cosine_dir(w->normal[tri], v[2], v[3], d);
+    qr_cosine_dir(w->normal[tri], v[2], v[3], d);
 
     for (int l = 0;; l++) {
         qr_Hit hit;
@@ -497,7 +503,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         double sgn = d[0] * w->normal[tri][0] + d[1] * w->normal[tri][1] +
                      d[2] * w->normal[tri][2] > 0 ? -1 : 1;
         for (int c = 0; c < 3; c++) n[c] = sgn * w->normal[tri][c];
-        cosine_dir(n, v[2 * l + 4], v[2 * l + 5], d);
+        qr_cosine_dir(n, v[2 * l + 4], v[2 * l + 5], d);
     }
 }
 

@@ -143,6 +143,14 @@ int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
 
 /* ---- qmcrad.c ---------------------------------------------------------- */
 
+/* n = the unit normal of the triangle (a, b, c), counter-clockwise front,
+   or 0 if it is degenerate; returns |(b - a) x (c - a)|, twice its area. */
+double qr_unit_normal(const double a[3], const double b[3], const double c[3],
+                      double n[3]);
+/* A cosine-distributed direction about the unit vector n (ALGORITHM.md
+   section 3): theta = asin(sqrt(u)), phi = 2 pi v. */
+void qr_cosine_dir(const double n[3], double u, double v, double d[3]);
+
 /* The element of a triangle cut K x K that holds barycentric (b1, b2). */
 size_t qr_element_local(uint32_t K, double b1, double b2);
 

@@ -44,20 +44,6 @@ static int cmp_corner(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-static void element_normal(const qr_Element *e, double n[3])
-{
-    double u[3], v[3];
-    for (int k = 0; k < 3; k++) {
-        u[k] = e->p[1][k] - e->p[0][k];
-        v[k] = e->p[2][k] - e->p[0][k];
-    }
-    n[0] = u[1] * v[2] - u[2] * v[1];
-    n[1] = u[2] * v[0] - u[0] * v[2];
-    n[2] = u[0] * v[1] - u[1] * v[0];
-    double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
-}
-
 /* col[3 e + k] = the colour of corner k of element e. */
 int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
                       float (*col)[3])
@@ -77,7 +63,8 @@ int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
         return QR_ENOMEM;
     }
     for (size_t e = 0; e < sol->nelements; e++) {
-        element_normal(&sol->elements[e], nrm[e]);
+        const qr_Element *el = &sol->elements[e];
+        qr_unit_normal(el->p[0], el->p[1], el->p[2], nrm[e]);
         for (int k = 0; k < 3; k++)
             cs[3 * e + k] = (Corner){sol->elements[e].p[k], e, k};
     }

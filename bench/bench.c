@@ -222,19 +222,11 @@ static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
             lo[k] = fmin(lo[k], s->vertices[i][k]);
             hi[k] = fmax(hi[k], s->vertices[i][k]);
         }
-    double *cdf = malloc(s->ntriangles * sizeof *cdf), total = 0;
+    double *cdf = malloc(s->ntriangles * sizeof *cdf), total = 0, nrm[3];
     for (size_t t = 0; t < s->ntriangles; t++) {
-        const double *a = s->vertices[s->triangles[t].v[0]],
-                     *b = s->vertices[s->triangles[t].v[1]],
-                     *c = s->vertices[s->triangles[t].v[2]];
-        double u[3], v[3];
-        for (int k = 0; k < 3; k++) {
-            u[k] = b[k] - a[k];
-            v[k] = c[k] - a[k];
-        }
-        double x = u[1] * v[2] - u[2] * v[1], y = u[2] * v[0] - u[0] * v[2],
-               z = u[0] * v[1] - u[1] * v[0];
-        total += 0.5 * sqrt(x * x + y * y + z * z);
+        const int32_t *v = s->triangles[t].v;
+        total += 0.5 * qr_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
+                                      s->vertices[v[2]], nrm);
         cdf[t] = total;
     }
     for (size_t i = 0; i < n; i++) {
@@ -258,27 +250,14 @@ static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
         const qr_Triangle *t = &s->triangles[a];
         const double *A = s->vertices[t->v[0]], *B = s->vertices[t->v[1]],
                      *C = s->vertices[t->v[2]];
-        double u = rnd(), v = rnd(), nrm[3], e1[3], e2[3];
+        double u = rnd(), v = rnd();
         if (u + v > 1) { u = 1 - u; v = 1 - v; }
-        for (int k = 0; k < 3; k++) {
-            o[k] = (1 - u - v) * A[k] + u * B[k] + v * C[k];
-            e1[k] = B[k] - A[k];
-            e2[k] = C[k] - A[k];
-        }
-        nrm[0] = e1[1] * e2[2] - e1[2] * e2[1];
-        nrm[1] = e1[2] * e2[0] - e1[0] * e2[2];
-        nrm[2] = e1[0] * e2[1] - e1[1] * e2[0];
-        double len = sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
-        if (rnd() < 0.5) len = -len;
-        for (int k = 0; k < 3; k++) nrm[k] /= len;
-        /* Cosine about nrm in a frame by Duff et al. */
-        double sg = copysign(1.0, nrm[2]), aa = -1 / (sg + nrm[2]),
-               bb = nrm[0] * nrm[1] * aa;
-        double tt[3] = {1 + sg * nrm[0] * nrm[0] * aa, sg * bb, -sg * nrm[0]};
-        double bt[3] = {bb, sg + nrm[1] * nrm[1] * aa, -nrm[1]};
-        double q = rnd(), ph = 2 * PI * rnd(), rr = sqrt(q), zz = sqrt(1 - q);
-        for (int k = 0; k < 3; k++)
-            d[k] = rr * cos(ph) * tt[k] + rr * sin(ph) * bt[k] + zz * nrm[k];
+        for (int k = 0; k < 3; k++) o[k] = (1 - u - v) * A[k] + u * B[k] + v * C[k];
+        qr_unit_normal(A, B, C, nrm);
+        if (rnd() < 0.5)
+            for (int k = 0; k < 3; k++) nrm[k] = -nrm[k];
+        double q = rnd(), ph = rnd();
+        qr_cosine_dir(nrm, q, ph, d);
         r->skip[i] = (int32_t)a;
     }
     free(cdf);
