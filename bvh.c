@@ -517,7 +517,8 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     dist[top++] = 0;
     while (top > 0) {
         int32_t c = stack[--top];
-        if (dist[top] > float_above(hit->t)) continue;  /* beyond the hit */
+        float tf = float_above(hit->t);
+        if (dist[top] > tf) continue;  /* beyond the hit */
         if (c < 0) {
             uint32_t first = LEAF_FIRST(c), end = first + LEAF_COUNT(c);
             for (uint32_t k = first; k < end; k++)
@@ -526,7 +527,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
         }
         const qr_BvhNode *n = &bvh->nodes[c];
         float tn[4];
-        unsigned mask = box4(&r, n, float_above(hit->t), tn);
+        unsigned mask = box4(&r, n, tf, tn);
         if (mask == 0) continue;
         if ((mask & (mask - 1)) == 0) {  /* one lane, the common case */
             int k = mask == 1 ? 0 : mask == 2 ? 1 : mask == 4 ? 2 : 3;
