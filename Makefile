@@ -31,11 +31,12 @@ tests/run: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -DQR_TEST_ALLOC -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 tests/run-san: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -DQR_TEST_ALLOC -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -DQR_TEST_ALLOC -DQR_PORTABLE -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
 # First the header as C++ (if there is a C++ compiler), then the suite under
-# the sanitizers with smaller loops, then the whole suite.
+# the sanitizers with smaller loops (and the ray caster's plain C loops
+# instead of its SSE2 ones, so both are tested), then the whole suite.
 test: qmcrad tests/run tests/run-san $(REPLAYS)
 	./tests/fuzz/replay_obj tests/corpus/obj
 	./tests/fuzz/replay_mtl tests/corpus/mtl

@@ -26,8 +26,8 @@
    of the slab arithmetic [Ize13].
 
    Invariants: node 0 is the root; child[k] >= 0 is an inner node, child[k]
-   = LEAF(first, count) a leaf holding tris[first .. first + count - 1], and
-   EMPTY an unused lane whose box is empty (lo = +inf, hi = -inf); every box
+   = LEAF(first, n) a leaf holding blocks[first .. first + n - 1], and EMPTY
+   an unused lane whose box is empty (lo = +inf, hi = -inf); every box
    contains the corners of all triangles below it. */
 #include <float.h>
 #include <math.h>
@@ -36,15 +36,23 @@
 
 #include "qr_internal.h"
 
+/* SSE2 is part of every x86-64; -DQR_PORTABLE builds the plain C loops,
+   which compute the same values (the sanitizer run of the tests uses it). */
+#if defined(__SSE2__) && !defined(QR_PORTABLE)
+#define QR_SSE 1
+#include <emmintrin.h>
+#endif
+
 #define BINS 16
 #define LEAF_MAX 8         /* a larger node is always split */
 #define TRAVERSAL_COST 1.0 /* SAH cost of a box test, per triangle test */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
 #define STACK 256          /* 3 per level of a tree at most ~80 deep */
-#define EMPTY INT32_MIN
-#define LEAF(first, count) (-1 - (int32_t)((first) * LEAF_MAX + (count) - 1))
-#define LEAF_FIRST(c) ((uint32_t)(-1 - (c)) / LEAF_MAX)
-#define LEAF_COUNT(c) ((uint32_t)(-1 - (c)) % LEAF_MAX + 1)
+#define MAX_BLOCKS (1u << 29) /* what a lane can address */
+#define LEAF(first, n) (-1 - (int32_t)((first) << 2 | (n)))
+#define LEAF_FIRST(c) ((uint32_t)(-1 - (c)) >> 2)
+#define LEAF_BLOCKS(c) ((uint32_t)(-1 - (c)) & 3)
+#define EMPTY LEAF(0, 0)   /* a leaf of no blocks: entering it does nothing */
 
 /* Boxes of the build are floats, rounded outward from the triangles'
    double corners, so that every union of them is conservative too. */
@@ -69,11 +77,14 @@ typedef struct BNode {
 } BNode;
 
 typedef struct Builder {
+    const qr_Scene *s;
     Prim *prim;
     BNode *bnodes;
     size_t nb;
     qr_BvhNode *nodes;
     size_t nn;
+    qr_BvhTri4 *blocks;
+    size_t nblocks;
     float margin;
 } Builder;
 
@@ -279,6 +290,39 @@ static int is_leaf(const BNode *b)
     return b->right == 0;
 }
 
+/* Copies the triangles of a binary leaf into blocks of four in floats;
+   returns the lane that refers to them. Unused lanes have id -1. */
+static int32_t make_leaf(Builder *B, const BNode *c)
+{
+    uint32_t first = (uint32_t)B->nblocks, n = (c->count + 3) / 4;
+    for (uint32_t j = 0; j < n; j++) {
+        qr_BvhTri4 *q = &B->blocks[B->nblocks++];
+        uint32_t i0 = c->first + 4 * j, m = c->count - 4 * j;
+        if (m > 4) m = 4;
+        /* The anchor: the middle of the block's box, in floats. */
+        Box box;
+        box_empty(&box);
+        for (uint32_t i = 0; i < m; i++) box_merge(&box, &B->prim[i0 + i].box);
+        memset(q, 0, sizeof *q);
+        for (int a = 0; a < 3; a++)
+            q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);
+        for (uint32_t k = 0; k < 4; k++) {
+            q->id[k] = -1;
+            if (k >= m) continue;
+            uint32_t id = B->prim[i0 + k].id;
+            const qr_Triangle *t = &B->s->triangles[id];
+            for (int v = 0; v < 3; v++)
+                for (int a = 0; a < 3; a++) {
+                    float f = (float)(B->s->vertices[t->v[v]][a] - q->anchor[a]);
+                    q->p[3 * v + a][k] = f;
+                    if (fabsf(f) > q->reach) q->reach = fabsf(f);
+                }
+            q->id[k] = (int32_t)id;
+        }
+    }
+    return LEAF(first, n);
+}
+
 /* Makes the 4-wide node whose lanes are the binary nodes kids[0 .. n-1];
    returns its index. */
 static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
@@ -315,7 +359,7 @@ static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
             node->b[3 + a][k] = round_out(c->box.hi[a], B->margin, 1);
         }
         if (is_leaf(c)) {
-            node->child[k] = LEAF(c->first, c->count);
+            node->child[k] = make_leaf(B, c);
         } else {
             uint32_t sub[4] = {c->left, c->right};
             node->child[k] = (int32_t)make_node(B, sub, 2);
@@ -324,14 +368,20 @@ static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
     return me;
 }
 
+/* 0, -1 out of memory, -2 too many triangles. */
 static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
     double big = 0;
+    B->s = s;
+    bvh->vertices = (const double(*)[3])s->vertices;
+    bvh->triangles = s->triangles;
+    if (nt >= MAX_BLOCKS) return -2;
     B->prim = malloc((nt + 1) * sizeof *B->prim);
     B->bnodes = malloc((2 * nt + 1) * sizeof *B->bnodes);
     B->nodes = malloc((nt + 1) * sizeof *B->nodes);
-    if (!B->prim || !B->bnodes || !B->nodes) return -1;
+    B->blocks = malloc((nt + 1) * sizeof *B->blocks);
+    if (!B->prim || !B->bnodes || !B->nodes || !B->blocks) return -1;
     for (size_t i = 0; i < nt; i++) {
         const double *p[3];
         double nrm[3];
@@ -350,28 +400,24 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     }
     B->margin = (float)ldexp(big, -19);
     bvh->ntris = n;
-    bvh->tris = malloc((n + 1) * sizeof *bvh->tris);
-    if (!bvh->tris) return -1;
+    bvh->big = big;
     if (n == 0) return 0;
     Box nb, cb;
     bounds(B, 0, n, &nb, &cb);
     if (build(B, 0, n, 0, &nb, &cb) < 0) return -1;
     /* The root: the binary root's children, or the root itself if it is a
        leaf (one lane used). At most one 4-wide node per binary inner node
-       plus this one: B->nodes has room for nt + 1. */
+       plus this one, and at most one block per triangle: B->nodes and
+       B->blocks have room for nt + 1. */
     uint32_t kids[4] = {B->bnodes[0].left, B->bnodes[0].right};
     if (is_leaf(&B->bnodes[0])) make_node(B, (uint32_t[4]){0}, 1);
     else make_node(B, kids, 2);
-    for (size_t i = 0; i < n; i++) {
-        qr_BvhTri *t = &bvh->tris[i];
-        uint32_t id = B->prim[i].id;
-        for (int c = 0; c < 3; c++)
-            memcpy(t->p[c], s->vertices[s->triangles[id].v[c]], sizeof t->p[c]);
-        t->id = (int32_t)id;
-    }
     bvh->nodes = B->nodes;
     bvh->nnodes = B->nn;
+    bvh->blocks = B->blocks;
+    bvh->nblocks = B->nblocks;
     B->nodes = NULL;
+    B->blocks = NULL;
     return 0;
 }
 
@@ -384,38 +430,63 @@ int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
     free(B.prim);
     free(B.bnodes);
     free(B.nodes);
+    free(B.blocks);
     if (rc == 0) return QR_OK;
     qr_bvh_free(bvh);
+    if (rc == -2)
+        return qr_error(err, QR_EINPUT, "%s: %zu triangles: the BVH takes at "
+                        "most %u", scene->name, scene->ntriangles,
+                        MAX_BLOCKS - 1);
     return qr_error(err, QR_ENOMEM, "%s: out of memory building the BVH",
                     scene->name);
 }
 
 size_t qr_bvh_bytes(const qr_Bvh *bvh)
 {
-    return bvh->nnodes * sizeof *bvh->nodes + bvh->ntris * sizeof *bvh->tris;
+    return bvh->nnodes * sizeof *bvh->nodes + bvh->nblocks * sizeof *bvh->blocks;
 }
 
 void qr_bvh_free(qr_Bvh *bvh)
 {
     if (!bvh) return;
     free(bvh->nodes);
-    free(bvh->tris);
+    free(bvh->blocks);
     memset(bvh, 0, sizeof *bvh);
 }
 
 /* ---- Queries ------------------------------------------------------------------ */
 
-/* The ray, prepared once: sheared for the watertight test [WBW13], and in
-   floats for the boxes, with the slab planes to use first per axis. */
+/* Bit k set where a[k] <= b[k]: one vector compare where there are vectors. */
+static unsigned le4(const float a[4], const float b[4])
+{
+#ifdef QR_SSE
+    return (unsigned)_mm_movemask_ps(_mm_cmple_ps(_mm_loadu_ps(a), _mm_loadu_ps(b)));
+#else
+    unsigned m = 0;
+    for (int k = 0; k < 4; k++) m |= (unsigned)(a[k] <= b[k]) << k;
+    return m;
+#endif
+}
+
+/* The ray, prepared once: sheared for the watertight test [WBW13], in
+   doubles for it and in floats for its pre-test; in floats for the boxes,
+   with the slab planes to use first per axis. */
 typedef struct Ray {
     double o[3];
     int kx, ky, kz;
     double sx, sy, sz;
     float fo[3], finv[3];
-    int nearp[3], farp[3];   /* rows of qr_BvhNode.b: lo (0..2) or hi (3..5) */
+    int nearp[3], farp[3];   /* offsets in qr_BvhNode.b of the rows to use:
+                                lo (0, 4, 8) or hi (12, 16, 20) */
+#ifdef QR_SSE
+    __m128 vo[3], vinv[3];   /* fo and finv in all four lanes */
+#endif
+    float fsx, fsy;          /* sx, sy in floats */
+    int exact_only;          /* coordinates too large for the pre-test */
 } Ray;
 
-static void ray_setup(Ray *r, const double o[3], const double d[3])
+static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
+                      const double d[3])
 {
     memcpy(r->o, o, sizeof r->o);
     int kz = 0;
@@ -428,24 +499,93 @@ static void ray_setup(Ray *r, const double o[3], const double d[3])
     r->sx = d[r->kx] / d[kz];
     r->sy = d[r->ky] / d[kz];
     r->sz = 1 / d[kz];
+    double big = bvh->big;
     for (int k = 0; k < 3; k++) {
         float df = (float)d[k];
         r->fo[k] = (float)o[k];
         /* A zero component gives slab distances 0 or +-huge, never NaN. */
         r->finv[k] = df != 0 ? 1 / df : copysignf(1e30f, df);
-        r->nearp[k] = r->finv[k] >= 0 ? k : 3 + k;
-        r->farp[k] = r->finv[k] >= 0 ? 3 + k : k;
+        r->nearp[k] = 4 * (r->finv[k] >= 0 ? k : 3 + k);
+        r->farp[k] = 4 * (r->finv[k] >= 0 ? 3 + k : k);
+#ifdef QR_SSE
+        r->vo[k] = _mm_set1_ps(r->fo[k]);
+        r->vinv[k] = _mm_set1_ps(r->finv[k]);
+#endif
+        big = fmax(big, fabs(o[k]));
     }
+    r->fsx = (float)r->sx;
+    r->fsy = (float)r->sy;
+    /* With every |coordinate| <= 10^18 the pre-test's values stay below
+       10^38, inside the range of floats; beyond, only the exact test. */
+    r->exact_only = !(big <= QR_MAX_COORD);
 }
 
-/* [WBW13]; updates hit when the triangle is hit nearer than hit->t. */
-static void tri_test(const Ray *r, const qr_BvhTri *tri, qr_Hit *hit)
+/* The pre-test of a block of four triangles, in floats: bit k is set unless
+   the triangle of lane k certainly misses the ray's line. It is the
+   watertight test's edge functions u, v, w with a bound b on their error,
+   and it passes wherever the exact test could: u, v, w >= -b or all <= b.
+
+   The bound, with e = 2^-24, R = q->reach and D the largest |coordinate| of
+   the origin relative to the anchor: corners and origin, each rounded to
+   floats relative to the anchor, are off by at most eR and eD, so a corner
+   minus the origin is off by at most 2e(R + D) (its own rounding
+   included); sheared along the ray (|sx|, |sy| <= 1, as z is the largest
+   component of the direction) by at most E = 8e(R + D) (the rounding of
+   sx, of the product and of the difference add 4e(R + D)); 8.5 covers the
+   double test's own rounding, 2^-29 of these. With m at least every
+   |sheared coordinate| + E, an edge function x1 y2 - y1 x2 is off by at
+   most 2 * 2mE (its inputs) + 4em^2 (three roundings of values up to 2m^2):
+   b = m (4E + 4em), and a margin of 1/16 covers the rounding of b itself. */
+static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
 {
+    const float *ax = q->p[r->kx], *ay = q->p[r->ky], *az = q->p[r->kz];
+    const float *bx = q->p[3 + r->kx], *by = q->p[3 + r->ky], *bz = q->p[3 + r->kz];
+    const float *cx = q->p[6 + r->kx], *cy = q->p[6 + r->ky], *cz = q->p[6 + r->kz];
+    float ox = (float)(r->o[r->kx] - q->anchor[r->kx]);
+    float oy = (float)(r->o[r->ky] - q->anchor[r->ky]);
+    float oz = (float)(r->o[r->kz] - q->anchor[r->kz]);
+    float d = fabsf(ox) > fabsf(oy) ? fabsf(ox) : fabsf(oy);
+    d = d > fabsf(oz) ? d : fabsf(oz);
+    float e = (q->reach + d) * (8.5f * 0x1p-24f) * (1 + 0x1p-20f);
+    float sx = r->fsx, sy = r->fsy;
+    float lo[4], hi[4], neg[4], pos[4];
+    for (int k = 0; k < 4; k++) {
+        float za = az[k] - oz, zb = bz[k] - oz, zc = cz[k] - oz;
+        float xa = (ax[k] - ox) - sx * za, ya = (ay[k] - oy) - sy * za;
+        float xb = (bx[k] - ox) - sx * zb, yb = (by[k] - oy) - sy * zb;
+        float xc = (cx[k] - ox) - sx * zc, yc = (cy[k] - oy) - sy * zc;
+        float u = xc * yb - yc * xb;
+        float v = xa * yc - ya * xc;
+        float w = xb * ya - yb * xa;
+        float m = fabsf(xa) > fabsf(ya) ? fabsf(xa) : fabsf(ya);
+        m = m > fabsf(xb) ? m : fabsf(xb);
+        m = m > fabsf(yb) ? m : fabsf(yb);
+        m = m > fabsf(xc) ? m : fabsf(xc);
+        m = m > fabsf(yc) ? m : fabsf(yc);
+        m += e;
+        float bound = m * (4.25f * e + 0x1.1p-22f * m);
+        lo[k] = u < v ? u : v;
+        lo[k] = lo[k] < w ? lo[k] : w;
+        hi[k] = u > v ? u : v;
+        hi[k] = hi[k] > w ? hi[k] : w;
+        neg[k] = -bound;
+        pos[k] = bound;
+    }
+    return le4(neg, lo) | le4(hi, pos);
+}
+
+/* [WBW13] in double precision on the scene's triangle id; updates hit when
+   the triangle is hit nearer than hit->t. */
+static void tri_test(const Ray *r, const qr_Bvh *bvh, int32_t id, qr_Hit *hit)
+{
+    const qr_Triangle *tri = &bvh->triangles[id];
+    const double *p0 = bvh->vertices[tri->v[0]], *p1 = bvh->vertices[tri->v[1]],
+                 *p2 = bvh->vertices[tri->v[2]];
     double a[3], b[3], c[3];
     for (int k = 0; k < 3; k++) {
-        a[k] = tri->p[0][k] - r->o[k];
-        b[k] = tri->p[1][k] - r->o[k];
-        c[k] = tri->p[2][k] - r->o[k];
+        a[k] = p0[k] - r->o[k];
+        b[k] = p1[k] - r->o[k];
+        c[k] = p2[k] - r->o[k];
     }
     int kx = r->kx, ky = r->ky, kz = r->kz;
     double ax = a[kx] - r->sx * a[kz], ay = a[ky] - r->sy * a[kz];
@@ -462,44 +602,80 @@ static void tri_test(const Ray *r, const qr_BvhTri *tri, qr_Hit *hit)
     hit->t = t;
     hit->b1 = v / det;
     hit->b2 = w / det;
-    hit->tri = tri->id;
+    hit->tri = id;
+}
+
+/* The lanes of block q that are in use and are not triangle skip. */
+static unsigned live4(const qr_BvhTri4 *q, int32_t skip)
+{
+    unsigned m = 0;
+    for (int k = 0; k < 4; k++)
+        m |= (unsigned)(q->id[k] >= 0 && q->id[k] != skip) << k;
+    return m;
+}
+
+/* The blocks of a leaf: the pre-test, then the exact test where it passed. */
+static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
+                      int32_t skip, qr_Hit *hit)
+{
+    const qr_BvhTri4 *q = &bvh->blocks[LEAF_FIRST(leaf)];
+    for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++) {
+        unsigned m = live4(q, skip);
+        if (!r->exact_only) m &= tri4_maybe(r, q);
+        for (int k = 0; m; k++, m >>= 1)
+            if (m & 1) tri_test(r, bvh, q->id[k], hit);
+    }
 }
 
 /* The four slab tests of a node: a bit per lane whose box the ray enters
-   before tmax, and the entry distances. One loop over the lanes, so that it
-   compiles to vector instructions. */
+   before tmax, and the entry distances. An empty lane (lo = +inf, hi =
+   -inf) never passes: its entry distance is +inf and its exit -inf. The
+   plain loop over the lanes is what the vector version computes. */
 static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
                      float tnear[4])
 {
-    const float *nx = n->b[r->nearp[0]], *ny = n->b[r->nearp[1]],
-                *nz = n->b[r->nearp[2]], *fx = n->b[r->farp[0]],
-                *fy = n->b[r->farp[1]], *fz = n->b[r->farp[2]];
-    float t0[4], t1[4];
+    const float *b = n->b[0];
+#ifdef QR_SSE
+    __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
+    __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
+    __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
+    __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv[0]);
+    __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv[1]);
+    __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv[2]);
+    __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
+    __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, _mm_set1_ps(tmax)));
+    t1 = _mm_mul_ps(t1, _mm_set1_ps(1 + 0x1p-20f));
+    _mm_storeu_ps(tnear, t0);
+    return (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1));
+#else
+    float t1[4];
     for (int k = 0; k < 4; k++) {
-        float a = (nx[k] - r->fo[0]) * r->finv[0];
-        float b = (ny[k] - r->fo[1]) * r->finv[1];
-        float c = (nz[k] - r->fo[2]) * r->finv[2];
-        float d = (fx[k] - r->fo[0]) * r->finv[0];
-        float e = (fy[k] - r->fo[1]) * r->finv[1];
-        float f = (fz[k] - r->fo[2]) * r->finv[2];
-        float lo = a > b ? a : b, hi = d < e ? d : e;
-        lo = lo > c ? lo : c;
-        hi = hi < f ? hi : f;
-        t0[k] = lo > 0 ? lo : 0;
-        t1[k] = (hi < tmax ? hi : tmax) * (1 + 0x1p-20f);
+        float lo = 0, hi = tmax;
+        for (int a = 0; a < 3; a++) {
+            float t = (b[r->nearp[a] + k] - r->fo[a]) * r->finv[a];
+            float u = (b[r->farp[a] + k] - r->fo[a]) * r->finv[a];
+            lo = t > lo ? t : lo;
+            hi = u < hi ? u : hi;
+        }
+        tnear[k] = lo;
+        t1[k] = hi * (1 + 0x1p-20f);
     }
-    unsigned mask = 0;
-    for (int k = 0; k < 4; k++) {
-        tnear[k] = t0[k];
-        mask |= (unsigned)(t0[k] <= t1[k] && n->child[k] != EMPTY) << k;
-    }
-    return mask;
+    return le4(tnear, t1);
+#endif
 }
 
 static float float_above(double t)
 {
     float f = (float)t;
     return (double)f < t ? nextafterf(f, INFINITY) : f;
+}
+
+/* The lowest set bit of a non-zero 4-bit mask. */
+static int lane_of(unsigned m)
+{
+    static const signed char lowest[16] = {0, 0, 1, 0, 2, 0, 1, 0,
+                                           3, 0, 1, 0, 2, 0, 1, 0};
+    return lowest[m];
 }
 
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
@@ -512,44 +688,57 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     hit->t = tmax;
     hit->tri = -1;
     if (bvh->nnodes == 0) return 0;
-    ray_setup(&r, o, d);
-    stack[top] = 0;
-    dist[top++] = 0;
-    while (top > 0) {
-        int32_t c = stack[--top];
-        float tf = float_above(hit->t);
-        if (dist[top] > tf) continue;  /* beyond the hit */
+    ray_setup(&r, bvh, o, d);
+    float tf = float_above(tmax);   /* hit->t, rounded up to a float */
+    int32_t c = 0;                  /* the node to visit */
+    for (;;) {
         if (c < 0) {
-            uint32_t first = LEAF_FIRST(c), end = first + LEAF_COUNT(c);
-            for (uint32_t k = first; k < end; k++)
-                if (bvh->tris[k].id != skip) tri_test(&r, &bvh->tris[k], hit);
-            continue;
-        }
-        const qr_BvhNode *n = &bvh->nodes[c];
-        float tn[4];
-        unsigned mask = box4(&r, n, tf, tn);
-        if (mask == 0) continue;
-        if ((mask & (mask - 1)) == 0) {  /* one lane, the common case */
-            int k = mask == 1 ? 0 : mask == 2 ? 1 : mask == 4 ? 2 : 3;
-            stack[top] = n->child[k];
-            dist[top++] = tn[k];
-            continue;
-        }
-        /* Push the lanes hit, farthest first, so the nearest pops next. */
-        int order[4], m = 0;
-        for (int k = 0; k < 4; k++)
-            if (mask >> k & 1) {
-                int j = m++;
-                while (j > 0 && tn[order[j - 1]] < tn[k]) {
-                    order[j] = order[j - 1];
-                    j--;
+            double t = hit->t;
+            leaf_test(&r, bvh, c, skip, hit);
+            if (hit->t != t) tf = float_above(hit->t);
+        } else {
+            const qr_BvhNode *n = &bvh->nodes[c];
+            float tn[4];
+            unsigned mask = box4(&r, n, tf, tn);
+            if (mask != 0) {
+                int k = lane_of(mask);
+                mask &= mask - 1;
+                if (mask == 0) {               /* one lane: go straight on */
+                    c = n->child[k];
+                    continue;
                 }
-                order[j] = k;
+                int j = lane_of(mask);
+                mask &= mask - 1;
+                if (mask == 0) {               /* two: the farther waits */
+                    int nearer = tn[j] < tn[k] ? j : k, farther = j + k - nearer;
+                    stack[top] = n->child[farther];
+                    dist[top++] = tn[farther];
+                    c = n->child[nearer];
+                    continue;
+                }
+                /* Three or four: push them farthest first, visit the nearest. */
+                int order[4] = {k, j}, m = 2;
+                if (tn[j] > tn[k]) { order[0] = j; order[1] = k; }
+                for (; mask; mask &= mask - 1) {
+                    int l = lane_of(mask), i = m++;
+                    while (i > 0 && tn[order[i - 1]] < tn[l]) {
+                        order[i] = order[i - 1];
+                        i--;
+                    }
+                    order[i] = l;
+                }
+                for (int i = 0; i < m - 1; i++) {
+                    stack[top] = n->child[order[i]];
+                    dist[top++] = tn[order[i]];
+                }
+                c = n->child[order[m - 1]];
+                continue;
             }
-        for (int j = 0; j < m; j++) {
-            stack[top] = n->child[order[j]];
-            dist[top++] = tn[order[j]];
         }
+        /* Pop the nearest waiting node not beyond the hit. */
+        while (top > 0 && dist[top - 1] > tf) top--;
+        if (top == 0) break;
+        c = stack[--top];
     }
     return hit->tri >= 0;
 }
@@ -561,8 +750,10 @@ int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
     Ray r;
     hit->t = tmax;
     hit->tri = -1;
-    ray_setup(&r, o, d);
-    for (size_t k = 0; k < bvh->ntris; k++)
-        if (bvh->tris[k].id != skip) tri_test(&r, &bvh->tris[k], hit);
+    ray_setup(&r, bvh, o, d);
+    for (size_t j = 0; j < bvh->nblocks; j++)
+        for (int k = 0; k < 4; k++)
+            if (bvh->blocks[j].id[k] >= 0 && bvh->blocks[j].id[k] != skip)
+                tri_test(&r, bvh, bvh->blocks[j].id[k], hit);
     return hit->tri >= 0;
 }

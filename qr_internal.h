@@ -76,16 +76,29 @@ typedef struct qr_BvhNode {
     int32_t child[4];
 } qr_BvhNode;
 
-typedef struct qr_BvhTri {
-    double p[3][3];  /* the corners a, b, c */
-    int32_t id;      /* the scene's triangle index */
-} qr_BvhTri;
+/* Four triangles of a leaf in single precision, for the conservative
+   pre-test that decides which ones get the exact test in double precision
+   (bvh.c). Rows: corner a x, y, z, corner b x, y, z, corner c x, y, z,
+   each relative to the block's anchor, so that small triangles far from
+   the scene's origin keep their shape in floats. */
+typedef struct qr_BvhTri4 {
+    float p[9][4];
+    int32_t id[4];    /* the scene's triangle index; -1: an unused lane */
+    float anchor[3];  /* a point near the four triangles */
+    float reach;      /* at least every |coordinate| in p */
+} qr_BvhTri4;
 
+/* The BVH refers to the scene's vertices and triangles, which must outlive
+   it: the exact test reads the corners from there. */
 typedef struct qr_Bvh {
     size_t nnodes;
     qr_BvhNode *nodes;
-    size_t ntris;
-    qr_BvhTri *tris;
+    size_t nblocks;
+    qr_BvhTri4 *blocks;
+    size_t ntris;                 /* triangles of non-zero area, all in blocks */
+    double big;                   /* the largest |coordinate| of a corner */
+    const double (*vertices)[3];  /* the scene's */
+    const qr_Triangle *triangles;
 } qr_Bvh;
 
 typedef struct qr_Hit {

@@ -361,6 +361,16 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
     }
 }
 
+/* Usage: bench [conference.obj [scene ...]]; scenes are cornell, room1e5,
+   room1e6 and conference, all by default. */
+static int wanted(int argc, char **argv, const char *name)
+{
+    if (argc <= 2) return 1;
+    for (int k = 2; k < argc; k++)
+        if (strcmp(argv[k], name) == 0) return 1;
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
@@ -372,16 +382,22 @@ int main(int argc, char **argv)
            threads, nrays);
     qr_Scene *s;
     qr_Error err;
-    if (qr_scene_load(&s, "scenes/cornell.obj", &err) == QR_OK) {
+    if (wanted(argc, argv, "cornell") &&
+        qr_scene_load(&s, "scenes/cornell.obj", &err) == QR_OK) {
         bench_scene(s, nrays, 1000000, threads);
         qr_scene_free(s);
     }
-    s = procedural_room(100000);
-    bench_scene(s, nrays, 1000000, threads);
-    qr_scene_free(s);
-    s = procedural_room(1000000);
-    bench_scene(s, nrays, 1000000, threads);
-    qr_scene_free(s);
+    if (wanted(argc, argv, "room1e5")) {
+        s = procedural_room(100000);
+        bench_scene(s, nrays, 1000000, threads);
+        qr_scene_free(s);
+    }
+    if (wanted(argc, argv, "room1e6")) {
+        s = procedural_room(1000000);
+        bench_scene(s, nrays, 1000000, threads);
+        qr_scene_free(s);
+    }
+    if (!wanted(argc, argv, "conference")) return 0;
     if ((s = conference(conf)) != NULL) {
         bench_scene(s, nrays, 1000000, threads);
         qr_scene_free(s);

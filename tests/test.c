@@ -391,6 +391,83 @@ static void test_watertight(void)
     qr_scene_free(s);
 }
 
+/* A fine bumpy grid of 2 * 40 * 40 triangles with cells of 10^-3, far from
+   the origin, and one large triangle that makes the scene 10^4 wide: the
+   triangles are a few hundred float steps across, where the pre-test in
+   single precision must still pass every triangle the exact test hits. */
+static qr_Scene *fine_grid(void)
+{
+    int n = 40;
+    qr_Scene *s = calloc(1, sizeof *s);
+    strcpy(s->name, "fine grid");
+    s->nvertices = (size_t)((n + 1) * (n + 1) + 3);
+    s->ntriangles = (size_t)(2 * n * n + 1);
+    s->vertices = malloc(s->nvertices * sizeof *s->vertices);
+    s->triangles = malloc(s->ntriangles * sizeof *s->triangles);
+    s->materials = calloc(1, sizeof *s->materials);
+    s->nmaterials = 1;
+    for (int i = 0; i <= n; i++)
+        for (int j = 0; j <= n; j++) {
+            double *v = s->vertices[i * (n + 1) + j];
+            v[0] = 1000.3 + 1e-3 * i;
+            v[1] = -700.7 + 1e-3 * j;
+            v[2] = 500.1 + 2e-4 * rnd();
+        }
+    size_t t = 0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            int32_t a = i * (n + 1) + j, b = a + 1, c = a + n + 1, d = c + 1;
+            s->triangles[t++] = (qr_Triangle){{a, c, d}, 0};
+            s->triangles[t++] = (qr_Triangle){{a, d, b}, 0};
+        }
+    int32_t v0 = (n + 1) * (n + 1);
+    double big[3][3] = {{-9000, -9000, 0}, {9000, -9000, 0}, {0, 9000, 0}};
+    memcpy(s->vertices[v0], big, sizeof big);
+    s->triangles[t] = (qr_Triangle){{v0, v0 + 1, v0 + 2}, 0};
+    return s;
+}
+
+/* Rays from points near the grid aimed exactly at its corners, at points
+   on its edges and inside its triangles: the hardest cases for the
+   pre-test. The BVH must find the brute force's distance every time. */
+static void test_fine_grid(int nrays)
+{
+    qr_Scene *s = fine_grid();
+    qr_Bvh bvh;
+    qr_Error err;
+    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+        CHECK(0, "fine grid: build: %s", err.message);
+        qr_scene_free(s);
+        return;
+    }
+    int bad = 0, hits = 0;
+    for (int r = 0; r < nrays; r++) {
+        const qr_Triangle *t = &s->triangles[(size_t)(rnd() * 3200)];
+        const double *p[3];
+        for (int c = 0; c < 3; c++) p[c] = s->vertices[t->v[c]];
+        double u = rnd(), v = rnd(), o[3], d[3];
+        if (r % 3 == 0) u = v = 0;          /* a corner */
+        else if (r % 3 == 1) v = 0;         /* an edge */
+        else if (u + v > 1) { u = 1 - u; v = 1 - v; }
+        for (int k = 0; k < 3; k++) {
+            double target = (1 - u - v) * p[0][k] + u * p[1][k] + v * p[2][k];
+            o[k] = s->vertices[0][k] + 0.04 * rnd() + (k == 2 ? 0.01 : 0);
+            if (r % 2) o[2] -= 0.02 + 10 * rnd();  /* from below, from far */
+            d[k] = target - o[k];
+        }
+        qr_Hit a, b;
+        int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, -1, &a);
+        int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, -1, &b);
+        hits += hb;
+        bad += ha != hb || (hb && a.t != b.t);
+    }
+    /* Not all hit: a ray aimed at the grid's outer rim may pass it. */
+    CHECK(bad == 0 && hits > nrays - nrays / 100, "fine grid: %d of %d rays "
+          "differ from brute force, %d hits", bad, nrays, hits);
+    qr_bvh_free(&bvh);
+    qr_scene_free(s);
+}
+
 static void test_bvh(void)
 {
     int n = quick ? 10000 : 100000;
@@ -413,6 +490,7 @@ static void test_bvh(void)
         qr_scene_free(s);
     }
     test_watertight();
+    test_fine_grid(n / 2);
 }
 
 /* ---- 4. Loader ------------------------------------------------------------------ */
