@@ -142,6 +142,12 @@ static int bin_of(float c, float lo, float scale)
     return k < 0 ? 0 : k >= BINS ? BINS - 1 : k;
 }
 
+/* The cost of testing n triangles: they are tested four at a time. */
+static double blocks(size_t n)
+{
+    return (double)((n + 3) / 4);
+}
+
 /* Best SAH split of prim[first .. first+n-1] over BINS bins per axis. Returns
    its cost in triangle tests (DBL_MAX: no split) and sets axis and bin.
    One pass over the triangles fills the bins of all three axes. */
@@ -180,8 +186,8 @@ static double best_split(const Builder *B, size_t first, size_t n,
             box_merge(&left, &bins[a][s - 1]);
             nl += count[a][s - 1];
             if (nl == 0 || nl == n) continue;
-            double c = TRAVERSAL_COST + (box_area(&left) * (double)nl +
-                        box_area(&right[s]) * (double)(n - nl)) / area;
+            double c = TRAVERSAL_COST + (box_area(&left) * blocks(nl) +
+                        box_area(&right[s]) * blocks(n - nl)) / area;
             if (c < best) {
                 best = c;
                 *axis = a;
@@ -250,7 +256,7 @@ static long build(Builder *B, size_t first, size_t n, int depth, const Box *nb,
         bounds(B, first, nl, &lb, &lc);
         bounds(B, first + nl, n - nl, &rb, &rc);
     } else {
-        if (cost >= (double)n && n <= LEAF_MAX) return (long)me;
+        if (cost >= blocks(n) && n <= LEAF_MAX) return (long)me;
         float lo = cb->lo[axis];
         float scale = (float)(BINS / ((double)cb->hi[axis] - cb->lo[axis]));
         size_t i = first, j = first + n;

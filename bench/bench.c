@@ -281,9 +281,11 @@ static void *cast_slice(void *arg)
 {
     Slice *s = arg;
     qr_Hit h;
+    size_t hits = 0;  /* local: the slices share a cache line */
     for (size_t i = s->a; i < s->b; i++)
-        s->hits += (size_t)qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
-                                            INFINITY, s->r->skip[i], &h);
+        hits += (size_t)qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
+                                         INFINITY, s->r->skip[i], &h);
+    s->hits = hits;
     return NULL;
 }
 
