@@ -55,9 +55,11 @@
 #define EMPTY LEAF(0, 0)   /* a leaf of no blocks: entering it does nothing */
 
 /* Boxes of the build are floats, rounded outward from the triangles'
-   double corners, so that every union of them is conservative too. */
+   double corners, so that every union of them is conservative too. Four
+   lanes, the last unused (0 in a triangle's box), so that the loops over
+   them compile to single vector instructions. */
 typedef struct Box {
-    float lo[3], hi[3];
+    float lo[4], hi[4];
 } Box;
 
 /* A triangle as the build sees it: its box, its centroid, its index. The
@@ -90,7 +92,7 @@ typedef struct Builder {
 
 static void box_empty(Box *b)
 {
-    for (int k = 0; k < 3; k++) {
+    for (int k = 0; k < 4; k++) {
         b->lo[k] = FLT_MAX;
         b->hi[k] = -FLT_MAX;
     }
@@ -108,7 +110,7 @@ static void box_add(Box *b, const float p[3])
 /* An empty c (lo = FLT_MAX, hi = -FLT_MAX) changes nothing. */
 static void box_merge(Box *b, const Box *c)
 {
-    for (int k = 0; k < 3; k++) {
+    for (int k = 0; k < 4; k++) {
         b->lo[k] = c->lo[k] < b->lo[k] ? c->lo[k] : b->lo[k];
         b->hi[k] = c->hi[k] > b->hi[k] ? c->hi[k] : b->hi[k];
     }
@@ -385,8 +387,8 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     if (nt >= MAX_BLOCKS) return -2;
     B->prim = malloc((nt + 1) * sizeof *B->prim);
     B->bnodes = malloc((2 * nt + 1) * sizeof *B->bnodes);
-    B->nodes = malloc((nt + 1) * sizeof *B->nodes);
-    B->blocks = malloc((nt + 1) * sizeof *B->blocks);
+    B->nodes = aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
+    B->blocks = aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
     if (!B->prim || !B->bnodes || !B->nodes || !B->blocks) return -1;
     for (size_t i = 0; i < nt; i++) {
         const double *p[3];
@@ -394,6 +396,7 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
         for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
         if (qr_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
         Prim *q = &B->prim[n++];
+        q->box.lo[3] = q->box.hi[3] = 0;
         for (int k = 0; k < 3; k++) {
             double lo = fmin(p[0][k], fmin(p[1][k], p[2][k]));
             double hi = fmax(p[0][k], fmax(p[1][k], p[2][k]));

@@ -74,6 +74,7 @@ double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);
 typedef struct qr_BvhNode {
     float b[6][4];
     int32_t child[4];
+    int32_t pad[4];  /* 128 bytes, aligned: two cache lines fetched together */
 } qr_BvhNode;
 
 /* Four triangles of a leaf in single precision, for the conservative
@@ -86,6 +87,7 @@ typedef struct qr_BvhTri4 {
     int32_t id[4];    /* the scene's triangle index; -1: an unused lane */
     float anchor[3];  /* a point near the four triangles */
     float reach;      /* at least every |coordinate| in p */
+    float pad[4];     /* 192 bytes: three whole cache lines */
 } qr_BvhTri4;
 
 /* The BVH refers to the scene's vertices and triangles, which must outlive
