@@ -77,7 +77,8 @@ EMBREE  != if [ -f /usr/include/embree3/rtcore.h ]; then echo "-DQR_HAVE_EMBREE 
 CONF     = ../shared/scenes-real/conference.obj.gz
 
 bench/bench: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE)
+	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE) \
+	    -Wl,--wrap=qr_bvh_intersect
 
 bench: bench/bench
 	@mkdir -p bench/conference

@@ -520,12 +520,13 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
         r->vo[k] = _mm_set1_ps(r->fo[k]);
         r->vinv[k] = _mm_set1_ps(r->finv[k]);
 #endif
-        big = fmax(big, fabs(o[k]));
+        big = !(fabs(o[k]) <= big) ? fabs(o[k]) : big;  /* NaN sticks */
     }
     r->fsx = (float)r->sx;
     r->fsy = (float)r->sy;
     /* With every |coordinate| <= 10^18 the pre-test's values stay below
-       10^38, inside the range of floats; beyond, only the exact test. */
+       10^38, inside the range of floats; beyond (or NaN), only the exact
+       test. */
     r->exact_only = !(big <= QR_MAX_COORD);
 }
 
@@ -673,10 +674,18 @@ static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
 #endif
 }
 
+/* The least float >= t, for t >= 0: one step up from a float rounded down
+   is one more in its bits. */
 static float float_above(double t)
 {
     float f = (float)t;
-    return (double)f < t ? nextafterf(f, INFINITY) : f;
+    if ((double)f < t) {
+        uint32_t bits;
+        memcpy(&bits, &f, sizeof bits);
+        bits++;
+        memcpy(&f, &bits, sizeof f);
+    }
+    return f;
 }
 
 /* The lowest set bit of a non-zero 4-bit mask. */

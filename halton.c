@@ -255,5 +255,11 @@ void qr_halton_step(qr_Halton *h)
 double qr_halton_value(const qr_Halton *h, int d)
 {
     QR_ASSERT(d >= 0 && d < h->ndims);
-    return (double)h->r[d] / h->t->bK[d];
+    return (double)(int64_t)h->r[d] / h->t->bK[d];  /* r < 2^53: exact */
+}
+
+void qr_halton_values(const qr_Halton *h, double *v)
+{
+    for (int d = 0; d < h->ndims; d++)
+        v[d] = (double)(int64_t)h->r[d] / h->t->bK[d];
 }

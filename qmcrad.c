@@ -438,14 +438,18 @@ static void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
         x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
 }
 
-/* The emitter k with P(k-1) <= v0 < P(k), by bisection. */
+/* The emitter k with P(k-1) <= v0 < P(k) (the last one if v0 >= P(n-1)),
+   by bisection of [lo, lo + len). The choice is arithmetic, not a branch
+   the processor would mispredict half the time: when k >= lo + half, lo
+   moves up by half and len drops to len - half, else len drops to half. */
 static size_t choose_emitter(const Walk *w, double v0)
 {
-    size_t lo = 0, hi = w->nemit - 1;
-    while (lo < hi) {
-        size_t mid = lo + (hi - lo) / 2;
-        if (v0 < w->cdf[mid]) hi = mid;
-        else lo = mid + 1;
+    size_t lo = 0, len = w->nemit;
+    while (len > 1) {
+        size_t half = len / 2;
+        size_t right = w->cdf[lo + half - 1] <= v0;
+        lo += right * half;
+        len = half + right * (len - 2 * half);
     }
     return lo;
 }
@@ -524,7 +528,7 @@ static void trace_range(const Walk *w, Tally *t, qr_Halton *h, double *v,
     if (w->opt->sequence != QR_SEQ_RANDOM) {
         qr_halton_seek(h, begin, dims);
         for (uint64_t i = begin; i < end; i++) {
-            for (int d = 0; d < dims; d++) v[d] = qr_halton_value(h, d);
+            qr_halton_values(h, v);
             trace_path(w, t, v, j);
             qr_halton_step(h);
         }

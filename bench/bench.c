@@ -270,6 +270,60 @@ static void free_rays(BenchRays *r)
     free(r->skip);
 }
 
+/* ---- The walk's own rays ----------------------------------------------------
+
+   The bench is linked with -Wl,--wrap=qr_bvh_intersect (GNU ld, lld): the
+   walk's calls arrive here first and, while recording, are kept, so that
+   the caster can be timed on exactly the rays the walk casts. The bench's
+   own casts call __real_qr_bvh_intersect and bypass this. */
+int __real_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+                            const double d[3], double tmax, int32_t skip,
+                            qr_Hit *hit);
+int __wrap_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+                            const double d[3], double tmax, int32_t skip,
+                            qr_Hit *hit);
+
+static BenchRays *recording;  /* set only around a walk on one thread */
+static size_t record_cap;
+
+int __wrap_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+                            const double d[3], double tmax, int32_t skip,
+                            qr_Hit *hit)
+{
+    BenchRays *r = recording;
+    if (r && r->n < record_cap) {
+        memcpy(r->o[r->n], o, sizeof r->o[0]);
+        memcpy(r->d[r->n], d, sizeof r->d[0]);
+        r->skip[r->n++] = skip;
+    }
+    return __real_qr_bvh_intersect(bvh, o, d, tmax, skip, hit);
+}
+
+/* The first n rays of a walk of paths paths on one thread. */
+static int record_walk(const qr_Scene *s, uint64_t paths, size_t n,
+                       BenchRays *r)
+{
+    qr_Options opt = qr_options_default();
+    qr_Solution *sol;
+    qr_Error err;
+    r->n = 0;
+    r->o = malloc(n * sizeof *r->o);
+    r->d = malloc(n * sizeof *r->d);
+    r->skip = malloc(n * sizeof *r->skip);
+    if (!r->o || !r->d || !r->skip) return -1;
+    opt.paths = paths;
+    opt.threads = 1;
+    record_cap = n;
+    recording = r;
+    int rc = qr_solve(&sol, s, &opt, &err);
+    recording = NULL;
+    if (rc != QR_OK) return -1;
+    qr_solution_free(sol);
+    return 0;
+}
+
+/* ---- Casting ------------------------------------------------------------------ */
+
 typedef struct Slice {
     const qr_Bvh *bvh;
     const BenchRays *r;
@@ -283,8 +337,8 @@ static void *cast_slice(void *arg)
     qr_Hit h;
     size_t hits = 0;  /* local: the slices share a cache line */
     for (size_t i = s->a; i < s->b; i++)
-        hits += (size_t)qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
-                                         INFINITY, s->r->skip[i], &h);
+        hits += (size_t)__real_qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
+                                                INFINITY, s->r->skip[i], &h);
     s->hits = hits;
     return NULL;
 }
@@ -325,21 +379,30 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
     size_t bytes = qr_bvh_bytes(&bvh);
     printf("BVH build %.1f ms (1 thread), %zu nodes, %.1f bytes per triangle\n",
            1e3 * build, bvh.nnodes, (double)bytes / (double)s->ntriangles);
-    const char *kinds[2] = {"random rays in the box", "diffuse bounce rays"};
-    for (int kind = 0; kind < 2; kind++) {
+    const char *kinds[3] = {"random rays in the box", "diffuse bounce rays",
+                            "the walk's own rays"};
+    double walk_rays_m1 = 0;  /* the caster on the walk's rays, 1 thread */
+    for (int kind = 0; kind < 3; kind++) {
         BenchRays r;
         size_t hits1, hitsT;
-        make_rays(s, kind, nrays, &r);
+        if (kind < 2) {
+            make_rays(s, kind, nrays, &r);
+        } else if (record_walk(s, paths / 4, nrays, &r) != 0) {
+            printf("walk: out of memory recording its rays\n");
+            free_rays(&r);
+            break;
+        }
         double m1 = cast(&bvh, &r, 1, &hits1);
         double mt = cast(&bvh, &r, threads, &hitsT);
+        if (kind == 2) walk_rays_m1 = m1;
         printf("%-24s 1 thread %6.2f Mrays/s, %d threads %6.2f Mrays/s "
                "(x%.2f), %.1f%% hit", kinds[kind], m1, threads, mt, mt / m1,
-               100.0 * (double)hits1 / (double)nrays);
+               100.0 * (double)hits1 / (double)r.n);
         double me;
         size_t agree;
         if (bench_embree(s, &r, &bvh, &me, &agree) == 0)
             printf(", Embree %.2f Mrays/s: ratio %.2f (same hit on %.3f%%)", me,
-                   m1 / me, 100.0 * (double)agree / (double)nrays);
+                   m1 / me, 100.0 * (double)agree / (double)r.n);
         printf("\n");
         free_rays(&r);
     }
@@ -354,11 +417,15 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
             printf("walk: %s\n", err.message);
             return;
         }
+        double mrays = (double)sol->rays / sol->trace_seconds / 1e6;
         printf("walk, %d thread%s: %llu paths, %llu rays, %.2f s: %.3f Mpaths/s, "
-               "%.2f Mrays/s (rho_bar %.3f)\n", opt.threads, pass ? "s" : "",
+               "%.2f Mrays/s (rho_bar %.3f)", opt.threads, pass ? "s" : "",
                (unsigned long long)paths, (unsigned long long)sol->rays,
                sol->trace_seconds, (double)paths / sol->trace_seconds / 1e6,
-               (double)sol->rays / sol->trace_seconds / 1e6, sol->rho_bar);
+               mrays, sol->rho_bar);
+        if (pass == 0 && walk_rays_m1 > 0)
+            printf("; %.2f of the caster's rate on its rays", mrays / walk_rays_m1);
+        printf("\n");
         qr_solution_free(sol);
     }
 }
