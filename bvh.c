@@ -485,10 +485,11 @@ typedef struct Ray {
     int kx, ky, kz;
     double sx, sy, sz;
     float fo[3], finv[3];
+    float finv_far[3];       /* finv * (1 + 2^-20), for the far planes */
     int nearp[3], farp[3];   /* offsets in qr_BvhNode.b of the rows to use:
                                 lo (0, 4, 8) or hi (12, 16, 20) */
 #ifdef QR_SSE
-    __m128 vo[3], vinv[3];   /* fo and finv in all four lanes */
+    __m128 vo[3], vinv[3], vinv_far[3];  /* in all four lanes */
 #endif
     float fsx, fsy;          /* sx, sy in floats */
     int exact_only;          /* coordinates too large for the pre-test */
@@ -514,11 +515,13 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
         r->fo[k] = (float)o[k];
         /* A zero component gives slab distances 0 or +-huge, never NaN. */
         r->finv[k] = df != 0 ? 1 / df : copysignf(1e30f, df);
+        r->finv_far[k] = r->finv[k] * (1 + 0x1p-20f);
         r->nearp[k] = 4 * (r->finv[k] >= 0 ? k : 3 + k);
         r->farp[k] = 4 * (r->finv[k] >= 0 ? 3 + k : k);
 #ifdef QR_SSE
         r->vo[k] = _mm_set1_ps(r->fo[k]);
         r->vinv[k] = _mm_set1_ps(r->finv[k]);
+        r->vinv_far[k] = _mm_set1_ps(r->finv_far[k]);
 #endif
         big = !(fabs(o[k]) <= big) ? fabs(o[k]) : big;  /* NaN sticks */
     }
@@ -638,7 +641,8 @@ static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
 }
 
 /* The four slab tests of a node: a bit per lane whose box the ray enters
-   before tmax, and the entry distances. An empty lane (lo = +inf, hi =
+   before tmax, and the entry distances. The exit distances and tmax come
+   widened by 2^-20 (finv_far, tf_far). An empty lane (lo = +inf, hi =
    -inf) never passes: its entry distance is +inf and its exit -inf. The
    plain loop over the lanes is what the vector version computes. */
 static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
@@ -649,12 +653,11 @@ static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
     __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
     __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
     __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
-    __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv[0]);
-    __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv[1]);
-    __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv[2]);
+    __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv_far[0]);
+    __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv_far[1]);
+    __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv_far[2]);
     __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
     __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, _mm_set1_ps(tmax)));
-    t1 = _mm_mul_ps(t1, _mm_set1_ps(1 + 0x1p-20f));
     _mm_storeu_ps(tnear, t0);
     return (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1));
 #else
@@ -663,12 +666,12 @@ static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
         float lo = 0, hi = tmax;
         for (int a = 0; a < 3; a++) {
             float t = (b[r->nearp[a] + k] - r->fo[a]) * r->finv[a];
-            float u = (b[r->farp[a] + k] - r->fo[a]) * r->finv[a];
+            float u = (b[r->farp[a] + k] - r->fo[a]) * r->finv_far[a];
             lo = t > lo ? t : lo;
             hi = u < hi ? u : hi;
         }
         tnear[k] = lo;
-        t1[k] = hi * (1 + 0x1p-20f);
+        t1[k] = hi;
     }
     return le4(tnear, t1);
 #endif
@@ -691,9 +694,13 @@ static float float_above(double t)
 /* The lowest set bit of a non-zero 4-bit mask. */
 static int lane_of(unsigned m)
 {
+#ifdef __GNUC__
+    return __builtin_ctz(m);
+#else
     static const signed char lowest[16] = {0, 0, 1, 0, 2, 0, 1, 0,
                                            3, 0, 1, 0, 2, 0, 1, 0};
     return lowest[m];
+#endif
 }
 
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
@@ -708,16 +715,20 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     if (bvh->nnodes == 0) return 0;
     ray_setup(&r, bvh, o, d);
     float tf = float_above(tmax);   /* hit->t, rounded up to a float */
+    float tf_far = tf * (1 + 0x1p-20f);
     int32_t c = 0;                  /* the node to visit */
     for (;;) {
         if (c < 0) {
             double t = hit->t;
             leaf_test(&r, bvh, c, skip, hit);
-            if (hit->t != t) tf = float_above(hit->t);
+            if (hit->t != t) {
+                tf = float_above(hit->t);
+                tf_far = tf * (1 + 0x1p-20f);
+            }
         } else {
             const qr_BvhNode *n = &bvh->nodes[c];
             float tn[4];
-            unsigned mask = box4(&r, n, tf, tn);
+            unsigned mask = box4(&r, n, tf_far, tn);
             if (mask != 0) {
                 int k = lane_of(mask);
                 mask &= mask - 1;
