@@ -3,11 +3,17 @@
 
    A bounding volume hierarchy over the scene's triangles of non-zero area.
    It is built as a binary tree, top-down, with the surface area heuristic
-   over binned centroids [Wal07], then collapsed into 4-wide nodes, each
-   holding its children's boxes as four floats per coordinate, so that one
-   loop over the four lanes tests all four boxes and the compiler turns it
-   into vector instructions. Children are visited nearest first; a box
-   further than the hit found is not entered.
+   over binned centroids [Wal07], then collapsed into 8-wide nodes, each
+   holding its children's boxes as eight floats per coordinate, so that the
+   eight boxes are tested four at a time by vector instructions (SSE2, part
+   of every x86-64; plain C loops elsewhere). Children are visited nearest
+   first; a box further than the hit found is not entered.
+
+   A leaf holds its triangles in blocks of four, in floats relative to an
+   anchor near them. One vector pass over a block (tri4_maybe) rules out
+   the triangles the ray's line certainly misses, with a proven bound on
+   its rounding; only the others get the exact test, which reads the
+   scene's own corners in double precision.
 
    Triangles are intersected in double precision with the watertight test of
    Woop, Benthin and Wald [WBW13]: the ray is sheared to run along +z, and
@@ -47,7 +53,8 @@
 #define LEAF_MAX 8         /* a larger node is always split */
 #define TRAVERSAL_COST 1.0 /* SAH cost of a box test, per triangle test */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
-#define STACK 256          /* 3 per level of a tree at most ~80 deep */
+#define WIDTH QR_BVH_WIDTH
+#define STACK (7 * 96)     /* WIDTH - 1 per level of a tree at most ~80 deep */
 #define MAX_BLOCKS (1u << 29) /* what a lane can address */
 #define LEAF(first, n) (-1 - (int32_t)((first) << 2 | (n)))
 #define LEAF_FIRST(c) ((uint32_t)(-1 - (c)) >> 2)
@@ -291,7 +298,7 @@ static long build(Builder *B, size_t first, size_t n, int depth, const Box *nb,
     return (long)me;
 }
 
-/* ---- The collapse into 4-wide nodes ---------------------------------------- */
+/* ---- The collapse into 8-wide nodes ---------------------------------------- */
 
 static int is_leaf(const BNode *b)
 {
@@ -331,12 +338,12 @@ static int32_t make_leaf(Builder *B, const BNode *c)
     return LEAF(first, n);
 }
 
-/* Makes the 4-wide node whose lanes are the binary nodes kids[0 .. n-1];
+/* Makes the wide node whose lanes are the binary nodes kids[0 .. n-1];
    returns its index. */
-static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
+static uint32_t make_node(Builder *B, uint32_t kids[WIDTH], int n)
 {
-    /* Open the inner child of largest area until there are four. */
-    while (n < 4) {
+    /* Open the inner child of largest area until there are WIDTH. */
+    while (n < WIDTH) {
         int pick = -1;
         double best = -1;
         for (int k = 0; k < n; k++) {
@@ -353,7 +360,8 @@ static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
     }
     uint32_t me = (uint32_t)B->nn++;  /* B->nodes has room: see build_all */
     qr_BvhNode *node = &B->nodes[me];
-    for (int k = 0; k < 4; k++) {
+    memset(node, 0, sizeof *node);
+    for (int k = 0; k < WIDTH; k++) {
         for (int a = 0; a < 3; a++) {
             node->b[a][k] = INFINITY;       /* empty: lo = +inf, hi = -inf */
             node->b[3 + a][k] = -INFINITY;
@@ -369,7 +377,7 @@ static uint32_t make_node(Builder *B, uint32_t kids[4], int n)
         if (is_leaf(c)) {
             node->child[k] = make_leaf(B, c);
         } else {
-            uint32_t sub[4] = {c->left, c->right};
+            uint32_t sub[WIDTH] = {c->left, c->right};
             node->child[k] = (int32_t)make_node(B, sub, 2);
         }
     }
@@ -415,11 +423,11 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     bounds(B, 0, n, &nb, &cb);
     if (build(B, 0, n, 0, &nb, &cb) < 0) return -1;
     /* The root: the binary root's children, or the root itself if it is a
-       leaf (one lane used). At most one 4-wide node per binary inner node
+       leaf (one lane used). At most one wide node per binary inner node
        plus this one, and at most one block per triangle: B->nodes and
        B->blocks have room for nt + 1. */
-    uint32_t kids[4] = {B->bnodes[0].left, B->bnodes[0].right};
-    if (is_leaf(&B->bnodes[0])) make_node(B, (uint32_t[4]){0}, 1);
+    uint32_t kids[WIDTH] = {B->bnodes[0].left, B->bnodes[0].right};
+    if (is_leaf(&B->bnodes[0])) make_node(B, (uint32_t[WIDTH]){0}, 1);
     else make_node(B, kids, 2);
     bvh->nodes = B->nodes;
     bvh->nnodes = B->nn;
@@ -516,8 +524,8 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
         /* A zero component gives slab distances 0 or +-huge, never NaN. */
         r->finv[k] = df != 0 ? 1 / df : copysignf(1e30f, df);
         r->finv_far[k] = r->finv[k] * (1 + 0x1p-20f);
-        r->nearp[k] = 4 * (r->finv[k] >= 0 ? k : 3 + k);
-        r->farp[k] = 4 * (r->finv[k] >= 0 ? 3 + k : k);
+        r->nearp[k] = WIDTH * (r->finv[k] >= 0 ? k : 3 + k);
+        r->farp[k] = WIDTH * (r->finv[k] >= 0 ? 3 + k : k);
 #ifdef QR_SSE
         r->vo[k] = _mm_set1_ps(r->fo[k]);
         r->vinv[k] = _mm_set1_ps(r->finv[k]);
@@ -640,29 +648,33 @@ static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
     }
 }
 
-/* The four slab tests of a node: a bit per lane whose box the ray enters
-   before tmax, and the entry distances. The exit distances and tmax come
-   widened by 2^-20 (finv_far, tf_far). An empty lane (lo = +inf, hi =
+/* The slab tests of a node's WIDTH lanes: a bit per lane whose box the ray
+   enters before tmax, and the entry distances. The exit distances and tmax
+   come widened by 2^-20 (finv_far, tf_far). An empty lane (lo = +inf, hi =
    -inf) never passes: its entry distance is +inf and its exit -inf. The
-   plain loop over the lanes is what the vector version computes. */
-static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
-                     float tnear[4])
+   plain loop over the lanes is what the vector version computes, four
+   lanes at a time. */
+static unsigned box_test(const Ray *r, const qr_BvhNode *n, float tmax,
+                         float tnear[WIDTH])
 {
-    const float *b = n->b[0];
+    unsigned mask = 0;
 #ifdef QR_SSE
-    __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
-    __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
-    __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
-    __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv_far[0]);
-    __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv_far[1]);
-    __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv_far[2]);
-    __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
-    __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, _mm_set1_ps(tmax)));
-    _mm_storeu_ps(tnear, t0);
-    return (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1));
+    for (int h = 0; h < WIDTH; h += 4) {
+        const float *b = n->b[0] + h;
+        __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
+        __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
+        __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
+        __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv_far[0]);
+        __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv_far[1]);
+        __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv_far[2]);
+        __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
+        __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, _mm_set1_ps(tmax)));
+        _mm_storeu_ps(tnear + h, t0);
+        mask |= (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1)) << h;
+    }
 #else
-    float t1[4];
-    for (int k = 0; k < 4; k++) {
+    const float *b = n->b[0];
+    for (int k = 0; k < WIDTH; k++) {
         float lo = 0, hi = tmax;
         for (int a = 0; a < 3; a++) {
             float t = (b[r->nearp[a] + k] - r->fo[a]) * r->finv[a];
@@ -671,10 +683,10 @@ static unsigned box4(const Ray *r, const qr_BvhNode *n, float tmax,
             hi = u < hi ? u : hi;
         }
         tnear[k] = lo;
-        t1[k] = hi;
+        mask |= (unsigned)(lo <= hi) << k;
     }
-    return le4(tnear, t1);
 #endif
+    return mask;
 }
 
 /* The least float >= t, for t >= 0: one step up from a float rounded down
@@ -691,15 +703,15 @@ static float float_above(double t)
     return f;
 }
 
-/* The lowest set bit of a non-zero 4-bit mask. */
+/* The lowest set bit of a non-zero mask. */
 static int lane_of(unsigned m)
 {
 #ifdef __GNUC__
     return __builtin_ctz(m);
 #else
-    static const signed char lowest[16] = {0, 0, 1, 0, 2, 0, 1, 0,
-                                           3, 0, 1, 0, 2, 0, 1, 0};
-    return lowest[m];
+    int k = 0;
+    while (!(m >> k & 1)) k++;
+    return k;
 #endif
 }
 
@@ -727,8 +739,8 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
             }
         } else {
             const qr_BvhNode *n = &bvh->nodes[c];
-            float tn[4];
-            unsigned mask = box4(&r, n, tf_far, tn);
+            float tn[WIDTH];
+            unsigned mask = box_test(&r, n, tf_far, tn);
             if (mask != 0) {
                 int k = lane_of(mask);
                 mask &= mask - 1;
@@ -745,8 +757,8 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
                     c = n->child[nearer];
                     continue;
                 }
-                /* Three or four: push them farthest first, visit the nearest. */
-                int order[4] = {k, j}, m = 2;
+                /* More: push them farthest first, visit the nearest. */
+                int order[WIDTH] = {k, j}, m = 2;
                 if (tn[j] > tn[k]) { order[0] = j; order[1] = k; }
                 for (; mask; mask &= mask - 1) {
                     int l = lane_of(mask), i = m++;

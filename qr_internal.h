@@ -70,12 +70,13 @@ double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);
 
 /* ---- bvh.c ------------------------------------------------------------- */
 
-/* A 4-wide node: the boxes of its four lanes, rows lo x, y, z, hi x, y, z
+/* An 8-wide node: the boxes of its eight lanes, rows lo x, y, z, hi x, y, z
    (floats rounded outward), and what each lane holds (bvh.c). */
+#define QR_BVH_WIDTH 8
 typedef struct qr_BvhNode {
-    float b[6][4];
-    int32_t child[4];
-    int32_t pad[4];  /* 128 bytes, aligned: two cache lines fetched together */
+    float b[6][QR_BVH_WIDTH];
+    int32_t child[QR_BVH_WIDTH];
+    int32_t pad[8];  /* 256 bytes, aligned: four whole cache lines */
 } qr_BvhNode;
 
 /* Four triangles of a leaf in single precision, for the conservative
