@@ -654,25 +654,35 @@ static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
    -inf) never passes: its entry distance is +inf and its exit -inf. The
    plain loop over the lanes is what the vector version computes, four
    lanes at a time. */
+#ifdef QR_SSE
+/* Lanes h .. h+3 of box_test. */
+static inline unsigned box_test4(const Ray *r, const float *b, __m128 tmax,
+                                 float tnear[4])
+{
+    __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
+    __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
+    __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
+    __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv_far[0]);
+    __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv_far[1]);
+    __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv_far[2]);
+    __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
+    __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, tmax));
+    _mm_storeu_ps(tnear, t0);
+    return (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1));
+}
+#endif
+
+_Static_assert(WIDTH == 8, "box_test tests two groups of four lanes");
+
 static unsigned box_test(const Ray *r, const qr_BvhNode *n, float tmax,
                          float tnear[WIDTH])
 {
-    unsigned mask = 0;
 #ifdef QR_SSE
-    for (int h = 0; h < WIDTH; h += 4) {
-        const float *b = n->b[0] + h;
-        __m128 a = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[0]), r->vo[0]), r->vinv[0]);
-        __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[1]), r->vo[1]), r->vinv[1]);
-        __m128 e = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->nearp[2]), r->vo[2]), r->vinv[2]);
-        __m128 d = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[0]), r->vo[0]), r->vinv_far[0]);
-        __m128 f = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[1]), r->vo[1]), r->vinv_far[1]);
-        __m128 g = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(b + r->farp[2]), r->vo[2]), r->vinv_far[2]);
-        __m128 t0 = _mm_max_ps(_mm_max_ps(a, c), _mm_max_ps(e, _mm_setzero_ps()));
-        __m128 t1 = _mm_min_ps(_mm_min_ps(d, f), _mm_min_ps(g, _mm_set1_ps(tmax)));
-        _mm_storeu_ps(tnear + h, t0);
-        mask |= (unsigned)_mm_movemask_ps(_mm_cmple_ps(t0, t1)) << h;
-    }
+    __m128 tm = _mm_set1_ps(tmax);
+    return box_test4(r, n->b[0], tm, tnear) |
+           box_test4(r, n->b[0] + 4, tm, tnear + 4) << 4;
 #else
+    unsigned mask = 0;
     const float *b = n->b[0];
     for (int k = 0; k < WIDTH; k++) {
         float lo = 0, hi = tmax;
@@ -685,8 +695,8 @@ static unsigned box_test(const Ray *r, const qr_BvhNode *n, float tmax,
         tnear[k] = lo;
         mask |= (unsigned)(lo <= hi) << k;
     }
-#endif
     return mask;
+#endif
 }
 
 /* The least float >= t, for t >= 0: one step up from a float rounded down
