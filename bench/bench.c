@@ -146,6 +146,7 @@ static void add_sphere(Builder *b, const double c[3], double r, int level,
 static qr_Scene *procedural_room(size_t target)
 {
     Builder b = {calloc(1, sizeof(qr_Scene)), 0, 0};
+    rng = 0x9E3779B97F4A7C15ull ^ target;  /* the same room for any scene list */
     snprintf(b.s->name, sizeof b.s->name, "room-%zuk", target / 1000);
     int32_t wall = add_material(b.s, "wall", 0.7, 0), obj = add_material(b.s, "obj", 0.5, 0),
             lamp = add_material(b.s, "lamp", 0.8, 20);
@@ -212,6 +213,7 @@ static qr_Scene *conference(const char *path)
    distributed about the normal, either side. */
 static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
 {
+    rng = 0x9E3779B97F4A7C15ull + (uint64_t)kind;  /* the same rays every run */
     r->n = n;
     r->o = malloc(n * sizeof *r->o);
     r->d = malloc(n * sizeof *r->d);
