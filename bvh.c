@@ -626,6 +626,18 @@ static void tri_test(const Ray *r, const qr_Bvh *bvh, int32_t id, qr_Hit *hit)
     hit->tri = id;
 }
 
+/* The lowest set bit of a non-zero mask. */
+static int lane_of(unsigned m)
+{
+#ifdef __GNUC__
+    return __builtin_ctz(m);
+#else
+    int k = 0;
+    while (!(m >> k & 1)) k++;
+    return k;
+#endif
+}
+
 /* The lanes of block q that are in use and are not triangle skip. */
 static unsigned live4(const qr_BvhTri4 *q, int32_t skip)
 {
@@ -643,8 +655,7 @@ static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
     for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++) {
         unsigned m = live4(q, skip);
         if (!r->exact_only) m &= tri4_maybe(r, q);
-        for (int k = 0; m; k++, m >>= 1)
-            if (m & 1) tri_test(r, bvh, q->id[k], hit);
+        for (; m; m &= m - 1) tri_test(r, bvh, q->id[lane_of(m)], hit);
     }
 }
 
@@ -711,18 +722,6 @@ static float float_above(double t)
         memcpy(&f, &bits, sizeof f);
     }
     return f;
-}
-
-/* The lowest set bit of a non-zero mask. */
-static int lane_of(unsigned m)
-{
-#ifdef __GNUC__
-    return __builtin_ctz(m);
-#else
-    int k = 0;
-    while (!(m >> k & 1)) k++;
-    return k;
-#endif
 }
 
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
