@@ -55,28 +55,32 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
     struct RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     unsigned *prim = malloc(r->n * sizeof *prim);
-    struct timespec t0, t1;
-    clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (size_t i = 0; i < r->n; i++) {
-        struct RTCRayHit rh;
-        rh.ray.org_x = (float)r->o[i][0];
-        rh.ray.org_y = (float)r->o[i][1];
-        rh.ray.org_z = (float)r->o[i][2];
-        rh.ray.dir_x = (float)r->d[i][0];
-        rh.ray.dir_y = (float)r->d[i][1];
-        rh.ray.dir_z = (float)r->d[i][2];
-        rh.ray.tnear = r->skip[i] >= 0 ? (float)(1e-6 * diag) : 0.0f;
-        rh.ray.tfar = INFINITY;
-        rh.ray.mask = 0xFFFFFFFFu;
-        rh.ray.flags = 0;
-        rh.ray.time = 0;
-        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-        rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-        rtcIntersect1(scene, &ctx, &rh);
-        prim[i] = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? ~0u : rh.hit.primID;
+    double sec = HUGE_VAL;
+    for (int pass = 0; pass < 2; pass++) {  /* the faster of two passes */
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (size_t i = 0; i < r->n; i++) {
+            struct RTCRayHit rh;
+            rh.ray.org_x = (float)r->o[i][0];
+            rh.ray.org_y = (float)r->o[i][1];
+            rh.ray.org_z = (float)r->o[i][2];
+            rh.ray.dir_x = (float)r->d[i][0];
+            rh.ray.dir_y = (float)r->d[i][1];
+            rh.ray.dir_z = (float)r->d[i][2];
+            rh.ray.tnear = r->skip[i] >= 0 ? (float)(1e-6 * diag) : 0.0f;
+            rh.ray.tfar = INFINITY;
+            rh.ray.mask = 0xFFFFFFFFu;
+            rh.ray.flags = 0;
+            rh.ray.time = 0;
+            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+            rtcIntersect1(scene, &ctx, &rh);
+            prim[i] = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? ~0u : rh.hit.primID;
+        }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        double t = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+        sec = t < sec ? t : sec;
     }
-    clock_gettime(CLOCK_MONOTONIC, &t1);
-    double sec = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
     *mrays = (double)r->n / sec / 1e6;
     *agree = 0;
     for (size_t i = 0; i < r->n; i++) {
