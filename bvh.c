@@ -51,7 +51,7 @@
 
 #define BINS 16
 #define LEAF_MAX 8         /* a larger node is always split */
-#define TRAVERSAL_COST 1.0 /* SAH cost of a box test, per triangle test */
+#define TRAVERSAL_COST 0.5 /* SAH cost of a node visit, per block of four tested */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
 #define WIDTH QR_BVH_WIDTH
 #define STACK (7 * 96)     /* WIDTH - 1 per level of a tree at most ~80 deep */
