@@ -596,7 +596,7 @@ static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
 }
 
 /* [WBW13] in double precision on the scene's triangle id; updates hit when
-   the triangle is hit nearer than hit->t. */
+   the triangle is hit nearer than hit->t (or as near, with a lower id). */
 static void tri_test(const Ray *r, const qr_Bvh *bvh, int32_t id, qr_Hit *hit)
 {
     const qr_Triangle *tri = &bvh->triangles[id];
@@ -619,7 +619,9 @@ static void tri_test(const Ray *r, const qr_Bvh *bvh, int32_t id, qr_Hit *hit)
     double det = u + v + w;
     if (det == 0) return;
     double t = (u * r->sz * a[kz] + v * r->sz * b[kz] + w * r->sz * c[kz]) / det;
-    if (!(t > 0 && t < hit->t)) return;
+    /* The nearest hit; of hits at the same t, the least triangle index, so
+       that the answer does not depend on the order triangles are tested. */
+    if (!(t > 0 && (t < hit->t || (t == hit->t && id < hit->tri)))) return;
     hit->t = t;
     hit->b1 = v / det;
     hit->b2 = w / det;

@@ -114,7 +114,8 @@ typedef struct qr_Hit {
 int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
 void qr_bvh_free(qr_Bvh *bvh);
 size_t qr_bvh_bytes(const qr_Bvh *bvh);  /* nodes and triangle data */
-/* The closest hit along o + t d, 0 < t < tmax, ignoring triangle skip. */
+/* The closest hit along o + t d, 0 < t < tmax, ignoring triangle skip; of
+   equally close hits, the triangle of least index. */
 int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
                      double tmax, int32_t skip, qr_Hit *hit);
 /* The same, by testing every triangle: the reference for the tests. */

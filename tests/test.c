@@ -319,12 +319,8 @@ static void compare_casts(const qr_Scene *s, int nrays, const char *what)
         int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, skip, &a);
         int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, skip, &b);
         hits += hb;
-        if (ha != hb || (hb && (a.t != b.t)))
-            bad++;
-        else if (hb && a.tri != b.tri) {
-            /* Only an exact tie of distances may pick another triangle. */
-            bad += a.t != b.t;
-        }
+        /* Ties of distance go to the least index, whatever the order. */
+        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
     }
     CHECK(bad == 0, "%s: %d of %d rays differ from brute force", what, bad,
           nrays);
@@ -459,7 +455,7 @@ static void test_fine_grid(int nrays)
         int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, -1, &a);
         int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, -1, &b);
         hits += hb;
-        bad += ha != hb || (hb && a.t != b.t);
+        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
     }
     /* Not all hit: a ray aimed at the grid's outer rim may pass it. */
     CHECK(bad == 0 && hits > nrays - nrays / 100, "fine grid: %d of %d rays "
