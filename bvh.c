@@ -521,8 +521,11 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
     for (int k = 0; k < 3; k++) {
         float df = (float)d[k];
         r->fo[k] = (float)o[k];
-        /* A zero component gives slab distances 0 or +-huge, never NaN. */
-        r->finv[k] = df != 0 ? 1 / df : copysignf(1e30f, df);
+        /* A zero or tiny component (its inverse would be infinite, and 0
+           times it NaN) is taken as 1e30: the ray then moves less than
+           2^-100 of the scene along that axis, and a box it starts in is
+           left at t >= 1e30 * margin, beyond every hit. */
+        r->finv[k] = fabsf(df) >= 0x1p-100f ? 1 / df : copysignf(1e30f, df);
         r->finv_far[k] = r->finv[k] * (1 + 0x1p-20f);
         r->nearp[k] = WIDTH * (r->finv[k] >= 0 ? k : 3 + k);
         r->farp[k] = WIDTH * (r->finv[k] >= 0 ? 3 + k : k);

@@ -464,6 +464,41 @@ static void test_fine_grid(int nrays)
     qr_scene_free(s);
 }
 
+/* Rays along the axes and nearly so: direction components of 0, -0 and
+   of floats' subnormal range, whose inverses overflow. */
+static void test_axis_rays(const qr_Scene *s)
+{
+    qr_Bvh bvh;
+    qr_Error err;
+    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+        CHECK(0, "axis rays: build: %s", err.message);
+        return;
+    }
+    const double tiny[5] = {0.0, -0.0, 1e-40, -3e-42, 1e-300};
+    int bad = 0, hits = 0, n = 0;
+    for (int r = 0; r < 2000; r++) {
+        const qr_Triangle *t = &s->triangles[(size_t)(rnd() * (double)s->ntriangles)];
+        double o[3], d[3];
+        for (int k = 0; k < 3; k++)
+            o[k] = (s->vertices[t->v[0]][k] + s->vertices[t->v[1]][k] +
+                    s->vertices[t->v[2]][k]) / 3;
+        int axis = r % 3;
+        for (int k = 0; k < 3; k++)
+            d[k] = k == axis ? (r % 2 ? 1 : -1) : tiny[(r / 3 + k) % 5];
+        if (r % 4 == 0) d[(axis + 1) % 3] = 0.3;  /* one tiny component */
+        qr_Hit a, b;
+        int32_t skip = (int32_t)(t - s->triangles);
+        int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, skip, &a);
+        int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, skip, &b);
+        n++;
+        hits += hb;
+        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
+    }
+    CHECK(bad == 0 && hits > n / 3, "axis rays: %d of %d differ from brute "
+          "force, %d hits", bad, n, hits);
+    qr_bvh_free(&bvh);
+}
+
 static void test_bvh(void)
 {
     int n = quick ? 10000 : 100000;
@@ -483,6 +518,7 @@ static void test_bvh(void)
             continue;
         }
         compare_casts(s, k == 0 ? n / 3 : n, files[k]);
+        if (k == 0) test_axis_rays(s);
         qr_scene_free(s);
     }
     test_watertight();
