@@ -495,7 +495,7 @@ typedef struct Ray {
     float fo[3], finv[3];
     float finv_far[3];       /* finv * (1 + 2^-20), for the far planes */
     int nearp[3], farp[3];   /* offsets in qr_BvhNode.b of the rows to use:
-                                lo (0, 4, 8) or hi (12, 16, 20) */
+                                lo (0, 8, 16) or hi (24, 32, 40) */
 #ifdef QR_SSE
     __m128 vo[3], vinv[3], vinv_far[3];  /* in all four lanes */
 #endif
@@ -664,14 +664,8 @@ static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
     }
 }
 
-/* The slab tests of a node's WIDTH lanes: a bit per lane whose box the ray
-   enters before tmax, and the entry distances. The exit distances and tmax
-   come widened by 2^-20 (finv_far, tf_far). An empty lane (lo = +inf, hi =
-   -inf) never passes: its entry distance is +inf and its exit -inf. The
-   plain loop over the lanes is what the vector version computes, four
-   lanes at a time. */
 #ifdef QR_SSE
-/* Lanes h .. h+3 of box_test. */
+/* Four lanes of box_test, whose rows start at b. */
 static inline unsigned box_test4(const Ray *r, const float *b, __m128 tmax,
                                  float tnear[4])
 {
@@ -690,6 +684,12 @@ static inline unsigned box_test4(const Ray *r, const float *b, __m128 tmax,
 
 _Static_assert(WIDTH == 8, "box_test tests two groups of four lanes");
 
+/* The slab tests of a node's WIDTH lanes: a bit per lane whose box the ray
+   enters before tmax, and the entry distances. The exit distances and tmax
+   come widened by 2^-20 (finv_far, tf_far). An empty lane (lo = +inf, hi =
+   -inf) never passes: its entry distance is +inf and its exit -inf. The
+   plain loop over the lanes is what the vector version computes, four
+   lanes at a time, in two groups. */
 static unsigned box_test(const Ray *r, const qr_BvhNode *n, float tmax,
                          float tnear[WIDTH])
 {

@@ -17,9 +17,11 @@
 void *qr_test_malloc(size_t n);
 void *qr_test_calloc(size_t n, size_t size);
 void *qr_test_realloc(void *p, size_t n);
+void *qr_test_aligned_alloc(size_t align, size_t n);
 #define malloc(n) qr_test_malloc(n)
 #define calloc(n, s) qr_test_calloc(n, s)
 #define realloc(p, n) qr_test_realloc(p, n)
+#define aligned_alloc(a, n) qr_test_aligned_alloc(a, n)
 #endif
 
 /* A broken invariant is a bug in qmcrad, not a user mistake. */

@@ -8,6 +8,7 @@ long qr_alloc_fail_at = -1, qr_alloc_count;
 void *qr_test_malloc(size_t n);
 void *qr_test_calloc(size_t n, size_t size);
 void *qr_test_realloc(void *p, size_t n);
+void *qr_test_aligned_alloc(size_t align, size_t n);
 
 static int fail(void)
 {
@@ -27,4 +28,9 @@ void *qr_test_calloc(size_t n, size_t size)
 void *qr_test_realloc(void *p, size_t n)
 {
     return fail() ? NULL : realloc(p, n);
+}
+
+void *qr_test_aligned_alloc(size_t align, size_t n)
+{
+    return fail() ? NULL : aligned_alloc(align, n);
 }
