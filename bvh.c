@@ -646,10 +646,17 @@ static int lane_of(unsigned m)
 /* The lanes of block q that are in use and are not triangle skip. */
 static unsigned live4(const qr_BvhTri4 *q, int32_t skip)
 {
+#ifdef QR_SSE
+    __m128i id = _mm_loadu_si128((const __m128i *)(const void *)q->id);
+    __m128i out = _mm_or_si128(_mm_cmpeq_epi32(id, _mm_set1_epi32(skip)),
+                               _mm_cmplt_epi32(id, _mm_setzero_si128()));
+    return ~(unsigned)_mm_movemask_ps(_mm_castsi128_ps(out)) & 15;
+#else
     unsigned m = 0;
     for (int k = 0; k < 4; k++)
         m |= (unsigned)(q->id[k] >= 0 && q->id[k] != skip) << k;
     return m;
+#endif
 }
 
 /* The blocks of a leaf: the pre-test, then the exact test where it passed. */
