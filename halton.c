@@ -233,18 +233,23 @@ void qr_halton_step(qr_Halton *h)
         const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
         const uint16_t *pi = t->perm ? t->perm[d] : NULL;
         uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
-        uint16_t top = (uint16_t)(t->base[d] - 1);
+        uint16_t top = (uint16_t)(t->base[d] - 1), a = dig[0];
+        if (a != top) {  /* no carry: b - 1 times in b */
+            dig[0] = (uint16_t)(a + 1);
+            h->r[d] += pi ? ((uint64_t)pi[a + 1] - pi[a]) * pw[0] : pw[0];
+            continue;
+        }
         uint64_t r = h->r[d];
-        int k = 0;
-        while (k < t->K[d] && dig[k] == top) {
+        int k = 0, K = t->K[d];
+        while (k < K && dig[k] == top) {
             dig[k] = 0;
             /* mod 2^64, exact: the final r is below 2^53 */
             if (pi) r += ((uint64_t)pi[0] - pi[top]) * pw[k];
             else r -= (uint64_t)top * pw[k];
             k++;
         }
-        if (k < t->K[d]) {  /* else index reached b^K: wraps to 0, as direct */
-            uint16_t a = dig[k]++;
+        if (k < K) {  /* else index reached b^K: wraps to 0, as direct */
+            a = dig[k]++;
             if (pi) r += ((uint64_t)pi[a + 1] - pi[a]) * pw[k];  /* mod 2^64 */
             else r += pw[k];
         }
