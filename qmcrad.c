@@ -552,8 +552,11 @@ typedef struct Job {
     pthread_mutex_t lock;
 } Job;
 
+/* A worker writes its tally and its Halton cursor on every ray: each one
+   starts a cache line of its own (aligned, sizeof a multiple of 64), so
+   that two threads never write into the same line. */
 typedef struct Worker {
-    Job *job;
+    _Alignas(64) Job *job;
     Tally tally;
     qr_Halton h;
     double *v;
@@ -717,7 +720,8 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     walk_unit(&w);
     int dims = 2 * (w.nranges > 0 ? w.nranges - 1 : 0) + 4;
     sol = calloc(1, sizeof *sol);
-    wk = calloc((size_t)nthreads, sizeof *wk);
+    wk = aligned_alloc(_Alignof(Worker), (size_t)nthreads * sizeof *wk);
+    if (wk) memset(wk, 0, (size_t)nthreads * sizeof *wk);
     sum.phi = calloc(w.nelements + 1, sizeof *sum.phi);
     rc = !sol || !wk || !sum.phi ? QR_ENOMEM
                                  : qr_halton_table_init(&w.halton, dims, opt->sequence,
