@@ -53,6 +53,7 @@
 #define LEAF_MAX 8         /* a larger node is always split */
 #define TRAVERSAL_COST 0.5 /* SAH cost of a node visit, per block of four tested */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
+#define FAR_WIDEN (1 + 0x1p-20f) /* far slab distances, for rounding [Ize13] */
 #define WIDTH QR_BVH_WIDTH
 #define STACK (7 * 96)     /* WIDTH - 1 per level of a tree at most ~80 deep */
 #define MAX_BLOCKS (1u << 29) /* what a lane can address */
@@ -493,14 +494,15 @@ typedef struct Ray {
     int kx, ky, kz;
     double sx, sy, sz;
     float fo[3], finv[3];
-    float finv_far[3];       /* finv * (1 + 2^-20), for the far planes */
+    float finv_far[3];       /* finv * FAR_WIDEN, for the far planes */
     int nearp[3], farp[3];   /* offsets in qr_BvhNode.b of the rows to use:
                                 lo (0, 8, 16) or hi (24, 32, 40) */
 #ifdef QR_SSE
     __m128 vo[3], vinv[3], vinv_far[3];  /* in all four lanes */
 #endif
     float fsx, fsy;          /* sx, sy in floats */
-    int exact_only;          /* coordinates too large for the pre-test */
+    int exact_only;          /* no pre-test: coordinates too large for it,
+                                or the brute-force reference */
 } Ray;
 
 static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
@@ -526,7 +528,7 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
            2^-100 of the scene along that axis, and a box it starts in is
            left at t >= 1e30 * margin, beyond every hit. */
         r->finv[k] = fabsf(df) >= 0x1p-100f ? 1 / df : copysignf(1e30f, df);
-        r->finv_far[k] = r->finv[k] * (1 + 0x1p-20f);
+        r->finv_far[k] = r->finv[k] * FAR_WIDEN;
         r->nearp[k] = WIDTH * (r->finv[k] >= 0 ? k : 3 + k);
         r->farp[k] = WIDTH * (r->finv[k] >= 0 ? 3 + k : k);
 #ifdef QR_SSE
@@ -748,7 +750,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     if (bvh->nnodes == 0) return 0;
     ray_setup(&r, bvh, o, d);
     float tf = float_above(tmax);   /* hit->t, rounded up to a float */
-    float tf_far = tf * (1 + 0x1p-20f);
+    float tf_far = tf * FAR_WIDEN;
     int32_t c = 0;                  /* the node to visit */
     for (;;) {
         if (c < 0) {
@@ -756,7 +758,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
             leaf_test(&r, bvh, c, skip, hit);
             if (hit->t != t) {
                 tf = float_above(hit->t);
-                tf_far = tf * (1 + 0x1p-20f);
+                tf_far = tf * FAR_WIDEN;
             }
         } else {
             const qr_BvhNode *n = &bvh->nodes[c];
@@ -813,9 +815,8 @@ int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
     hit->t = tmax;
     hit->tri = -1;
     ray_setup(&r, bvh, o, d);
+    r.exact_only = 1;
     for (size_t j = 0; j < bvh->nblocks; j++)
-        for (int k = 0; k < 4; k++)
-            if (bvh->blocks[j].id[k] >= 0 && bvh->blocks[j].id[k] != skip)
-                tri_test(&r, bvh, bvh->blocks[j].id[k], hit);
+        leaf_test(&r, bvh, LEAF(j, 1), skip, hit);  /* one block at a time */
     return hit->tri >= 0;
 }
