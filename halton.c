@@ -220,6 +220,13 @@ void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
                                  h->dig + (size_t)d * QR_HALTON_DIGITS);
 }
 
+/* What raising digit a to a + 1 at place value pw adds to r; with a
+   permutation, pi of the new digit replaces pi of the old one (mod 2^64). */
+static uint64_t digit_raise(const uint16_t *pi, uint16_t a, uint64_t pw)
+{
+    return pi ? ((uint64_t)pi[a + 1] - pi[a]) * pw : pw;
+}
+
 /* [HW64]: adding 1 to i adds 1/b to phi_b(i) unless the lowest digits are
    b-1; those roll over to 0 and the next digit goes up. In integers: the
    digit k that is raised adds b^(K-1-k) to r, each rolled digit takes
@@ -234,9 +241,9 @@ void qr_halton_step(qr_Halton *h)
         const uint16_t *pi = t->perm ? t->perm[d] : NULL;
         uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
         uint16_t top = (uint16_t)(t->base[d] - 1), a = dig[0];
-        if (a != top) {  /* no carry: b - 1 times in b */
+        if (a != top) {  /* no carry, b - 1 times in b: the fast way */
             dig[0] = (uint16_t)(a + 1);
-            h->r[d] += pi ? ((uint64_t)pi[a + 1] - pi[a]) * pw[0] : pw[0];
+            h->r[d] += digit_raise(pi, a, pw[0]);
             continue;
         }
         uint64_t r = h->r[d];
@@ -250,8 +257,7 @@ void qr_halton_step(qr_Halton *h)
         }
         if (k < K) {  /* else index reached b^K: wraps to 0, as direct */
             a = dig[k]++;
-            if (pi) r += ((uint64_t)pi[a + 1] - pi[a]) * pw[k];  /* mod 2^64 */
-            else r += pw[k];
+            r += digit_raise(pi, a, pw[k]);
         }
         h->r[d] = r;
     }
@@ -265,6 +271,5 @@ double qr_halton_value(const qr_Halton *h, int d)
 
 void qr_halton_values(const qr_Halton *h, double *v)
 {
-    for (int d = 0; d < h->ndims; d++)
-        v[d] = (double)(int64_t)h->r[d] / h->t->bK[d];
+    for (int d = 0; d < h->ndims; d++) v[d] = qr_halton_value(h, d);
 }
