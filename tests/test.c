@@ -283,6 +283,19 @@ static void random_dir(double d[3])
     d[2] = z;
 }
 
+/* Casts one ray through the BVH and by brute force: 1 if the answers
+   differ (ties of distance go to the least index, whatever the order, so
+   the triangles must agree too). Counts brute force's hits in *hits. */
+static int cast_differs(const qr_Bvh *bvh, const double o[3], const double d[3],
+                        int32_t skip, int *hits)
+{
+    qr_Hit a, b;
+    int ha = qr_bvh_intersect(bvh, o, d, INFINITY, skip, &a);
+    int hb = qr_bvh_intersect_brute(bvh, o, d, INFINITY, skip, &b);
+    *hits += hb;
+    return ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
+}
+
 /* Rays from points on the scene's triangles (as the walk casts them) and
    from random points in its box: BVH and brute force agree. */
 static void compare_casts(const qr_Scene *s, int nrays, const char *what)
@@ -315,12 +328,7 @@ static void compare_casts(const qr_Scene *s, int nrays, const char *what)
         } else {
             for (int k = 0; k < 3; k++) o[k] = lo[k] + rnd() * (hi[k] - lo[k]);
         }
-        qr_Hit a, b;
-        int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, skip, &a);
-        int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, skip, &b);
-        hits += hb;
-        /* Ties of distance go to the least index, whatever the order. */
-        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
+        bad += cast_differs(&bvh, o, d, skip, &hits);
     }
     CHECK(bad == 0, "%s: %d of %d rays differ from brute force", what, bad,
           nrays);
@@ -451,11 +459,7 @@ static void test_fine_grid(int nrays)
             if (r % 2) o[2] -= 0.02 + 10 * rnd();  /* from below, from far */
             d[k] = target - o[k];
         }
-        qr_Hit a, b;
-        int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, -1, &a);
-        int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, -1, &b);
-        hits += hb;
-        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
+        bad += cast_differs(&bvh, o, d, -1, &hits);
     }
     /* Not all hit: a ray aimed at the grid's outer rim may pass it. */
     CHECK(bad == 0 && hits > nrays - nrays / 100, "fine grid: %d of %d rays "
@@ -475,8 +479,8 @@ static void test_axis_rays(const qr_Scene *s)
         return;
     }
     const double tiny[5] = {0.0, -0.0, 1e-40, -3e-42, 1e-300};
-    int bad = 0, hits = 0, n = 0;
-    for (int r = 0; r < 2000; r++) {
+    int bad = 0, hits = 0, n = 2000;
+    for (int r = 0; r < n; r++) {
         const qr_Triangle *t = &s->triangles[(size_t)(rnd() * (double)s->ntriangles)];
         double o[3], d[3];
         for (int k = 0; k < 3; k++)
@@ -486,13 +490,7 @@ static void test_axis_rays(const qr_Scene *s)
         for (int k = 0; k < 3; k++)
             d[k] = k == axis ? (r % 2 ? 1 : -1) : tiny[(r / 3 + k) % 5];
         if (r % 4 == 0) d[(axis + 1) % 3] = 0.3;  /* one tiny component */
-        qr_Hit a, b;
-        int32_t skip = (int32_t)(t - s->triangles);
-        int ha = qr_bvh_intersect(&bvh, o, d, INFINITY, skip, &a);
-        int hb = qr_bvh_intersect_brute(&bvh, o, d, INFINITY, skip, &b);
-        n++;
-        hits += hb;
-        bad += ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
+        bad += cast_differs(&bvh, o, d, (int32_t)(t - s->triangles), &hits);
     }
     CHECK(bad == 0 && hits > n / 3, "axis rays: %d of %d differ from brute "
           "force, %d hits", bad, n, hits);
