@@ -43,6 +43,19 @@ static double rnd(void)  /* xorshift64*: bench inputs only */
 
 /* ---- Building scenes ------------------------------------------------------- */
 
+void bench_bounds(const qr_Scene *s, double lo[3], double hi[3])
+{
+    for (int k = 0; k < 3; k++) {
+        lo[k] = HUGE_VAL;
+        hi[k] = -HUGE_VAL;
+    }
+    for (size_t i = 0; i < s->nvertices; i++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fmin(lo[k], s->vertices[i][k]);
+            hi[k] = fmax(hi[k], s->vertices[i][k]);
+        }
+}
+
 typedef struct Builder {
     qr_Scene *s;
     size_t vcap, tcap;
@@ -187,12 +200,8 @@ static qr_Scene *conference(const char *path)
         fprintf(stderr, "bench: %s\n", err.message);
         return NULL;
     }
-    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-    for (size_t i = 0; i < s->nvertices; i++)
-        for (int k = 0; k < 3; k++) {
-            lo[k] = fmin(lo[k], s->vertices[i][k]);
-            hi[k] = fmax(hi[k], s->vertices[i][k]);
-        }
+    double lo[3], hi[3];
+    bench_bounds(s, lo, hi);
     Builder b = {s, s->nvertices, s->ntriangles};
     int32_t lamp = add_material(s, "panel", 0.8, 20);
     for (int i = 0; i < 3; i++)
@@ -218,12 +227,8 @@ static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
     r->o = malloc(n * sizeof *r->o);
     r->d = malloc(n * sizeof *r->d);
     r->skip = malloc(n * sizeof *r->skip);
-    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-    for (size_t i = 0; i < s->nvertices; i++)
-        for (int k = 0; k < 3; k++) {
-            lo[k] = fmin(lo[k], s->vertices[i][k]);
-            hi[k] = fmax(hi[k], s->vertices[i][k]);
-        }
+    double lo[3], hi[3];
+    bench_bounds(s, lo, hi);
     double *cdf = malloc(s->ntriangles * sizeof *cdf), total = 0, nrm[3];
     for (size_t t = 0; t < s->ntriangles; t++) {
         const int32_t *v = s->triangles[t].v;

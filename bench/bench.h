@@ -10,6 +10,9 @@ typedef struct BenchRays {
     int32_t *skip;       /* the triangle a ray leaves, -1 for none */
 } BenchRays;
 
+/* The box of the scene's vertices. */
+void bench_bounds(const qr_Scene *s, double lo[3], double hi[3]);
+
 /* Casts the rays through Embree 3's rtcIntersect1 on one thread: sets
    Mrays/s and how many rays hit the same triangle as qmcrad's caster (or
    miss in both). Returns -1 when the bench was built without Embree. */

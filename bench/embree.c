@@ -35,14 +35,11 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
     unsigned *ib = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0,
                                            RTC_FORMAT_UINT3, 3 * sizeof(unsigned),
                                            s->ntriangles);
-    double diag = 0, lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL},
-           hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
     for (size_t i = 0; i < s->nvertices; i++)
-        for (int k = 0; k < 3; k++) {
+        for (int k = 0; k < 3; k++)
             vb[3 * i + (size_t)k] = (float)s->vertices[i][k];
-            lo[k] = fmin(lo[k], s->vertices[i][k]);
-            hi[k] = fmax(hi[k], s->vertices[i][k]);
-        }
+    double diag = 0, lo[3], hi[3];
+    bench_bounds(s, lo, hi);
     for (int k = 0; k < 3; k++) diag = fmax(diag, hi[k] - lo[k]);
     for (size_t t = 0; t < s->ntriangles; t++)
         for (int k = 0; k < 3; k++)
