@@ -93,10 +93,10 @@ bench: bench/bench
 # findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
 # run tests/corpus through the same harnesses in `make test`.
 
-tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c $(LIB_SRC) $(LIB_HDR)
+tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
 
-tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c $(LIB_SRC) $(LIB_HDR)
+tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(LIB_SRC) $(LDLIBS)
 
 fuzz: $(FUZZERS)

@@ -1,11 +1,11 @@
 /* fuzz_mtl.c - libFuzzer harness for the MTL parser: the input is the MTL
    file that a fixed one-triangle OBJ names. A scene that loads is solved
-   with a few paths. Built by `make fuzz`; tests/corpus/mtl is its seed
-   corpus. */
+   with a few paths (solve.h). Built by `make fuzz`; tests/corpus/mtl is
+   its seed corpus. */
 #include <stdlib.h>
 #include <string.h>
 
-#include "qmcrad.h"
+#include "solve.h"
 
 typedef struct Input {
     const unsigned char *data;
@@ -35,11 +35,6 @@ int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
     if (qr_scene_parse(&s, "fuzz.obj", obj, sizeof obj - 1, read_input, &in,
                        &err) != QR_OK)
         return 0;
-    qr_Options opt = qr_options_default();
-    qr_Solution *sol;
-    opt.paths = 16;
-    opt.threads = 1;
-    if (qr_solve(&sol, s, &opt, &err) == QR_OK) qr_solution_free(sol);
-    qr_scene_free(s);
+    solve_and_free(s);
     return 0;
 }

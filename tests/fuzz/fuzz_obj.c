@@ -1,11 +1,10 @@
 /* fuzz_obj.c - libFuzzer harness for the OBJ parser: the input is an OBJ
    file; every mtllib it names reads one small fixed MTL. A scene that loads
-   is also solved with a few paths, so that odd geometry reaches the BVH and
-   the walk. Built by `make fuzz`; tests/corpus/obj is its seed corpus. */
+   is also solved with a few paths (solve.h). Built by `make fuzz`; tests/corpus/obj is its seed corpus. */
 #include <stdlib.h>
 #include <string.h>
 
-#include "qmcrad.h"
+#include "solve.h"
 
 static const char mtl[] = "newmtl m\nKd 0.5 0.5 0.5\nKe 1 1 1\n"
                           "newmtl w\nKd 0.8 0.8 0.8\n";
@@ -30,13 +29,6 @@ int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
     if (qr_scene_parse(&s, "fuzz.obj", (const char *)data, size, read_mtl, NULL,
                        &err) != QR_OK)
         return 0;
-    if (s->ntriangles <= 2000) {
-        qr_Options opt = qr_options_default();
-        qr_Solution *sol;
-        opt.paths = 16;
-        opt.threads = 1;
-        if (qr_solve(&sol, s, &opt, &err) == QR_OK) qr_solution_free(sol);
-    }
-    qr_scene_free(s);
+    solve_and_free(s);
     return 0;
 }
