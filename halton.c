@@ -23,8 +23,15 @@
    moves a value by less than b^-K < 2^-37; it also moves vector 0 away from
    the origin, where plain Halton puts it.
 
+   The low bases. In base 2 every other step carries, in base 3 every
+   third: a branch on the carry would go the unforeseen way that often. So
+   the first bases, b <= 13, keep their m lowest digits as one number s <
+   G = b^m <= 256 and a table of what each s adds to r; the step raises s,
+   and carries into digit m once in G steps.
+
    Invariant of a qr_Halton: for every d, dig holds the base-b digits of
-   index (least significant first, K of them) and r[d] the reversal of their
+   index (least significant first, K of them; for d < nlow, dig[0] holds s
+   = index mod G instead of the m lowest) and r[d] the reversal of their
    permuted values. */
 #include <stdlib.h>
 #include <string.h>
@@ -107,6 +114,33 @@ static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
     return K;
 }
 
+/* Dimension d's m lowest digits as one number s < G = b^m <= 256: G and
+   low[d][s], the permuted digits of s at their places in r. */
+static void low_digits(qr_HaltonTable *t, int d)
+{
+    uint32_t b = t->base[d];
+    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint16_t *pi = t->perm ? t->perm[d] : NULL;
+    QR_ASSERT(b * b <= 256);
+    int m = 0;
+    uint32_t G = 1;
+    while (G * b <= 256) {
+        G *= b;
+        m++;
+    }
+    t->m[d] = m;
+    t->G[d] = G;
+    for (uint32_t s = 0; s < G; s++) {
+        uint64_t r = 0;
+        uint32_t y = s;
+        for (int k = 0; k < m; k++, y /= b) {
+            uint32_t a = y % b;
+            r += (uint64_t)(pi ? pi[a] : a) * pw[k];
+        }
+        t->low[d][s] = r;
+    }
+}
+
 int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
                          uint64_t seed)
 {
@@ -117,9 +151,12 @@ int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
     t->K = malloc(sizeof *t->K * ndims);
     t->bK = malloc(sizeof *t->bK * ndims);
     t->pw = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *t->pw);
+    t->nlow = ndims < QR_HALTON_LOW ? ndims : QR_HALTON_LOW;
+    t->low = malloc(sizeof *t->low * (size_t)t->nlow);
     int scrambled = seq == QR_SEQ_HALTON_FAURE || seq == QR_SEQ_HALTON_SCRAMBLED;
     if (scrambled) t->perm = calloc((size_t)ndims, sizeof *t->perm);
-    if (!t->base || !t->K || !t->bK || !t->pw || (scrambled && !t->perm))
+    if (!t->base || !t->K || !t->bK || !t->pw || !t->low ||
+        (scrambled && !t->perm))
         goto nomem;
     first_primes(t->base, ndims);
     for (int d = 0; d < ndims; d++) {
@@ -133,6 +170,8 @@ int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
         else if (faure_perm(t->base[d], t->perm[d]))
             goto nomem;
     }
+    for (int d = 0; d < t->nlow; d++)
+        low_digits(t, d);
     return QR_OK;
 nomem:
     qr_halton_table_free(t);
@@ -145,6 +184,7 @@ void qr_halton_table_free(qr_HaltonTable *t)
     free(t->K);
     free(t->bK);
     free(t->pw);
+    free(t->low);
     for (int d = 0; t->perm && d < t->ndims; d++) free(t->perm[d]);
     free(t->perm);
     memset(t, 0, sizeof *t);
@@ -215,9 +255,11 @@ void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
     QR_ASSERT(ndims >= 1 && ndims <= h->capacity);
     h->index = index;
     h->ndims = ndims;
-    for (int d = 0; d < h->ndims; d++)
-        h->r[d] = reverse_digits(h->t, d, index,
-                                 h->dig + (size_t)d * QR_HALTON_DIGITS);
+    for (int d = 0; d < h->ndims; d++) {
+        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        h->r[d] = reverse_digits(h->t, d, index, dig);
+        if (d < h->t->nlow) dig[0] = (uint16_t)(index % h->t->G[d]);
+    }
 }
 
 /* What raising digit a to a + 1 at place value pw adds to r; with a
@@ -225,6 +267,31 @@ void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
 static uint64_t digit_raise(const uint16_t *pi, uint16_t a, uint64_t pw)
 {
     return pi ? ((uint64_t)pi[a + 1] - pi[a]) * pw : pw;
+}
+
+/* Adds one to dimension d's digits from digit k up, r being their
+   reversal: the digits b - 1 roll over to 0, each taking (b - 1)
+   b^(K-1-k) away from r (with a permutation, pi(0) replaces pi(b-1)), and
+   the next one goes up. Returns the new r. */
+static uint64_t carry(const qr_HaltonTable *t, int d, uint16_t *dig, int k,
+                      uint64_t r)
+{
+    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint16_t *pi = t->perm ? t->perm[d] : NULL;
+    uint16_t top = (uint16_t)(t->base[d] - 1);
+    int K = t->K[d];
+    while (k < K && dig[k] == top) {
+        dig[k] = 0;
+        /* mod 2^64, exact: the final r is below 2^53 */
+        if (pi) r += ((uint64_t)pi[0] - pi[top]) * pw[k];
+        else r -= (uint64_t)top * pw[k];
+        k++;
+    }
+    if (k < K) {  /* else index reached b^K: wraps to 0, as direct */
+        uint16_t a = dig[k]++;
+        r += digit_raise(pi, a, pw[k]);
+    }
+    return r;
 }
 
 /* [HW64]: adding 1 to i adds 1/b to phi_b(i) unless the lowest digits are
@@ -236,30 +303,30 @@ void qr_halton_step(qr_Halton *h)
 {
     const qr_HaltonTable *t = h->t;
     h->index++;
-    for (int d = 0; d < h->ndims; d++) {
+    int d = 0;
+    for (; d < t->nlow && d < h->ndims; d++) {  /* s + 1, digit m once in G */
+        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        const uint64_t *low = t->low[d];
+        uint16_t s = dig[0];
+        if (s + 1u < t->G[d]) {
+            dig[0] = (uint16_t)(s + 1);
+            h->r[d] += low[s + 1] - low[s];  /* mod 2^64, as in carry */
+        } else {
+            dig[0] = 0;
+            h->r[d] = carry(t, d, dig, t->m[d], h->r[d] + low[0] - low[s]);
+        }
+    }
+    for (; d < h->ndims; d++) {
         const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
         const uint16_t *pi = t->perm ? t->perm[d] : NULL;
         uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
-        uint16_t top = (uint16_t)(t->base[d] - 1), a = dig[0];
-        if (a != top) {  /* no carry, b - 1 times in b: the fast way */
+        uint16_t a = dig[0];
+        if (a != t->base[d] - 1) {  /* no carry, b - 1 times in b */
             dig[0] = (uint16_t)(a + 1);
             h->r[d] += digit_raise(pi, a, pw[0]);
-            continue;
+        } else {
+            h->r[d] = carry(t, d, dig, 0, h->r[d]);
         }
-        uint64_t r = h->r[d];
-        int k = 0, K = t->K[d];
-        while (k < K && dig[k] == top) {
-            dig[k] = 0;
-            /* mod 2^64, exact: the final r is below 2^53 */
-            if (pi) r += ((uint64_t)pi[0] - pi[top]) * pw[k];
-            else r -= (uint64_t)top * pw[k];
-            k++;
-        }
-        if (k < K) {  /* else index reached b^K: wraps to 0, as direct */
-            a = dig[k]++;
-            r += digit_raise(pi, a, pw[k]);
-        }
-        h->r[d] = r;
     }
 }
 

@@ -36,8 +36,13 @@ int qr_error(qr_Error *err, int code, const char *fmt, ...)
 
 /* ---- halton.c ---------------------------------------------------------- */
 
+#define QR_HALTON_DIGITS 53  /* K <= 53, reached in base 2 */
+#define QR_HALTON_LOW 6      /* bases 2 .. 13 step their lowest m digits as one */
+
 /* The first ndims primes and, per base b, its digit count K (the largest
-   with b^K <= 2^53) and the place values pw[k] = b^(K-1-k). */
+   with b^K <= 2^53) and the place values pw[k] = b^(K-1-k). For the first
+   nlow bases (b^2 <= 256), the m lowest digits are one number s below
+   G = b^m <= 256, and low[d][s] is their part of the reversed integer. */
 typedef struct qr_HaltonTable {
     int ndims;
     uint32_t *base;
@@ -45,12 +50,16 @@ typedef struct qr_HaltonTable {
     double *bK;              /* b^K, exact in a double */
     uint64_t *pw;            /* ndims rows of QR_HALTON_DIGITS */
     uint16_t **perm;         /* per dimension a digit permutation, or NULL */
+    int nlow;                /* min(ndims, QR_HALTON_LOW) */
+    int m[QR_HALTON_LOW];
+    uint32_t G[QR_HALTON_LOW];
+    uint64_t (*low)[256];    /* nlow rows */
 } qr_HaltonTable;
 
-#define QR_HALTON_DIGITS 53  /* K <= 53, reached in base 2 */
-
 /* The Halton vector of one index, stepped to the next in O(1) amortized.
-   r[d] / bK[d] is phi_base[d](index), digits in dig[d * QR_HALTON_DIGITS]. */
+   r[d] / bK[d] is phi_base[d](index), digits in dig[d * QR_HALTON_DIGITS]
+   (for d < nlow: dig[0] is s, the m lowest digits together, then digits
+   m .. K-1 in their places). */
 typedef struct qr_Halton {
     const qr_HaltonTable *t;
     int ndims, capacity;     /* dimensions stepped, allocated */
