@@ -21,6 +21,8 @@
             direct lighting calculations, ACM TOG 15(1), 1996.
    [Duff17] T. Duff et al., Building an orthonormal basis, revisited, JCGT
             6(1), 2017.
+   [CA74]   H.-C. Chen, Y. Asau, On generating random variates from an
+            empirical distribution, AIIE Transactions 6(2), 1974.
    [WBW13]  S. Woop, C. Benthin, I. Wald, Watertight ray/triangle
             intersection, JCGT 2(1), 2013 (bvh.c).
    [Ize13]  T. Ize, Robust BVH ray traversal, JCGT 2(2), 2013 (bvh.c).
@@ -66,6 +68,7 @@ typedef struct Walk {
     size_t nemit;
     int32_t *emit;           /* triangle of emitter k */
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
+    qr_Guide guide;          /* the emitter of v0, by the cdf */
     double (*w0)[3];         /* P_k / (p_k N), the starting power */
     double unit, inv_unit;   /* fixed-point quantum of the power sums */
     qr_Range ranges[QR_MAX_DIMS / 2];
@@ -188,6 +191,7 @@ static void walk_free(Walk *w)
     free(w->atten);
     free(w->emit);
     free(w->cdf);
+    free(w->guide.cell);
     free(w->w0);
 }
 
@@ -283,6 +287,10 @@ static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
             w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
     }
     w->cdf[w->nemit - 1] = 1;
+    if (qr_guide_init(&w->guide, w->cdf, w->nemit) != QR_OK) {
+        walk_free(w);
+        return qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    }
     int rc = walk_elements(w, opt, err);
     if (rc == QR_OK) rc = qr_bvh_build(&w->bvh, s, err);
     if (rc != QR_OK) walk_free(w);
@@ -405,17 +413,63 @@ static void element_corners(const qr_Scene *s, int32_t t, uint32_t K,
 
 /* ---- One path (sections 3 and 4) ----------------------------------------- */
 
-/* Cosine-distributed direction about n [ALGORITHM.md section 3]: theta =
-   asin(sqrt(u)), phi = 2 pi v, in the frame of [Duff17]. */
-void qr_cosine_dir(const double n[3], double u, double v, double d[3])
+/* cos(2 pi v) and sin(2 pi v) for v in [0, 1], without libm: w = 4 v is
+   the angle in quarter turns, exact; q = round(w) the quarter, f = w - q
+   in [-1/2, 1/2] the rest, exact too (Sterbenz), and t = f pi / 2 in
+   [-pi/4, pi/4]. There cos t and sin t are their Taylor series to t^16
+   and t^15 (the first terms left out, t^18 / 18! and t^17 / 17!, are below
+   2e-18 and 5e-17), summed by Estrin's scheme in powers of x = t^2 so that
+   the additions do not wait on one another; turning by q quarters swaps
+   and negates them, exactly. The error is below 3e-16 (tested against long
+   double); libm's cos(2 * PI * v) is off by up to 4e-16 already from
+   rounding its argument. */
+void qr_turn(double v, double *c, double *s)
+{
+    static const double sign_c[4] = {1, -1, -1, 1}, sign_s[4] = {1, 1, -1, -1};
+    double w = 4 * v;
+    int q = (int)(w + 0.5);
+    double t = (w - q) * (PI / 2);
+    double x = t * t, x2 = x * x, x4 = x2 * x2;
+    double cos_t = (1 - x * 0.5) + x2 * (1.0 / 24 - x * (1.0 / 720)) +
+                   x4 * ((1.0 / 40320 - x * (1.0 / 3628800)) +
+                         x2 * (1.0 / 479001600 - x * (1.0 / 87178291200))) +
+                   x4 * x4 * (1.0 / 20922789888000);
+    double sin_t = t * ((1 - x * (1.0 / 6)) + x2 * (1.0 / 120 - x * (1.0 / 5040)) +
+                        x4 * ((1.0 / 362880 - x * (1.0 / 39916800)) +
+                              x2 * (1.0 / 6227020800 - x * (1.0 / 1307674368000))));
+    double cs[2] = {cos_t, sin_t};
+    q &= 3;
+    *c = sign_c[q] * cs[q & 1];
+    *s = sign_s[q] * cs[(q & 1) ^ 1];
+}
+
+/* A cosine-distributed direction [ALGORITHM.md section 3], theta =
+   asin(sqrt(u)), phi = 2 pi v, in two steps: l in the frame of the normal,
+   which needs only (u, v), then d = l[0] t + l[1] b + l[2] n in the frame
+   (t, b, n) of [Duff17] about the unit vector n. */
+static void cosine_local(double u, double v, double l[3])
+{
+    double r = sqrt(u), c, s;
+    qr_turn(v, &c, &s);
+    l[0] = c * r;
+    l[1] = s * r;
+    l[2] = sqrt(1 - u);
+}
+
+static void to_frame(const double n[3], const double l[3], double d[3])
 {
     double sign = copysign(1.0, n[2]);
     double a = -1 / (sign + n[2]), b = n[0] * n[1] * a;
     double t[3] = {1 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]};
     double bt[3] = {b, sign + n[1] * n[1] * a, -n[1]};
-    double r = sqrt(u), ph = 2 * PI * v, z = sqrt(1 - u);
-    double x = cos(ph) * r, y = sin(ph) * r;
-    for (int k = 0; k < 3; k++) d[k] = x * t[k] + y * bt[k] + z * n[k];
+    for (int k = 0; k < 3; k++) d[k] = l[0] * t[k] + l[1] * bt[k] + l[2] * n[k];
+}
+
+void qr_cosine_dir(const double n[3], double u, double v, double d[3])
+{
+    double l[3];
+    cosine_local(u, v, l);
+    to_frame(n, l, d);
 }
 
 /* A ray origin on triangle tri at barycentric (b1, b2), moved 1e-7 of the
@@ -438,20 +492,33 @@ static void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
         x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
 }
 
-/* The emitter k with P(k-1) <= v0 < P(k) (the last one if v0 >= P(n-1)),
-   by bisection of [lo, lo + len). The choice is arithmetic, not a branch
-   the processor would mispredict half the time: when k >= lo + half, lo
-   moves up by half and len drops to len - half, else len drops to half. */
-static size_t choose_emitter(const Walk *w, double v0)
+/* [CA74]: cell c covers [c / ncells, (c + 1) / ncells) and holds the
+   answer for its lower end; as cdf rises, that of any v in the cell is the
+   same or a later one, found by a short scan (with ncells >= 2 n, rarely
+   more than one step). No rounding anywhere: ncells is a power of two, so
+   c / ncells and v ncells are exact. */
+int qr_guide_init(qr_Guide *g, const double *cdf, size_t n)
 {
-    size_t lo = 0, len = w->nemit;
-    while (len > 1) {
-        size_t half = len / 2;
-        size_t right = w->cdf[lo + half - 1] <= v0;
-        lo += right * half;
-        len = half + right * (len - 2 * half);
+    QR_ASSERT(n >= 1 && n <= UINT32_MAX);
+    g->cdf = cdf;
+    g->n = n;
+    g->ncells = 2;
+    while (g->ncells < 2 * n) g->ncells *= 2;
+    if (!(g->cell = malloc(g->ncells * sizeof *g->cell))) return QR_ENOMEM;
+    for (size_t c = 0, k = 0; c < g->ncells; c++) {
+        double v = (double)c / (double)g->ncells;
+        while (k + 1 < n && cdf[k] <= v) k++;
+        g->cell[c] = (uint32_t)k;
     }
-    return lo;
+    return QR_OK;
+}
+
+size_t qr_guide_find(const qr_Guide *g, double v)
+{
+    size_t c = (size_t)(v * (double)g->ncells);
+    size_t k = g->cell[c < g->ncells ? c : g->ncells - 1];
+    while (k + 1 < g->n && g->cdf[k] <= v) k++;
+    return k;
 }
 
 /* Adds power to a fixed-point sum; the rounding depends on power alone. */
@@ -467,8 +534,9 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
     const qr_Scene *s = w->scene;
     double x[3], d[3], n[3], power[3];
 
-    /* v_0: choose the emitter, then rescale v_0 inside its interval. */
-    size_t k = choose_emitter(w, v[0]);
+    /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
+       inside that interval. */
+    size_t k = qr_guide_find(&w->guide, v[0]);
     double lo = k > 0 ? w->cdf[k - 1] : 0;
     double u = (v[0] - lo) / (w->cdf[k] - lo);
     if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
@@ -484,6 +552,11 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 
     for (int l = 0;; l++) {
         qr_Hit hit;
+        /* The next direction in its frame needs no hit: computed before
+           the cast, it runs alongside the cast's first steps instead of
+           delaying the next ray (docs/PERFORMANCE.md). */
+        double next[3];
+        if (l < j) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
         tally->rays++;
         if (!qr_bvh_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
             deposit(w, tally->escaped, power);
@@ -507,7 +580,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         double sgn = d[0] * w->normal[tri][0] + d[1] * w->normal[tri][1] +
                      d[2] * w->normal[tri][2] > 0 ? -1 : 1;
         for (int c = 0; c < 3; c++) n[c] = sgn * w->normal[tri][c];
-        qr_cosine_dir(n, v[2 * l + 4], v[2 * l + 5], d);
+        to_frame(n, next, d);
     }
 }
 

@@ -179,6 +179,20 @@ double qr_unit_normal(const double a[3], const double b[3], const double c[3],
 /* A cosine-distributed direction about the unit vector n (ALGORITHM.md
    section 3): theta = asin(sqrt(u)), phi = 2 pi v. */
 void qr_cosine_dir(const double n[3], double u, double v, double d[3]);
+/* *c = cos(2 pi v), *s = sin(2 pi v) for v in [0, 1], within 3e-16. */
+void qr_turn(double v, double *c, double *s);
+
+/* The inverse of a distribution function: for v in [0, 1), the least k
+   with cdf[k] > v, or n - 1 if there is none; cdf rising (ties allowed).
+   A guide table [CA74] of ncells >= 2 n cells, ncells a power of two,
+   holds the answer for each cell's lower end. */
+typedef struct qr_Guide {
+    const double *cdf;
+    size_t n, ncells;
+    uint32_t *cell;
+} qr_Guide;
+int qr_guide_init(qr_Guide *g, const double *cdf, size_t n);  /* QR_ENOMEM */
+size_t qr_guide_find(const qr_Guide *g, double v);
 
 /* The element of a triangle cut K x K that holds barycentric (b1, b2). */
 size_t qr_element_local(uint32_t K, double b1, double b2);

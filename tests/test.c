@@ -222,6 +222,73 @@ static void test_halton(void)
     CHECK(qr_lcg_skip(y, 12345) == x, "lcg skip");
 }
 
+/* The walk's own sampling arithmetic: qr_turn against long double, the
+   cosine direction's length and angle, the emitter guide against a scan. */
+static void test_sampling(void)
+{
+    const long double two_pi = 6.283185307179586476925286766559005768L;
+    double worst = 0;
+    int n = quick ? 100000 : 2000000;
+    for (int k = 0; k <= n; k++) {
+        double v = k % 2 ? rnd() : (double)k / n, c, s;
+        qr_turn(v, &c, &s);
+        double e = fmax(fabs((double)(c - cosl(two_pi * v))),
+                        fabs((double)(s - sinl(two_pi * v))));
+        if (e > worst) worst = e;
+    }
+    CHECK(worst < 3e-16, "qr_turn: worst error %g", worst);
+    double c[4], s[4];
+    for (int q = 0; q < 4; q++) qr_turn(q / 4.0, &c[q], &s[q]);
+    CHECK(c[0] == 1 && s[0] == 0 && c[1] == 0 && s[1] == 1 && c[2] == -1 &&
+          s[2] == 0 && c[3] == 0 && s[3] == -1, "qr_turn: quarter turns exact");
+
+    /* |d| = 1 and d . n = cos theta = sqrt(1 - u), about random normals. */
+    double wlen = 0, wcos = 0;
+    for (int k = 0; k < 100000; k++) {
+        double nv[3] = {rnd() - 0.5, rnd() - 0.5, k % 7 ? rnd() - 0.5 : 0}, d[3];
+        double len = sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
+        for (int a = 0; a < 3; a++) nv[a] /= len;
+        double u = rnd();
+        qr_cosine_dir(nv, u, rnd(), d);
+        wlen = fmax(wlen, fabs(sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) - 1));
+        wcos = fmax(wcos, fabs(d[0] * nv[0] + d[1] * nv[1] + d[2] * nv[2] -
+                               sqrt(1 - u)));
+    }
+    CHECK(wlen < 1e-15 && wcos < 1e-15, "cosine direction: |d| - 1 up to %g, "
+          "d.n - cos theta up to %g", wlen, wcos);
+
+    /* The guide table against a plain scan, for distributions with ties,
+       at random points, at every cdf value and just below, at cell ends. */
+    long bad = 0, queries = 0;
+    for (int trial = 0; trial < 300; trial++) {
+        size_t m = 1 + (size_t)(rnd() * 40);
+        double cdf[41], acc = 0;
+        for (size_t k = 0; k < m; k++) {
+            if (k == 0 || rnd() > 0.2) acc += rnd() < 0.3 ? 1e-9 : rnd();
+            cdf[k] = acc;  /* a repeated value is a tie */
+        }
+        for (size_t k = 0; k < m; k++) cdf[k] /= acc;
+        cdf[m - 1] = 1;
+        qr_Guide g;
+        if (qr_guide_init(&g, cdf, m) != QR_OK) { bad++; continue; }
+        for (int q = 0; q < 400; q++) {
+            double v;
+            if (q < 100) v = rnd();
+            else if (q < 200) v = cdf[(size_t)(rnd() * m)];
+            else if (q < 300) v = nextafter(cdf[(size_t)(rnd() * m)], 0);
+            else v = (double)(size_t)(rnd() * g.ncells) / (double)g.ncells;
+            if (v >= 1) v = nextafter(1, 0);
+            size_t want = 0;
+            while (want + 1 < m && cdf[want] <= v) want++;
+            bad += qr_guide_find(&g, v) != want;
+            queries++;
+        }
+        free(g.cell);
+    }
+    CHECK(bad == 0, "emitter guide: %ld of %ld choices differ from a scan",
+          bad, queries);
+}
+
 /* ---- 2. Scheduler ----------------------------------------------------------- */
 
 static void test_scheduler(void)
@@ -332,7 +399,9 @@ static void compare_casts(const qr_Scene *s, int nrays, const char *what)
     }
     CHECK(bad == 0, "%s: %d of %d rays differ from brute force", what, bad,
           nrays);
-    CHECK(hits > nrays / 100, "%s: only %d hits", what, hits);
+    /* Enough hits that the comparison says something (a soup of 10 small
+       triangles is hit by 0.4 to 2 % of the rays, as the draw falls). */
+    CHECK(hits > nrays / 500, "%s: only %d hits", what, hits);
     qr_bvh_free(&bvh);
 }
 
@@ -1956,6 +2025,7 @@ int main(void)
 
     static const struct { const char *name; void (*fn)(void); } tests[] = {
         {"halton", test_halton},
+        {"sampling", test_sampling},
         {"scheduler", test_scheduler},
         {"bvh", test_bvh},
         {"loader_forms", test_loader_forms},
