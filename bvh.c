@@ -558,10 +558,15 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
    included); sheared along the ray (|sx|, |sy| <= 1, as z is the largest
    component of the direction) by at most E = 8e(R + D) (the rounding of
    sx, of the product and of the difference add 4e(R + D)); 8.5 covers the
-   double test's own rounding, 2^-29 of these. With m at least every
-   |sheared coordinate| + E, an edge function x1 y2 - y1 x2 is off by at
-   most 2 * 2mE (its inputs) + 4em^2 (three roundings of values up to 2m^2):
-   b = m (4E + 4em), and a margin of 1/16 covers the rounding of b itself. */
+   double test's own rounding, 2^-29 of these. A sheared coordinate, exact
+   or computed, is at most m = 2(R + D) + E in magnitude (each difference
+   is at most R + D, and the shear adds at most as much again); so an edge
+   function x1 y2 - y1 x2 is off by at most 2 * 2mE (its inputs) + 4em^2
+   (three roundings of values up to 2m^2): b = m (4E + 4em), and a margin
+   of 1/16 covers the rounding of b itself; 2^-20 covers the rounding of
+   m, R and D. One m for the block, not one per triangle from its own
+   coordinates: a little looser, but it leaves a third of the pre-test's
+   arithmetic out (docs/PERFORMANCE.md). */
 static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
 {
     const float *ax = q->p[r->kx], *ay = q->p[r->ky], *az = q->p[r->kz];
@@ -573,6 +578,8 @@ static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
     float d = fabsf(ox) > fabsf(oy) ? fabsf(ox) : fabsf(oy);
     d = d > fabsf(oz) ? d : fabsf(oz);
     float e = (q->reach + d) * (8.5f * 0x1p-24f) * (1 + 0x1p-20f);
+    float m = 2 * (q->reach + d) * (1 + 0x1p-20f) + e;
+    float bound = m * (4.25f * e + 0x1.1p-22f * m);
     float sx = r->fsx, sy = r->fsy;
     float lo[4], hi[4], neg[4], pos[4];
     for (int k = 0; k < 4; k++) {
@@ -583,13 +590,6 @@ static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
         float u = xc * yb - yc * xb;
         float v = xa * yc - ya * xc;
         float w = xb * ya - yb * xa;
-        float m = fabsf(xa) > fabsf(ya) ? fabsf(xa) : fabsf(ya);
-        m = m > fabsf(xb) ? m : fabsf(xb);
-        m = m > fabsf(yb) ? m : fabsf(yb);
-        m = m > fabsf(xc) ? m : fabsf(xc);
-        m = m > fabsf(yc) ? m : fabsf(yc);
-        m += e;
-        float bound = m * (4.25f * e + 0x1.1p-22f * m);
         lo[k] = u < v ? u : v;
         lo[k] = lo[k] < w ? lo[k] : w;
         hi[k] = u > v ? u : v;
