@@ -51,6 +51,14 @@
 #define LCG_C 0xBull
 #define LCG_MASK ((1ull << 48) - 1)
 
+/* What a reflection reads of the triangle it hit, together: 32 bytes,
+   aligned, so one cache line and never two (three separate arrays were
+   three misses a ray in the large scenes). */
+typedef struct Face {
+    double n[3];             /* the unit front normal */
+    uint32_t first, ksub;    /* cut into ksub^2 elements, first .. */
+} Face;
+
 /* The scene as the walk sees it, read-only while tracing: per triangle its
    area, unit front normal and elements; per material rho / rho_bar; the
    emitters' cumulative distribution; the scheduler's ranges. */
@@ -59,9 +67,7 @@ typedef struct Walk {
     const qr_Options *opt;
     qr_Bvh bvh;
     double *area;
-    double (*normal)[3];
-    uint32_t *ksub;          /* triangle t is cut into ksub[t]^2 elements */
-    size_t *first;           /* ... numbered first[t] .. first[t+1]-1 */
+    Face *face;
     size_t nelements;
     double (*atten)[3];      /* per material: rho / rho_bar, (3.3) */
     double rho_bar;
@@ -185,9 +191,7 @@ static void walk_free(Walk *w)
     qr_bvh_free(&w->bvh);
     qr_halton_table_free(&w->halton);
     free(w->area);
-    free(w->normal);
-    free(w->ksub);
-    free(w->first);
+    free(w->face);
     free(w->atten);
     free(w->emit);
     free(w->cdf);
@@ -211,11 +215,10 @@ static int walk_elements(Walk *w, const qr_Options *opt, qr_Error *err)
             return qr_error(err, QR_EINPUT, "%s: more than %d elements; use a "
                             "larger --max-edge or a smaller --subdiv", s->name,
                             QR_MAX_ELEMENTS);
-        w->ksub[i] = (uint32_t)k;
-        w->first[i] = total;
+        w->face[i].ksub = (uint32_t)k;
+        w->face[i].first = (uint32_t)total;  /* < QR_MAX_ELEMENTS < 2^32 */
         total += (size_t)(k * k);
     }
-    w->first[s->ntriangles] = total;
     w->nelements = total;
     return QR_OK;
 }
@@ -230,14 +233,12 @@ static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
     w->scene = s;
     w->opt = opt;
     w->area = malloc((nt + 1) * sizeof *w->area);
-    w->normal = malloc((nt + 1) * sizeof *w->normal);
-    w->ksub = malloc((nt + 1) * sizeof *w->ksub);
-    w->first = malloc((nt + 1) * sizeof *w->first);
+    w->face = aligned_alloc(sizeof *w->face, (nt + 1) * sizeof *w->face);
     w->atten = malloc((s->nmaterials + 1) * sizeof *w->atten);
     w->emit = malloc((nt + 1) * sizeof *w->emit);
     w->cdf = malloc((nt + 1) * sizeof *w->cdf);
     w->w0 = malloc((nt + 1) * sizeof *w->w0);
-    if (!w->area || !w->normal || !w->ksub || !w->first || !w->atten ||
+    if (!w->area || !w->face || !w->atten ||
         !w->emit || !w->cdf || !w->w0) {
         walk_free(w);
         return qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
@@ -247,7 +248,7 @@ static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
     double total = 0, reflect = 0, emitted = 0;
     for (size_t i = 0; i < nt; i++) {
         const qr_Material *m = &s->materials[s->triangles[i].material];
-        w->area[i] = tri_normal(s, &s->triangles[i], w->normal[i]);
+        w->area[i] = tri_normal(s, &s->triangles[i], w->face[i].n);
         total += w->area[i];
         reflect += w->area[i] * mean3(m->kd);
         if (w->area[i] > 0 && mean3(m->ke) > 0) {
@@ -548,7 +549,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
     memcpy(power, w->w0[k], sizeof power);
 
     /* (v_2, v_3): first direction, about the emitter's front normal. */
-    qr_cosine_dir(w->normal[tri], v[2], v[3], d);
+    qr_cosine_dir(w->face[tri].n, v[2], v[3], d);
 
     for (int l = 0;; l++) {
         qr_Hit hit;
@@ -564,7 +565,8 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         }
         /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
         tri = hit.tri;
-        size_t e = w->first[tri] + qr_element_local(w->ksub[tri], hit.b1, hit.b2);
+        const Face *f = &w->face[tri];
+        size_t e = f->first + qr_element_local(f->ksub, hit.b1, hit.b2);
         deposit(w, tally->phi[e], power);
         if (l == j) return;
 
@@ -577,9 +579,8 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         /* Reflect into the hemisphere the particle came from, with
            (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
         ray_origin(s, tri, hit.b1, hit.b2, x);
-        double sgn = d[0] * w->normal[tri][0] + d[1] * w->normal[tri][1] +
-                     d[2] * w->normal[tri][2] > 0 ? -1 : 1;
-        for (int c = 0; c < 3; c++) n[c] = sgn * w->normal[tri][c];
+        double sgn = d[0] * f->n[0] + d[1] * f->n[1] + d[2] * f->n[2] > 0 ? -1 : 1;
+        for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];
         to_frame(n, next, d);
     }
 }
@@ -707,12 +708,12 @@ static void solution_fill(qr_Solution *sol, const Walk *w, const Tally *sum,
     memset(sol->emitted, 0, sizeof sol->emitted);
     for (size_t t = 0; t < s->ntriangles; t++) {
         const qr_Material *m = &s->materials[s->triangles[t].material];
-        uint32_t K = w->ksub[t];
-        for (size_t e = w->first[t]; e < w->first[t + 1]; e++) {
+        size_t K = w->face[t].ksub, first = w->face[t].first;
+        for (size_t e = first; e < first + K * K; e++) {
             qr_Element *el = &sol->elements[e];
             el->tri = (int32_t)t;
             el->material = s->triangles[t].material;
-            element_corners(s, (int32_t)t, K, e - w->first[t], el->p);
+            element_corners(s, (int32_t)t, (uint32_t)K, e - first, el->p);
             el->area = w->area[t] / ((double)K * K);  /* congruent cells */
             for (int c = 0; c < 3; c++) {
                 el->le[c] = m->ke[c];
