@@ -424,7 +424,7 @@ static void element_corners(const qr_Scene *s, int32_t t, uint32_t K,
    and negates them, exactly. The error is below 3e-16 (tested against long
    double); libm's cos(2 * PI * v) is off by up to 4e-16 already from
    rounding its argument. */
-void qr_turn(double v, double *c, double *s)
+static inline void turn(double v, double *c, double *s)
 {
     static const double sign_c[4] = {1, -1, -1, 1}, sign_s[4] = {1, 1, -1, -1};
     double w = 4 * v;
@@ -444,20 +444,29 @@ void qr_turn(double v, double *c, double *s)
     *s = sign_s[q] * cs[(q & 1) ^ 1];
 }
 
+/* The walk's helpers are static inline: called, each would make trace_path
+   spill its live doubles around the call (every xmm register is the
+   caller's to save), 2 to 4 ns a ray (docs/PERFORMANCE.md). The qr_
+   versions are the same, for the tests. */
+void qr_turn(double v, double *c, double *s)
+{
+    turn(v, c, s);
+}
+
 /* A cosine-distributed direction [ALGORITHM.md section 3], theta =
    asin(sqrt(u)), phi = 2 pi v, in two steps: l in the frame of the normal,
    which needs only (u, v), then d = l[0] t + l[1] b + l[2] n in the frame
    (t, b, n) of [Duff17] about the unit vector n. */
-static void cosine_local(double u, double v, double l[3])
+static inline void cosine_local(double u, double v, double l[3])
 {
     double r = sqrt(u), c, s;
-    qr_turn(v, &c, &s);
+    turn(v, &c, &s);
     l[0] = c * r;
     l[1] = s * r;
     l[2] = sqrt(1 - u);
 }
 
-static void to_frame(const double n[3], const double l[3], double d[3])
+static inline void to_frame(const double n[3], const double l[3], double d[3])
 {
     double sign = copysign(1.0, n[2]);
     double a = -1 / (sign + n[2]), b = n[0] * n[1] * a;
@@ -480,7 +489,7 @@ void qr_cosine_dir(const double n[3], double u, double v, double d[3])
    by 1e-7 of the triangle, the floor is met at t > 0, and a coplanar
    neighbour is never met (its edge tests fail by a margin ~10^9 times the
    rounding). The shift moves a sample by 1e-7 of an edge at most. */
-static void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
+static inline void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
                        double x[3])
 {
     const double shrink = 1 - 3e-7;
@@ -514,12 +523,17 @@ int qr_guide_init(qr_Guide *g, const double *cdf, size_t n)
     return QR_OK;
 }
 
-size_t qr_guide_find(const qr_Guide *g, double v)
+static inline size_t guide_find(const qr_Guide *g, double v)
 {
     size_t c = (size_t)(v * (double)g->ncells);
     size_t k = g->cell[c < g->ncells ? c : g->ncells - 1];
     while (k + 1 < g->n && g->cdf[k] <= v) k++;
     return k;
+}
+
+size_t qr_guide_find(const qr_Guide *g, double v)
+{
+    return guide_find(g, v);
 }
 
 /* Adds power to a fixed-point sum; the rounding depends on power alone. */
@@ -537,7 +551,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 
     /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
        inside that interval. */
-    size_t k = qr_guide_find(&w->guide, v[0]);
+    size_t k = guide_find(&w->guide, v[0]);
     double lo = k > 0 ? w->cdf[k - 1] : 0;
     double u = (v[0] - lo) / (w->cdf[k] - lo);
     if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
@@ -556,7 +570,7 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
         /* The next direction in its frame needs no hit: computed before
            the cast, it runs alongside the cast's first steps instead of
            delaying the next ray (docs/PERFORMANCE.md). */
-        double next[3];
+        double next[3] = {0, 0, 0};
         if (l < j) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
         tally->rays++;
         if (!qr_bvh_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
