@@ -9,7 +9,9 @@
    with random directions, and diffuse bounce rays: cosine directions from
    random points on the surfaces), on one thread and on all; the walk's
    paths and rays per second; and, when built with Embree 3 (bench/embree.c,
-   optional), the same rays through rtcIntersect1 and qmcrad's ratio to it.
+   optional), the same rays through rtcIntersect1 and qmcrad's ratio to it,
+   in Embree's default mode and in its watertight one (RTC_SCENE_FLAG_ROBUST),
+   which is what qmcrad's caster always is.
 
    Figures only: nothing here passes or fails. */
 #include <math.h>
@@ -410,11 +412,13 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
         printf("%-24s 1 thread %6.2f Mrays/s, %d threads %6.2f Mrays/s "
                "(x%.2f), %.1f%% hit", kinds[kind], m1, threads, mt, mt / m1,
                100.0 * (double)hits1 / (double)r.n);
-        double me;
+        double me, mr;
         size_t agree;
-        if (bench_embree(s, &r, &bvh, &me, &agree) == 0)
-            printf(", Embree %.2f Mrays/s: ratio %.2f (same hit on %.3f%%)", me,
-                   m1 / me, 100.0 * (double)agree / (double)r.n);
+        if (bench_embree(s, &r, &bvh, 0, &me, &agree) == 0 &&
+            bench_embree(s, &r, &bvh, 1, &mr, NULL) == 0)
+            printf(", Embree %.2f Mrays/s: ratio %.2f (same hit on %.3f%%); "
+                   "robust %.2f: ratio %.2f", me, m1 / me,
+                   100.0 * (double)agree / (double)r.n, mr, m1 / mr);
         printf("\n");
         free_rays(&r);
     }

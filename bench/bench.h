@@ -13,10 +13,12 @@ typedef struct BenchRays {
 /* The box of the scene's vertices. */
 void bench_bounds(const qr_Scene *s, double lo[3], double hi[3]);
 
-/* Casts the rays through Embree 3's rtcIntersect1 on one thread: sets
-   Mrays/s and how many rays hit the same triangle as qmcrad's caster (or
-   miss in both). Returns -1 when the bench was built without Embree. */
+/* Casts the rays through Embree 3's rtcIntersect1 on one thread, in its
+   default mode or (robust) with RTC_SCENE_FLAG_ROBUST, its watertight
+   one: sets Mrays/s and, unless agree is NULL, how many rays hit the same
+   triangle as qmcrad's caster (or miss in both). Returns -1 when the
+   bench was built without Embree. */
 int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
-                 double *mrays, size_t *agree);
+                 int robust, double *mrays, size_t *agree);
 
 #endif

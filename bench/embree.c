@@ -12,9 +12,9 @@
 #ifndef QR_HAVE_EMBREE
 
 int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
-                 double *mrays, size_t *agree)
+                 int robust, double *mrays, size_t *agree)
 {
-    (void)s, (void)r, (void)bvh, (void)mrays, (void)agree;
+    (void)s, (void)r, (void)bvh, (void)robust, (void)mrays, (void)agree;
     return -1;
 }
 
@@ -23,11 +23,12 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
 #include <embree3/rtcore.h>
 
 int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
-                 double *mrays, size_t *agree)
+                 int robust, double *mrays, size_t *agree)
 {
     RTCDevice dev = rtcNewDevice("threads=1");
     if (!dev) return -1;
     RTCScene scene = rtcNewScene(dev);
+    if (robust) rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
     RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
     float *vb = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0,
                                         RTC_FORMAT_FLOAT3, 3 * sizeof(float),
@@ -79,8 +80,8 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
         sec = t < sec ? t : sec;
     }
     *mrays = (double)r->n / sec / 1e6;
-    *agree = 0;
-    for (size_t i = 0; i < r->n; i++) {
+    for (size_t i = 0; agree && i < r->n; i++) {
+        if (i == 0) *agree = 0;
         qr_Hit h;
         int hit = qr_bvh_intersect(bvh, r->o[i], r->d[i], INFINITY, r->skip[i], &h);
         *agree += hit ? prim[i] == (unsigned)h.tri : prim[i] == ~0u;
