@@ -440,7 +440,7 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
                sol->trace_seconds, (double)paths / sol->trace_seconds / 1e6,
                mrays, sol->rho_bar);
         if (pass == 0 && walk_rays_m1 > 0)
-            printf("; %.2f of the caster's rate on its rays", mrays / walk_rays_m1);
+            printf("; %.3f of the caster's rate on its rays", mrays / walk_rays_m1);
         printf("\n");
         qr_solution_free(sol);
     }
