@@ -294,12 +294,20 @@ static uint64_t carry(const qr_HaltonTable *t, int d, uint16_t *dig, int k,
     return r;
 }
 
+/* phi = r / b^K: r < 2^53, so the conversion is exact and the quotient
+   one correctly rounded division. */
+static double value_of(uint64_t r, double bK)
+{
+    return (double)(int64_t)r / bK;
+}
+
 /* [HW64]: adding 1 to i adds 1/b to phi_b(i) unless the lowest digits are
    b-1; those roll over to 0 and the next digit goes up. In integers: the
    digit k that is raised adds b^(K-1-k) to r, each rolled digit takes
    (b-1) b^(K-1-k) away; with a permutation, pi of the new digit replaces
-   pi of the old one. */
-void qr_halton_step(qr_Halton *h)
+   pi of the old one. The new values go to v on the way, one pass over the
+   dimensions instead of two. */
+void qr_halton_step(qr_Halton *h, double *v)
 {
     const qr_HaltonTable *t = h->t;
     h->index++;
@@ -315,6 +323,7 @@ void qr_halton_step(qr_Halton *h)
             dig[0] = 0;
             h->r[d] = carry(t, d, dig, t->m[d], h->r[d] + low[0] - low[s]);
         }
+        v[d] = value_of(h->r[d], t->bK[d]);
     }
     for (; d < h->ndims; d++) {
         const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
@@ -327,13 +336,14 @@ void qr_halton_step(qr_Halton *h)
         } else {
             h->r[d] = carry(t, d, dig, 0, h->r[d]);
         }
+        v[d] = value_of(h->r[d], t->bK[d]);
     }
 }
 
 double qr_halton_value(const qr_Halton *h, int d)
 {
     QR_ASSERT(d >= 0 && d < h->ndims);
-    return (double)(int64_t)h->r[d] / h->t->bK[d];  /* r < 2^53: exact */
+    return value_of(h->r[d], h->t->bK[d]);
 }
 
 void qr_halton_values(const qr_Halton *h, double *v)

@@ -615,10 +615,10 @@ static void trace_range(const Walk *w, Tally *t, qr_Halton *h, double *v,
     int dims = 2 * j + 4;
     if (w->opt->sequence != QR_SEQ_RANDOM) {
         qr_halton_seek(h, begin, dims);
+        qr_halton_values(h, v);
         for (uint64_t i = begin; i < end; i++) {
-            qr_halton_values(h, v);
             trace_path(w, t, v, j);
-            qr_halton_step(h);
+            qr_halton_step(h, v);
         }
     } else {
         /* Path i draws outputs i*QR_MAX_DIMS+1 .. of the drand48 stream. */

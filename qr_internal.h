@@ -74,7 +74,7 @@ void qr_halton_table_free(qr_HaltonTable *t);
 int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims);
 void qr_halton_free(qr_Halton *h);
 void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims);
-void qr_halton_step(qr_Halton *h);
+void qr_halton_step(qr_Halton *h, double *v);  /* to index + 1; its values */
 double qr_halton_value(const qr_Halton *h, int d);
 void qr_halton_values(const qr_Halton *h, double *v);  /* all h->ndims */
 double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);

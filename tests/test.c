@@ -147,12 +147,14 @@ static void test_halton(void)
     for (int s = 0; s < 3; s++) {
         long bad = 0;
         int steps = quick ? 20000 : s == 0 ? 1000000 : 200000;
+        double v[64];  /* the values the step writes, of the next index */
         qr_halton_seek(&h, starts[s], 64);
         for (int k = 0; k < steps; k++) {
             for (int d = 0; d < 64; d++)
                 bad += qr_halton_value(&h, d) !=
-                       qr_halton_direct(&t, d, starts[s] + (uint64_t)k);
-            qr_halton_step(&h);
+                       qr_halton_direct(&t, d, starts[s] + (uint64_t)k) ||
+                       (k > 0 && v[d] != qr_halton_value(&h, d));
+            qr_halton_step(&h, v);
         }
         CHECK(bad == 0, "stepped != direct %ld times from %llu", bad,
               (unsigned long long)starts[s]);
@@ -196,12 +198,14 @@ static void test_halton(void)
         long bad = 0;
         qr_halton_init(&g, tabs[k], 200);
         uint64_t start = 987654321;
+        double v[200];
         qr_halton_seek(&g, start, 200);
         for (int n = 0; n < (quick ? 2000 : 50000); n++) {
             for (int d = 0; d < 200; d++)
                 bad += qr_halton_value(&g, d) !=
-                       qr_halton_direct(tabs[k], d, start + (uint64_t)n);
-            qr_halton_step(&g);
+                       qr_halton_direct(tabs[k], d, start + (uint64_t)n) ||
+                       (n > 0 && v[d] != qr_halton_value(&g, d));
+            qr_halton_step(&g, v);
         }
         CHECK(bad == 0, "%s: stepped != direct %ld times",
               k ? "scrambled" : "faure", bad);
