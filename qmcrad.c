@@ -76,6 +76,7 @@ typedef struct Walk {
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
     qr_Guide guide;          /* the emitter of v0, by the cdf */
     double (*w0)[3];         /* P_k / (p_k N), the starting power */
+    double (*eframe)[2][3];  /* the frame (t, b) about emitter k's normal */
     double unit, inv_unit;   /* fixed-point quantum of the power sums */
     qr_Range ranges[QR_MAX_DIMS / 2];
     int nranges;
@@ -174,6 +175,19 @@ static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
                           s->vertices[t->v[2]], n) / 2;
 }
 
+/* The orthonormal frame (t, b, n) about the unit vector n [Duff17]. */
+static inline void frame_of(const double n[3], double t[3], double b[3])
+{
+    double sign = copysign(1.0, n[2]);
+    double a = -1 / (sign + n[2]), c = n[0] * n[1] * a;
+    t[0] = 1 + sign * n[0] * n[0] * a;
+    t[1] = sign * c;
+    t[2] = -sign * n[0];
+    b[0] = c;
+    b[1] = sign + n[1] * n[1] * a;
+    b[2] = -n[1];
+}
+
 static double longest_edge(const qr_Scene *s, const qr_Triangle *t)
 {
     double m = 0;
@@ -197,6 +211,7 @@ static void walk_free(Walk *w)
     free(w->cdf);
     free(w->guide.cell);
     free(w->w0);
+    free(w->eframe);
 }
 
 /* How many elements each triangle gets: subdiv^2, or with max_edge the
@@ -288,7 +303,10 @@ static int walk_init(Walk *w, const qr_Scene *s, const qr_Options *opt,
             w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
     }
     w->cdf[w->nemit - 1] = 1;
-    if (qr_guide_init(&w->guide, w->cdf, w->nemit) != QR_OK) {
+    w->eframe = malloc(w->nemit * sizeof *w->eframe);
+    for (size_t k = 0; w->eframe && k < w->nemit; k++)
+        frame_of(w->face[w->emit[k]].n, w->eframe[k][0], w->eframe[k][1]);
+    if (!w->eframe || qr_guide_init(&w->guide, w->cdf, w->nemit) != QR_OK) {
         walk_free(w);
         return qr_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     }
@@ -466,13 +484,18 @@ static inline void cosine_local(double u, double v, double l[3])
     l[2] = sqrt(1 - u);
 }
 
+/* d = l[0] t + l[1] b + l[2] n. */
+static inline void from_frame(const double t[3], const double b[3],
+                              const double n[3], const double l[3], double d[3])
+{
+    for (int k = 0; k < 3; k++) d[k] = l[0] * t[k] + l[1] * b[k] + l[2] * n[k];
+}
+
 static inline void to_frame(const double n[3], const double l[3], double d[3])
 {
-    double sign = copysign(1.0, n[2]);
-    double a = -1 / (sign + n[2]), b = n[0] * n[1] * a;
-    double t[3] = {1 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]};
-    double bt[3] = {b, sign + n[1] * n[1] * a, -n[1]};
-    for (int k = 0; k < 3; k++) d[k] = l[0] * t[k] + l[1] * bt[k] + l[2] * n[k];
+    double t[3], b[3];
+    frame_of(n, t, b);
+    from_frame(t, b, n, l, d);
 }
 
 void qr_cosine_dir(const double n[3], double u, double v, double d[3])
@@ -562,8 +585,11 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
     ray_origin(s, tri, sq * (1 - v[1]), sq * v[1], x);
     memcpy(power, w->w0[k], sizeof power);
 
-    /* (v_2, v_3): first direction, about the emitter's front normal. */
-    qr_cosine_dir(w->face[tri].n, v[2], v[3], d);
+    /* (v_2, v_3): first direction, about the emitter's front normal (its
+       frame made once, in walk_init). */
+    double first[3];
+    cosine_local(v[2], v[3], first);
+    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, first, d);
 
     for (int l = 0;; l++) {
         qr_Hit hit;
