@@ -464,7 +464,7 @@ static inline void turn(double v, double *c, double *s)
 
 /* The walk's helpers are static inline: called, each would make trace_path
    spill its live doubles around the call (every xmm register is the
-   caller's to save), 2 to 4 ns a ray (docs/PERFORMANCE.md). The qr_
+   caller's to save), about 2 ns a ray (docs/PERFORMANCE.md). The qr_
    versions are the same, for the tests. */
 void qr_turn(double v, double *c, double *s)
 {
@@ -512,8 +512,8 @@ void qr_cosine_dir(const double n[3], double u, double v, double d[3])
    by 1e-7 of the triangle, the floor is met at t > 0, and a coplanar
    neighbour is never met (its edge tests fail by a margin ~10^9 times the
    rounding). The shift moves a sample by 1e-7 of an edge at most. */
-static inline void ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2,
-                       double x[3])
+static inline void ray_origin(const qr_Scene *s, int32_t tri, double b1,
+                              double b2, double x[3])
 {
     const double shrink = 1 - 3e-7;
     b1 = 1e-7 + shrink * b1;
@@ -587,9 +587,9 @@ static void trace_path(const Walk *w, Tally *tally, const double *v, int j)
 
     /* (v_2, v_3): first direction, about the emitter's front normal (its
        frame made once, in walk_init). */
-    double first[3];
-    cosine_local(v[2], v[3], first);
-    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, first, d);
+    double local[3];
+    cosine_local(v[2], v[3], local);
+    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);
 
     for (int l = 0;; l++) {
         qr_Hit hit;
