@@ -379,6 +379,32 @@ static double cast(const qr_Bvh *bvh, const BenchRays *r, int threads,
 
 /* ---- The report -------------------------------------------------------------- */
 
+/* The walk of paths paths on T threads, the faster of two runs, as each
+   cast is; NULL (and a message) if it fails. */
+static qr_Solution *timed_walk(const qr_Scene *s, uint64_t paths, int threads)
+{
+    qr_Solution *best = NULL;
+    for (int run = 0; run < 2; run++) {
+        qr_Options opt = qr_options_default();
+        qr_Solution *sol;
+        qr_Error err;
+        opt.paths = paths;
+        opt.threads = threads;
+        if (qr_solve(&sol, s, &opt, &err) != QR_OK) {
+            printf("walk: %s\n", err.message);
+            qr_solution_free(best);
+            return NULL;
+        }
+        if (!best || sol->trace_seconds < best->trace_seconds) {
+            qr_solution_free(best);
+            best = sol;
+        } else {
+            qr_solution_free(sol);
+        }
+    }
+    return best;
+}
+
 static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
 {
     qr_Error err;
@@ -425,17 +451,12 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
     qr_bvh_free(&bvh);
 
     for (int pass = 0; pass < 2; pass++) {
-        qr_Options opt = qr_options_default();
-        qr_Solution *sol;
-        opt.paths = paths;
-        opt.threads = pass ? threads : 1;
-        if (qr_solve(&sol, s, &opt, &err) != QR_OK) {
-            printf("walk: %s\n", err.message);
-            return;
-        }
+        int t = pass ? threads : 1;
+        qr_Solution *sol = timed_walk(s, paths, t);
+        if (!sol) return;
         double mrays = (double)sol->rays / sol->trace_seconds / 1e6;
         printf("walk, %d thread%s: %llu paths, %llu rays, %.2f s: %.3f Mpaths/s, "
-               "%.2f Mrays/s (rho_bar %.3f)", opt.threads, pass ? "s" : "",
+               "%.2f Mrays/s (rho_bar %.3f)", t, pass ? "s" : "",
                (unsigned long long)paths, (unsigned long long)sol->rays,
                sol->trace_seconds, (double)paths / sol->trace_seconds / 1e6,
                mrays, sol->rho_bar);
