@@ -58,6 +58,7 @@ typedef struct Face {
     double n[3];             /* the unit front normal */
     uint32_t first, ksub;    /* cut into ksub^2 elements, first .. */
 } Face;
+_Static_assert(QR_MAX_ELEMENTS <= UINT32_MAX, "Face.first holds an element index");
 
 /* The scene as the walk sees it, read-only while tracing: per triangle its
    area, unit front normal and elements; per material rho / rho_bar; the
@@ -231,7 +232,7 @@ static int walk_elements(Walk *w, const qr_Options *opt, qr_Error *err)
                             "larger --max-edge or a smaller --subdiv", s->name,
                             QR_MAX_ELEMENTS);
         w->face[i].ksub = (uint32_t)k;
-        w->face[i].first = (uint32_t)total;  /* < QR_MAX_ELEMENTS < 2^32 */
+        w->face[i].first = (uint32_t)total;  /* < QR_MAX_ELEMENTS */
         total += (size_t)(k * k);
     }
     w->nelements = total;

@@ -37,8 +37,6 @@
 #ifndef QR_MAX_ELEMENTS
 #define QR_MAX_ELEMENTS 200000000
 #endif
-/* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
-   reflections needs 2j + 4 of them (ALGORITHM.md section 3). */
 /* The largest vertex coordinate accepted; float boxes and squared lengths
    stay far from overflow below it. */
 #ifndef QR_MAX_COORD
@@ -50,6 +48,8 @@
 #ifndef QR_MAX_IMAGE
 #define QR_MAX_IMAGE 16384   /* pixels per side */
 #endif
+/* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
+   reflections needs 2j + 4 of them (ALGORITHM.md section 3). */
 #ifndef QR_MAX_DIMS
 #define QR_MAX_DIMS 4096
 #endif
