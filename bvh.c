@@ -417,7 +417,6 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
         q->id = (uint32_t)i;
     }
     B->margin = (float)ldexp(big, -19);
-    bvh->ntris = n;
     bvh->big = big;
     if (n == 0) return 0;
     Box nb, cb;

@@ -110,7 +110,6 @@ typedef struct qr_Bvh {
     qr_BvhNode *nodes;
     size_t nblocks;
     qr_BvhTri4 *blocks;
-    size_t ntris;                 /* triangles of non-zero area, all in blocks */
     double big;                   /* the largest |coordinate| of a corner */
     const double (*vertices)[3];  /* the scene's */
     const qr_Triangle *triangles;
