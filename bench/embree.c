@@ -80,8 +80,8 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
         sec = t < sec ? t : sec;
     }
     *mrays = (double)r->n / sec / 1e6;
+    if (agree) *agree = 0;
     for (size_t i = 0; agree && i < r->n; i++) {
-        if (i == 0) *agree = 0;
         qr_Hit h;
         int hit = qr_bvh_intersect(bvh, r->o[i], r->d[i], INFINITY, r->skip[i], &h);
         *agree += hit ? prim[i] == (unsigned)h.tri : prim[i] == ~0u;
