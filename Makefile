@@ -17,9 +17,11 @@ FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
 FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image
 REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image
 
-LIB_SRC  = qmcrad.c obj.c halton.c bvh.c raster.c ppm.c
+LIB_SRC  = util.c halton.c bvh.c scene.c ppm.c obj.c raster.c elements.c \
+           walk.c qmcrad.c table.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
+TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'
 EXP_SRC  = experiments/converge.c experiments/study.c experiments/study.h
 
 all: qmcrad
@@ -27,11 +29,11 @@ all: qmcrad
 qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
 
-tests/run: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -DQR_TEST_ALLOC -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+tests/run: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) $(TEST_DEF) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
-tests/run-san: $(TEST_SRC) experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -DQR_TEST_ALLOC -DQR_PORTABLE -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
 # First the header as C++ (if there is a C++ compiler), then the suite under
@@ -78,7 +80,7 @@ CONF     = ../shared/scenes-real/conference.obj.gz
 
 bench/bench: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE) \
-	    -Wl,--wrap=qr_bvh_intersect
+	    -Wl,--wrap=qrB_intersect
 
 bench: bench/bench
 	@mkdir -p bench/conference

@@ -54,7 +54,7 @@
 #define TRAVERSAL_COST 0.5 /* SAH cost of a node visit, per block of four tested */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
 #define FAR_WIDEN (1 + 0x1p-20f) /* far slab distances, for rounding [Ize13] */
-#define WIDTH QR_BVH_WIDTH
+#define WIDTH QRB_WIDTH
 #define STACK (7 * 96)     /* WIDTH - 1 per level of a tree at most ~80 deep */
 #define MAX_BLOCKS (1u << 29) /* what a lane can address */
 #define LEAF(first, n) (-1 - (int32_t)((first) << 2 | (n)))
@@ -91,9 +91,9 @@ typedef struct Builder {
     Prim *prim;
     BNode *bnodes;
     size_t nb;
-    qr_BvhNode *nodes;
+    qrB_Node *nodes;
     size_t nn;
-    qr_BvhTri4 *blocks;
+    qrB_Tri4 *blocks;
     size_t nblocks;
     float margin;
 } Builder;
@@ -312,7 +312,7 @@ static int32_t make_leaf(Builder *B, const BNode *c)
 {
     uint32_t first = (uint32_t)B->nblocks, n = (c->count + 3) / 4;
     for (uint32_t j = 0; j < n; j++) {
-        qr_BvhTri4 *q = &B->blocks[B->nblocks++];
+        qrB_Tri4 *q = &B->blocks[B->nblocks++];
         uint32_t i0 = c->first + 4 * j, m = c->count - 4 * j;
         if (m > 4) m = 4;
         /* The anchor: the middle of the block's box, in floats. */
@@ -360,7 +360,7 @@ static uint32_t make_node(Builder *B, uint32_t kids[WIDTH], int n)
         kids[n++] = B->bnodes[c].right;
     }
     uint32_t me = (uint32_t)B->nn++;  /* B->nodes has room: see build_all */
-    qr_BvhNode *node = &B->nodes[me];
+    qrB_Node *node = &B->nodes[me];
     memset(node, 0, sizeof *node);
     for (int k = 0; k < WIDTH; k++) {
         for (int a = 0; a < 3; a++) {
@@ -386,7 +386,7 @@ static uint32_t make_node(Builder *B, uint32_t kids[WIDTH], int n)
 }
 
 /* 0, -1 out of memory, -2 too many triangles. */
-static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
+static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
     double big = 0;
@@ -394,16 +394,16 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     bvh->vertices = (const double(*)[3])s->vertices;
     bvh->triangles = s->triangles;
     if (nt >= MAX_BLOCKS) return -2;
-    B->prim = malloc((nt + 1) * sizeof *B->prim);
-    B->bnodes = malloc((2 * nt + 1) * sizeof *B->bnodes);
-    B->nodes = aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
-    B->blocks = aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
+    B->prim = QR_MALLOC((nt + 1) * sizeof *B->prim);
+    B->bnodes = QR_MALLOC((2 * nt + 1) * sizeof *B->bnodes);
+    B->nodes = qrU_aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
+    B->blocks = qrU_aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
     if (!B->prim || !B->bnodes || !B->nodes || !B->blocks) return -1;
     for (size_t i = 0; i < nt; i++) {
         const double *p[3];
         double nrm[3];
         for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
-        if (qr_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
+        if (qrU_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
         Prim *q = &B->prim[n++];
         q->box.lo[3] = q->box.hi[3] = 0;
         for (int k = 0; k < 3; k++) {
@@ -438,36 +438,36 @@ static int build_all(Builder *B, const qr_Scene *s, qr_Bvh *bvh)
     return 0;
 }
 
-int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
+int qrB_build(qrB_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
 {
     Builder B;
     memset(&B, 0, sizeof B);
     memset(bvh, 0, sizeof *bvh);
     int rc = build_all(&B, scene, bvh);
-    free(B.prim);
-    free(B.bnodes);
-    free(B.nodes);
-    free(B.blocks);
+    QR_FREE(B.prim);
+    QR_FREE(B.bnodes);
+    qrU_aligned_free(B.nodes);
+    qrU_aligned_free(B.blocks);
     if (rc == 0) return QR_OK;
-    qr_bvh_free(bvh);
+    qrB_free(bvh);
     if (rc == -2)
-        return qr_error(err, QR_EINPUT, "%s: %zu triangles: the BVH takes at "
+        return qrU_error(err, QR_EINPUT, "%s: %zu triangles: the BVH takes at "
                         "most %u", scene->name, scene->ntriangles,
                         MAX_BLOCKS - 1);
-    return qr_error(err, QR_ENOMEM, "%s: out of memory building the BVH",
+    return qrU_error(err, QR_ENOMEM, "%s: out of memory building the BVH",
                     scene->name);
 }
 
-size_t qr_bvh_bytes(const qr_Bvh *bvh)
+size_t qrB_bytes(const qrB_Bvh *bvh)
 {
     return bvh->nnodes * sizeof *bvh->nodes + bvh->nblocks * sizeof *bvh->blocks;
 }
 
-void qr_bvh_free(qr_Bvh *bvh)
+void qrB_free(qrB_Bvh *bvh)
 {
     if (!bvh) return;
-    free(bvh->nodes);
-    free(bvh->blocks);
+    qrU_aligned_free(bvh->nodes);
+    qrU_aligned_free(bvh->blocks);
     memset(bvh, 0, sizeof *bvh);
 }
 
@@ -494,7 +494,7 @@ typedef struct Ray {
     double sx, sy, sz;
     float fo[3], finv[3];
     float finv_far[3];       /* finv * FAR_WIDEN, for the far planes */
-    int nearp[3], farp[3];   /* offsets in qr_BvhNode.b of the rows to use:
+    int nearp[3], farp[3];   /* offsets in qrB_Node.b of the rows to use:
                                 lo (0, 8, 16) or hi (24, 32, 40) */
 #ifdef QR_SSE
     __m128 vo[3], vinv[3], vinv_far[3];  /* in all four lanes */
@@ -504,7 +504,7 @@ typedef struct Ray {
                                 or the brute-force reference */
 } Ray;
 
-static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
+static void ray_setup(Ray *r, const qrB_Bvh *bvh, const double o[3],
                       const double d[3])
 {
     memcpy(r->o, o, sizeof r->o);
@@ -566,7 +566,7 @@ static void ray_setup(Ray *r, const qr_Bvh *bvh, const double o[3],
    m, R and D. One m for the block, not one per triangle from its own
    coordinates: a little looser, but it leaves a third of the pre-test's
    arithmetic out (docs/PERFORMANCE.md). */
-static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
+static unsigned tri4_maybe(const Ray *r, const qrB_Tri4 *q)
 {
     const float *ax = q->p[r->kx], *ay = q->p[r->ky], *az = q->p[r->kz];
     const float *bx = q->p[3 + r->kx], *by = q->p[3 + r->ky], *bz = q->p[3 + r->kz];
@@ -601,7 +601,7 @@ static unsigned tri4_maybe(const Ray *r, const qr_BvhTri4 *q)
 
 /* [WBW13] in double precision on the scene's triangle id; updates hit when
    the triangle is hit nearer than hit->t (or as near, with a lower id). */
-static void tri_test(const Ray *r, const qr_Bvh *bvh, int32_t id, qr_Hit *hit)
+static void tri_test(const Ray *r, const qrB_Bvh *bvh, int32_t id, qrB_Hit *hit)
 {
     const qr_Triangle *tri = &bvh->triangles[id];
     const double *p0 = bvh->vertices[tri->v[0]], *p1 = bvh->vertices[tri->v[1]],
@@ -645,7 +645,7 @@ static int lane_of(unsigned m)
 }
 
 /* The lanes of block q that are in use and are not triangle skip. */
-static unsigned live4(const qr_BvhTri4 *q, int32_t skip)
+static unsigned live4(const qrB_Tri4 *q, int32_t skip)
 {
 #ifdef QR_SSE
     __m128i id = _mm_loadu_si128((const __m128i *)(const void *)q->id);
@@ -661,10 +661,10 @@ static unsigned live4(const qr_BvhTri4 *q, int32_t skip)
 }
 
 /* The blocks of a leaf: the pre-test, then the exact test where it passed. */
-static void leaf_test(const Ray *r, const qr_Bvh *bvh, int32_t leaf,
-                      int32_t skip, qr_Hit *hit)
+static void leaf_test(const Ray *r, const qrB_Bvh *bvh, int32_t leaf,
+                      int32_t skip, qrB_Hit *hit)
 {
-    const qr_BvhTri4 *q = &bvh->blocks[LEAF_FIRST(leaf)];
+    const qrB_Tri4 *q = &bvh->blocks[LEAF_FIRST(leaf)];
     for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++) {
         unsigned m = live4(q, skip);
         if (!r->exact_only) m &= tri4_maybe(r, q);
@@ -698,7 +698,7 @@ _Static_assert(WIDTH == 8, "box_test tests two groups of four lanes");
    -inf) never passes: its entry distance is +inf and its exit -inf. The
    plain loop over the lanes is what the vector version computes, four
    lanes at a time, in two groups. */
-static unsigned box_test(const Ray *r, const qr_BvhNode *n, float tmax,
+static unsigned box_test(const Ray *r, const qrB_Node *n, float tmax,
                          float tnear[WIDTH])
 {
 #ifdef QR_SSE
@@ -737,8 +737,8 @@ static float float_above(double t)
     return f;
 }
 
-int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
-                     double tmax, int32_t skip, qr_Hit *hit)
+int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
+                     double tmax, int32_t skip, qrB_Hit *hit)
 {
     Ray r;
     int32_t stack[STACK];
@@ -760,7 +760,7 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
                 tf_far = tf * FAR_WIDEN;
             }
         } else {
-            const qr_BvhNode *n = &bvh->nodes[c];
+            const qrB_Node *n = &bvh->nodes[c];
             float tn[WIDTH];
             unsigned mask = box_test(&r, n, tf_far, tn);
             if (mask != 0) {
@@ -806,9 +806,9 @@ int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
     return hit->tri >= 0;
 }
 
-int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
+int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
                            const double d[3], double tmax, int32_t skip,
-                           qr_Hit *hit)
+                           qrB_Hit *hit)
 {
     Ray r;
     hit->t = tmax;

@@ -1,7 +1,9 @@
-/* halton.c - the Halton sequence: dimension d of vector i is the radical
-   inverse phi_b(i) in the d-th prime base b (ALGORITHM.md section 3), computed
-   directly from the digits of i, or stepped from i to i + 1 in the manner of
-   Halton and Weller [HW64] (ALGORITHM.md section 5).
+/* halton.c - the walk's sequences. The Halton sequence: dimension d of
+   vector i is the radical inverse phi_b(i) in the d-th prime base b
+   (ALGORITHM.md section 3), computed directly from the digits of i, or
+   stepped from i to i + 1 in the manner of [HW64] (ALGORITHM.md section 5).
+   And drand48's 48-bit LCG, for the random walk the paper compares with and
+   for the random digit permutations (ALGORITHM.md section 6).
 
    Exactness. For base b let K be the largest digit count with b^K <= 2^53.
    The first K digits of phi_b(i) form the integer r = sum_k a_k b^(K-1-k)
@@ -29,7 +31,7 @@
    G = b^m <= 256 and a table of what each s adds to r; the step raises s,
    and carries into digit m once in G steps.
 
-   Invariant of a qr_Halton: for every d, dig holds the base-b digits of
+   Invariant of a qrH_Vector: for every d, dig holds the base-b digits of
    index (least significant first, K of them; for d < nlow, dig[0] holds s
    = index mod G instead of the m lowest) and r[d] the reversal of their
    permuted values. */
@@ -39,6 +41,10 @@
 #include "qr_internal.h"
 
 #define TWO53 9007199254740992.0   /* 2^53 */
+/* drand48 (ALGORITHM.md section 6): x' = (a x + c) mod 2^48. */
+#define LCG_A 0x5DEECE66Dull
+#define LCG_C 0xBull
+#define LCG_MASK ((1ull << 48) - 1)
 
 /* The first n primes by trial division by the primes found so far. */
 static void first_primes(uint32_t *p, int n)
@@ -64,9 +70,9 @@ static int faure_perm(uint32_t b, uint16_t *out)
         return 0;
     }
     uint32_t c = b / 2;
-    uint16_t *half = malloc(sizeof *half * (b % 2 ? b - 1 : c));
+    uint16_t *half = QR_MALLOC(sizeof *half * (b % 2 ? b - 1 : c));
     if (!half || faure_perm(b % 2 ? b - 1 : c, half)) {
-        free(half);
+        QR_FREE(half);
         return -1;
     }
     if (b % 2 == 0) {
@@ -81,7 +87,7 @@ static int faure_perm(uint32_t b, uint16_t *out)
         }
         out[c] = (uint16_t)c;
     }
-    free(half);
+    QR_FREE(half);
     return 0;
 }
 
@@ -89,10 +95,10 @@ static int faure_perm(uint32_t b, uint16_t *out)
    outputs d * 2^16 + 1, ... of the stream seeded by seed. */
 static void random_perm(uint32_t b, int d, uint64_t seed, uint16_t *out)
 {
-    uint64_t x = qr_lcg_skip(qr_lcg_seed(seed), (uint64_t)d << 16);
+    uint64_t x = qrH_lcg_skip(qrH_lcg_seed(seed), (uint64_t)d << 16);
     for (uint32_t i = 0; i < b; i++) out[i] = (uint16_t)i;
     for (uint32_t i = b - 1; i > 0; i--) {
-        uint32_t j = (uint32_t)(qr_lcg_next(&x) * (i + 1));  /* 0 .. i */
+        uint32_t j = (uint32_t)(qrH_lcg_next(&x) * (i + 1));  /* 0 .. i */
         uint16_t t = out[i];
         out[i] = out[j];
         out[j] = t;
@@ -100,12 +106,12 @@ static void random_perm(uint32_t b, int d, uint64_t seed, uint16_t *out)
 }
 
 /* K and the place values b^(K-1-k) of base b. */
-static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
+static int place_values(uint32_t b, uint64_t pw[QRH_DIGITS], double *bK)
 {
-    uint64_t v[QR_HALTON_DIGITS + 1];
+    uint64_t v[QRH_DIGITS + 1];
     int K = 0;
     v[0] = 1;
-    while (K < QR_HALTON_DIGITS && (double)v[K] * b <= TWO53) {
+    while (K < QRH_DIGITS && (double)v[K] * b <= TWO53) {
         v[K + 1] = v[K] * b;
         K++;
     }
@@ -116,10 +122,10 @@ static int place_values(uint32_t b, uint64_t pw[QR_HALTON_DIGITS], double *bK)
 
 /* Dimension d's m lowest digits as one number s < G = b^m <= 256: G and
    low[d][s], the permuted digits of s at their places in r. */
-static void low_digits(qr_HaltonTable *t, int d)
+static void low_digits(qrH_Table *t, int d)
 {
     uint32_t b = t->base[d];
-    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint64_t *pw = t->pw + (size_t)d * QRH_DIGITS;
     const uint16_t *pi = t->perm ? t->perm[d] : NULL;
     QR_ASSERT(b * b <= 256);
     int m = 0;
@@ -141,29 +147,29 @@ static void low_digits(qr_HaltonTable *t, int d)
     }
 }
 
-int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
+int qrH_table_init(qrH_Table *t, int ndims, qr_Sequence seq,
                          uint64_t seed)
 {
     QR_ASSERT(ndims >= 1 && ndims <= QR_MAX_DIMS);
     memset(t, 0, sizeof *t);
     t->ndims = ndims;
-    t->base = malloc(sizeof *t->base * ndims);
-    t->K = malloc(sizeof *t->K * ndims);
-    t->bK = malloc(sizeof *t->bK * ndims);
-    t->pw = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *t->pw);
-    t->nlow = ndims < QR_HALTON_LOW ? ndims : QR_HALTON_LOW;
-    t->low = malloc(sizeof *t->low * (size_t)t->nlow);
+    t->base = QR_MALLOC(sizeof *t->base * ndims);
+    t->K = QR_MALLOC(sizeof *t->K * ndims);
+    t->bK = QR_MALLOC(sizeof *t->bK * ndims);
+    t->pw = qrU_calloc((size_t)ndims * QRH_DIGITS, sizeof *t->pw);
+    t->nlow = ndims < QRH_LOW ? ndims : QRH_LOW;
+    t->low = QR_MALLOC(sizeof *t->low * (size_t)t->nlow);
     int scrambled = seq == QR_SEQ_HALTON_FAURE || seq == QR_SEQ_HALTON_SCRAMBLED;
-    if (scrambled) t->perm = calloc((size_t)ndims, sizeof *t->perm);
+    if (scrambled) t->perm = qrU_calloc((size_t)ndims, sizeof *t->perm);
     if (!t->base || !t->K || !t->bK || !t->pw || !t->low ||
         (scrambled && !t->perm))
         goto nomem;
     first_primes(t->base, ndims);
     for (int d = 0; d < ndims; d++) {
-        t->K[d] = place_values(t->base[d], t->pw + (size_t)d * QR_HALTON_DIGITS,
+        t->K[d] = place_values(t->base[d], t->pw + (size_t)d * QRH_DIGITS,
                                &t->bK[d]);
         if (!scrambled) continue;
-        t->perm[d] = malloc(sizeof *t->perm[d] * t->base[d]);
+        t->perm[d] = QR_MALLOC(sizeof *t->perm[d] * t->base[d]);
         if (!t->perm[d]) goto nomem;
         if (seq == QR_SEQ_HALTON_SCRAMBLED)
             random_perm(t->base[d], d, seed, t->perm[d]);
@@ -174,27 +180,27 @@ int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
         low_digits(t, d);
     return QR_OK;
 nomem:
-    qr_halton_table_free(t);
+    qrH_table_free(t);
     return QR_ENOMEM;
 }
 
-void qr_halton_table_free(qr_HaltonTable *t)
+void qrH_table_free(qrH_Table *t)
 {
-    free(t->base);
-    free(t->K);
-    free(t->bK);
-    free(t->pw);
-    free(t->low);
-    for (int d = 0; t->perm && d < t->ndims; d++) free(t->perm[d]);
-    free(t->perm);
+    QR_FREE(t->base);
+    QR_FREE(t->K);
+    QR_FREE(t->bK);
+    QR_FREE(t->pw);
+    QR_FREE(t->low);
+    for (int d = 0; t->perm && d < t->ndims; d++) QR_FREE(t->perm[d]);
+    QR_FREE(t->perm);
     memset(t, 0, sizeof *t);
 }
 
 /* The reversed-digit integer r of index in dimension d, digits to dig. */
-static uint64_t reverse_digits(const qr_HaltonTable *t, int d, uint64_t index,
+static uint64_t reverse_digits(const qrH_Table *t, int d, uint64_t index,
                                uint16_t *dig)
 {
-    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint64_t *pw = t->pw + (size_t)d * QRH_DIGITS;
     const uint16_t *pi = t->perm ? t->perm[d] : NULL;
     uint32_t b = t->base[d];
     uint64_t r = 0;
@@ -207,14 +213,14 @@ static uint64_t reverse_digits(const qr_HaltonTable *t, int d, uint64_t index,
     return r;
 }
 
-double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index)
+double qrH_direct(const qrH_Table *t, int d, uint64_t index)
 {
     return (double)reverse_digits(t, d, index, NULL) / t->bK[d];
 }
 
 double qr_radical_inverse(uint32_t b, uint64_t i)
 {
-    uint64_t pw[QR_HALTON_DIGITS];
+    uint64_t pw[QRH_DIGITS];
     double bK;
     int K = place_values(b, pw, &bK);
     uint64_t r = 0;
@@ -225,38 +231,38 @@ double qr_radical_inverse(uint32_t b, uint64_t i)
     return (double)r / bK;
 }
 
-int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims)
+int qrH_init(qrH_Vector *h, const qrH_Table *t, int ndims)
 {
     QR_ASSERT(ndims >= 1 && ndims <= t->ndims);
     h->t = t;
     h->ndims = h->capacity = ndims;
     h->index = 0;
-    h->r = calloc((size_t)ndims, sizeof *h->r);
-    h->dig = calloc((size_t)ndims * QR_HALTON_DIGITS, sizeof *h->dig);
+    h->r = qrU_calloc((size_t)ndims, sizeof *h->r);
+    h->dig = qrU_calloc((size_t)ndims * QRH_DIGITS, sizeof *h->dig);
     if (!h->r || !h->dig) {
-        qr_halton_free(h);
+        qrH_free(h);
         return QR_ENOMEM;
     }
     return QR_OK;
 }
 
-void qr_halton_free(qr_Halton *h)
+void qrH_free(qrH_Vector *h)
 {
-    free(h->r);
-    free(h->dig);
+    QR_FREE(h->r);
+    QR_FREE(h->dig);
     h->r = NULL;
     h->dig = NULL;
 }
 
 /* Start at any index from its digits, as a thread or shard must, and step
    the first ndims dimensions from there on. */
-void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims)
+void qrH_seek(qrH_Vector *h, uint64_t index, int ndims)
 {
     QR_ASSERT(ndims >= 1 && ndims <= h->capacity);
     h->index = index;
     h->ndims = ndims;
     for (int d = 0; d < h->ndims; d++) {
-        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        uint16_t *dig = h->dig + (size_t)d * QRH_DIGITS;
         h->r[d] = reverse_digits(h->t, d, index, dig);
         if (d < h->t->nlow) dig[0] = (uint16_t)(index % h->t->G[d]);
     }
@@ -273,10 +279,10 @@ static uint64_t digit_raise(const uint16_t *pi, uint16_t a, uint64_t pw)
    reversal: the digits b - 1 roll over to 0, each taking (b - 1)
    b^(K-1-k) away from r (with a permutation, pi(0) replaces pi(b-1)), and
    the next one goes up. Returns the new r. */
-static uint64_t carry(const qr_HaltonTable *t, int d, uint16_t *dig, int k,
+static uint64_t carry(const qrH_Table *t, int d, uint16_t *dig, int k,
                       uint64_t r)
 {
-    const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+    const uint64_t *pw = t->pw + (size_t)d * QRH_DIGITS;
     const uint16_t *pi = t->perm ? t->perm[d] : NULL;
     uint16_t top = (uint16_t)(t->base[d] - 1);
     int K = t->K[d];
@@ -307,13 +313,13 @@ static double value_of(uint64_t r, double bK)
    (b-1) b^(K-1-k) away; with a permutation, pi of the new digit replaces
    pi of the old one. The new values go to v on the way, one pass over the
    dimensions instead of two. */
-void qr_halton_step(qr_Halton *h, double *v)
+void qrH_step(qrH_Vector *h, double *v)
 {
-    const qr_HaltonTable *t = h->t;
+    const qrH_Table *t = h->t;
     h->index++;
     int d = 0;
     for (; d < t->nlow && d < h->ndims; d++) {  /* s + 1, digit m once in G */
-        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        uint16_t *dig = h->dig + (size_t)d * QRH_DIGITS;
         const uint64_t *low = t->low[d];
         uint16_t s = dig[0];
         if (s + 1u < t->G[d]) {
@@ -326,9 +332,9 @@ void qr_halton_step(qr_Halton *h, double *v)
         v[d] = value_of(h->r[d], t->bK[d]);
     }
     for (; d < h->ndims; d++) {
-        const uint64_t *pw = t->pw + (size_t)d * QR_HALTON_DIGITS;
+        const uint64_t *pw = t->pw + (size_t)d * QRH_DIGITS;
         const uint16_t *pi = t->perm ? t->perm[d] : NULL;
-        uint16_t *dig = h->dig + (size_t)d * QR_HALTON_DIGITS;
+        uint16_t *dig = h->dig + (size_t)d * QRH_DIGITS;
         uint16_t a = dig[0];
         if (a != t->base[d] - 1) {  /* no carry, b - 1 times in b */
             dig[0] = (uint16_t)(a + 1);
@@ -340,13 +346,45 @@ void qr_halton_step(qr_Halton *h, double *v)
     }
 }
 
-double qr_halton_value(const qr_Halton *h, int d)
+double qrH_value(const qrH_Vector *h, int d)
 {
     QR_ASSERT(d >= 0 && d < h->ndims);
     return value_of(h->r[d], h->t->bK[d]);
 }
 
-void qr_halton_values(const qr_Halton *h, double *v)
+void qrH_values(const qrH_Vector *h, double *v)
 {
-    for (int d = 0; d < h->ndims; d++) v[d] = qr_halton_value(h, d);
+    for (int d = 0; d < h->ndims; d++) v[d] = qrH_value(h, d);
+}
+
+/* ---- drand48 -------------------------------------------------------------- */
+
+/* The stream of the random walk and of halton-scrambled's permutations:
+   the outputs x' / 2^48 of the LCG above, as drand48 gives them. */
+uint64_t qrH_lcg_seed(uint64_t seed)
+{
+    return (((seed & 0xFFFFFFFFull) << 16) | 0x330E) & LCG_MASK;  /* srand48 */
+}
+
+/* n steps at once: the affine map x -> a x + c composed with itself by
+   squaring, all mod 2^48 (unsigned arithmetic wraps mod 2^64, a multiple). */
+uint64_t qrH_lcg_skip(uint64_t x, uint64_t n)
+{
+    uint64_t a = LCG_A, c = LCG_C, A = 1, C = 0;
+    while (n) {
+        if (n & 1) {
+            A = A * a;
+            C = C * a + c;
+        }
+        c = (a + 1) * c;
+        a = a * a;
+        n >>= 1;
+    }
+    return (A * x + C) & LCG_MASK;
+}
+
+double qrH_lcg_next(uint64_t *x)
+{
+    *x = (LCG_A * *x + LCG_C) & LCG_MASK;
+    return (double)*x / 281474976710656.0;  /* 2^48: exact, in [0,1) */
 }

@@ -54,7 +54,7 @@ static int fail(Parser *p, int code, const char *fmt, ...)
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
     printable(msg);
-    return qr_error(p->err, code, "%s:%d: %s", p->file, p->line, msg);
+    return qrU_error(p->err, code, "%s:%d: %s", p->file, p->line, msg);
 }
 
 static int nomem(Parser *p)
@@ -76,7 +76,7 @@ static void warn(Parser *p, const char *fmt, ...)
     qr_Scene *s = p->scene;
     if (p->wlen + len + 2 > p->wcap) {
         size_t cap = (p->wlen + len + 2) * 2;
-        char *w = realloc(s->warnings, cap);
+        char *w = QR_REALLOC(s->warnings, cap);
         if (!w) {
             p->oom = 1;  /* reported when the load ends */
             return;
@@ -96,7 +96,7 @@ static int grow(void **a, size_t *cap, size_t n, size_t sz)
     if (n < *cap) return 0;
     size_t c = *cap ? *cap * 2 : 64;
     if (c > SIZE_MAX / sz) return -1;
-    void *b = realloc(*a, c * sz);
+    void *b = QR_REALLOC(*a, c * sz);
     if (!b) return -1;
     *a = b;
     *cap = c;
@@ -151,7 +151,7 @@ static int each_line(Parser *p, const char *buf, size_t len,
                      int (*fn)(Parser *, char *, void *), void *ud)
 {
     size_t cap = 256;
-    char *line = malloc(cap);
+    char *line = QR_MALLOC(cap);
     int rc = QR_OK;
     if (!line) return nomem(p);
     p->line = 0;
@@ -166,7 +166,7 @@ static int each_line(Parser *p, const char *buf, size_t len,
             break;
         }
         if (n + 1 > cap) {
-            char *l = realloc(line, n + 1);
+            char *l = QR_REALLOC(line, n + 1);
             if (!l) { rc = nomem(p); break; }
             line = l;
             cap = n + 1;
@@ -181,7 +181,7 @@ static int each_line(Parser *p, const char *buf, size_t len,
         rc = fn(p, line, ud);
         i = j + 1;
     }
-    free(line);
+    QR_FREE(line);
     return rc;
 }
 
@@ -216,11 +216,7 @@ static int add_material(Parser *p, const char *name, int *index)
     if (grow((void **)&s->materials, &p->mcap, s->nmaterials,
              sizeof *s->materials))
         return nomem(p);
-    qr_Material *m = &s->materials[s->nmaterials];
-    memset(m, 0, sizeof *m);
-    snprintf(m->name, sizeof m->name, "%s", name);
-    m->kd[0] = m->kd[1] = m->kd[2] = 0.5;  /* README: the default material */
-    m->d = 1;
+    qrS_material_init(&s->materials[s->nmaterials], name);
     *index = (int)s->nmaterials++;
     return QR_OK;
 }
@@ -242,13 +238,7 @@ static int mtl_line(Parser *p, char *line, void *ud)
         if (k >= 0) {
             warn(p, "material '%s' defined again; this definition is used",
                  tok[1]);
-            qr_Material *m = &p->scene->materials[k];
-            char name[sizeof m->name];
-            memcpy(name, m->name, sizeof name);
-            memset(m, 0, sizeof *m);
-            memcpy(m->name, name, sizeof name);
-            m->kd[0] = m->kd[1] = m->kd[2] = 0.5;
-            m->d = 1;
+            qrS_material_init(&p->scene->materials[k], tok[1]);
             st->current = k;
             return QR_OK;
         }
@@ -258,19 +248,16 @@ static int mtl_line(Parser *p, char *line, void *ud)
         return fail(p, QR_EINPUT, "'%s' before any newmtl", kw);
     qr_Material *m = &p->scene->materials[st->current];
     double v[3];
+    char msg[200];
     int rc;
     if (!strcmp(kw, "Kd")) {
         if ((rc = parse_numbers(p, tok, n, m->kd, 3, 1))) return rc;
-        for (int k = 0; k < 3; k++)
-            if (m->kd[k] < 0 || m->kd[k] > 1)
-                return fail(p, QR_EINPUT,
-                            "Kd %g is outside [0,1] (a reflectance)", m->kd[k]);
+        if (qrS_check_kd(m->kd, msg, sizeof msg))
+            return fail(p, QR_EINPUT, "%s", msg);
     } else if (!strcmp(kw, "Ke")) {
         if ((rc = parse_numbers(p, tok, n, m->ke, 3, 1))) return rc;
-        for (int k = 0; k < 3; k++)
-            if (m->ke[k] < 0)
-                return fail(p, QR_EINPUT,
-                            "Ke %g is negative (an emitted radiance)", m->ke[k]);
+        if (qrS_check_ke(m->ke, msg, sizeof msg))
+            return fail(p, QR_EINPUT, "%s", msg);
     } else if (!strcmp(kw, "Ks")) {
         return parse_numbers(p, tok, n, m->ks, 3, 1);
     } else if (!strcmp(kw, "Ka") || !strcmp(kw, "Tf")) {
@@ -333,7 +320,7 @@ static int load_mtl(Parser *p, const char *dir, const char *name,
     int rc = each_line(p, data, len, mtl_line, &st);
     p->file = obj_file;
     p->line = obj_line_no;
-    free(data);
+    QR_FREE(data);
     return rc;
 }
 
@@ -438,11 +425,11 @@ static int obj_line(Parser *p, char *line, void *ud)
             return nomem(p);
         for (int k = 0; k < 3; k++) {
             double *x = &s->vertices[s->nvertices][k];
+            char msg[200];
             int rc = parse_number(p, tok[1 + k], x);
             if (rc) return rc;
-            if (fabs(*x) > QR_MAX_COORD)
-                return fail(p, QR_EINPUT, "coordinate %g is too large (limit "
-                            "%g)", *x, QR_MAX_COORD);
+            if (qrS_check_coord(*x, msg, sizeof msg))
+                return fail(p, QR_EINPUT, "%s", msg);
         }
         s->nvertices++;
     } else if (!strcmp(kw, "f")) {
@@ -474,13 +461,13 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
                    size_t len, qr_ReadFn read, void *ud, qr_Error *err)
 {
     *out = NULL;
-    qr_Scene *s = calloc(1, sizeof *s);
+    qr_Scene *s = qrU_calloc(1, sizeof *s);
     Parser p = {0};
     p.file = name;
     p.err = err;
     p.scene = s;
     p.material = p.default_material = -1;
-    if (!s) return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+    if (!s) return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     snprintf(s->name, sizeof s->name, "%s", name);
 
     /* mtllib names are relative to the OBJ's folder. */
@@ -489,20 +476,18 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     if (slash && (size_t)(slash - name) + 2 < sizeof dir)
         snprintf(dir, sizeof dir, "%.*s/", (int)(slash - name), name);
 
+    /* Numbers are read in the "C" locale, whatever the host's. */
     ObjState st = {dir, read, ud, NULL, 0};
+    qrU_Locale loc;
+    qrU_locale_begin(&loc);
     int rc = each_line(&p, obj, len, obj_line, &st);
-    free(st.face);
+    qrU_locale_end(&loc);
+    QR_FREE(st.face);
     if (rc) {
         qr_scene_free(s);
         return rc;
     }
-    for (size_t i = 0; i < s->ntriangles; i++) {
-        const int32_t *v = s->triangles[i].v;
-        double n[3];
-        if (qr_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
-                           s->vertices[v[2]], n) == 0)
-            s->ndegenerate++;
-    }
+    s->ndegenerate = qrS_degenerate(s);
     if (s->ndegenerate) {
         p.line = 0;  /* the count is about the whole file */
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",
@@ -510,47 +495,10 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     }
     if (p.oom) {
         qr_scene_free(s);
-        return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     }
     *out = s;
     return QR_OK;
-}
-
-int qr_read_file(void *ud, const char *path, char **data, size_t *len)
-{
-    (void)ud;
-    FILE *f = fopen(path, "rb");
-    if (!f) return errno ? errno : ENOENT;
-    if (!data) {  /* only asked whether it exists */
-        fclose(f);
-        return 0;
-    }
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap);
-    int e = 0;
-    while (buf) {
-        if (n == cap) {
-            char *b = cap < SIZE_MAX / 2 ? realloc(buf, cap * 2) : NULL;
-            if (!b) { free(buf); buf = NULL; break; }
-            buf = b;
-            cap *= 2;
-        }
-        size_t got = fread(buf + n, 1, cap - n, f);
-        n += got;
-        if (got == 0) {
-            if (ferror(f)) e = errno ? errno : EIO;
-            break;
-        }
-    }
-    fclose(f);
-    if (!buf) return ENOMEM;
-    if (e) {
-        free(buf);
-        return e;
-    }
-    *data = buf;
-    *len = n;
-    return 0;
 }
 
 int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
@@ -559,19 +507,9 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
     size_t len;
     *out = NULL;
     int e = qr_read_file(NULL, path, &data, &len);
-    if (e == ENOMEM) return qr_error(err, QR_ENOMEM, "%s: out of memory", path);
-    if (e) return qr_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
+    if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
     int rc = qr_scene_parse(out, path, data, len, qr_read_file, NULL, err);
-    free(data);
+    QR_FREE(data);
     return rc;
-}
-
-void qr_scene_free(qr_Scene *scene)
-{
-    if (!scene) return;
-    free(scene->vertices);
-    free(scene->triangles);
-    free(scene->materials);
-    free(scene->warnings);
-    free(scene);
 }

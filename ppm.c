@@ -3,8 +3,8 @@
 
    PPM: "P6\n<w> <h>\n255\n", then rows top-down, 3 bytes a pixel, the
    radiance times 2^stops through the sRGB transfer curve. PFM: "PF\n<w>
-   <h>\n-1\n" (a negative scale means little-endian), then rows bottom-up,
-   3 floats a pixel, the radiance unscaled. Writing goes through qr_Out: a
+   <h>\n-1.0\n" (a negative scale means little-endian), then rows bottom-up,
+   3 floats a pixel, the radiance unscaled. Writing goes through qrU_Out: a
    temporary file renamed into place. The readers accept exactly what the
    formats allow (comments in PPM headers, either byte order in PFM) and
    reject short or over-long data. */
@@ -15,7 +15,7 @@
 
 #include "qr_internal.h"
 
-unsigned char qr_srgb8(double v)
+unsigned char qrP_srgb8(double v)
 {
     if (!(v > 0)) return 0;  /* also NaN */
     if (v >= 1) return 255;
@@ -54,18 +54,25 @@ static int ends_with(const char *s, const char *suffix)
     return n >= m && !strcmp(s + n - m, suffix);
 }
 
+void qr_image_free(qr_Image *img)
+{
+    if (!img) return;
+    QR_FREE(img->rgb);
+    QR_FREE(img);
+}
+
 int qr_image_save(const qr_Image *img, const char *path, double stops,
                   qr_Error *err)
 {
     int pfm = ends_with(path, ".pfm");
     size_t w = (size_t)img->width, h = (size_t)img->height;
     size_t row = w * (pfm ? 12 : 3);
-    unsigned char *buf = malloc(row + 1);
-    if (!buf) return qr_error(err, QR_ENOMEM, "%s: out of memory", path);
-    qr_Out o;
-    int rc = qr_out_open(&o, path, err);
+    unsigned char *buf = QR_MALLOC(row + 1);
+    if (!buf) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    qrU_Out o;
+    int rc = qrU_out_open(&o, path, err);
     if (rc) {
-        free(buf);
+        QR_FREE(buf);
         return rc;
     }
     double scale = exp2(stops);
@@ -75,12 +82,12 @@ int qr_image_save(const qr_Image *img, const char *path, double stops,
         const float *src = img->rgb + 3 * w * (pfm ? h - 1 - y : y);
         for (size_t i = 0; i < 3 * w; i++) {
             if (pfm) put_float_le(buf + 4 * i, src[i]);
-            else buf[i] = qr_srgb8(src[i] * scale);
+            else buf[i] = qrP_srgb8(src[i] * scale);
         }
         if (fwrite(buf, 1, row, o.f) != row) break;
     }
-    free(buf);
-    return qr_out_close(&o, err);
+    QR_FREE(buf);
+    return qrU_out_close(&o, err);
 }
 
 /* The next header token of a PNM/PFM file: digits or a word, skipping white
@@ -123,34 +130,37 @@ int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
     *out = NULL;
     if (!(p = token(p, end, 0, magic, sizeof magic)) ||
         (strcmp(magic, "P6") && strcmp(magic, "PF")))
-        return qr_error(err, QR_EINPUT, "%s: not a binary PPM (P6) or PFM (PF)",
+        return qrU_error(err, QR_EINPUT, "%s: not a binary PPM (P6) or PFM (PF)",
                         name);
     int pfm = magic[1] == 'F';
     if (!(p = token(p, end, !pfm, ws, sizeof ws)) ||
         !(p = token(p, end, !pfm, hs, sizeof hs)) ||
         !(p = token(p, end, !pfm, ms, sizeof ms)) ||
         parse_dim(ws, QR_MAX_IMAGE, &w) || parse_dim(hs, QR_MAX_IMAGE, &h))
-        return qr_error(err, QR_EINPUT, "%s: bad header (size 1 .. %d per side)",
+        return qrU_error(err, QR_EINPUT, "%s: bad header (size 1 .. %d per side)",
                         name, QR_MAX_IMAGE);
     char *e;
+    qrU_Locale loc;  /* "-1.0" has a point whatever the host's locale */
+    qrU_locale_begin(&loc);
     double scale = strtod(ms, &e);
+    qrU_locale_end(&loc);
     if (*e || !isfinite(scale) || scale == 0 ||
         (!pfm && (scale != floor(scale) || scale < 1 || scale > 255)))
-        return qr_error(err, QR_EINPUT, "%s: bad %s '%s'", name,
+        return qrU_error(err, QR_EINPUT, "%s: bad %s '%s'", name,
                         pfm ? "scale" : "maximum value (1 .. 255)", ms);
     if (p >= end || (*p != '\n' && *p != ' ' && *p != '\t' && *p != '\r'))
-        return qr_error(err, QR_EINPUT, "%s: no white space after the header",
+        return qrU_error(err, QR_EINPUT, "%s: no white space after the header",
                         name);
     p++;  /* exactly one white space byte ends the header */
     size_t n = (size_t)w * (size_t)h, need = n * (pfm ? 12 : 3);
     if ((size_t)(end - p) != need)
-        return qr_error(err, QR_EINPUT, "%s: %zu bytes of pixels, %zu expected",
+        return qrU_error(err, QR_EINPUT, "%s: %zu bytes of pixels, %zu expected",
                         name, (size_t)(end - p), need);
-    qr_Image *img = calloc(1, sizeof *img);
-    if (img) img->rgb = malloc(3 * n * sizeof *img->rgb);
+    qr_Image *img = qrU_calloc(1, sizeof *img);
+    if (img) img->rgb = QR_MALLOC(3 * n * sizeof *img->rgb);
     if (!img || !img->rgb) {
         qr_image_free(img);
-        return qr_error(err, QR_ENOMEM, "%s: out of memory", name);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     }
     img->width = (int)w;
     img->height = (int)h;
@@ -170,8 +180,8 @@ int qr_image_load(qr_Image **out, const char *path, qr_Error *err)
     size_t len;
     *out = NULL;
     int e = qr_read_file(NULL, path, &data, &len);
-    if (e) return qr_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
+    if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
     int rc = qr_image_parse(out, path, (const unsigned char *)data, len, err);
-    free(data);
+    QR_FREE(data);
     return rc;
 }

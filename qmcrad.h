@@ -112,6 +112,10 @@ typedef int (*qr_ReadFn)(void *ud, const char *path, char **data, size_t *len);
 int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err);
 int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
                    size_t len, qr_ReadFn read, void *ud, qr_Error *err);
+int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
+                 size_t nvertices, const qr_Triangle *triangles,
+                 size_t ntriangles, const qr_Material *materials,
+                 size_t nmaterials, qr_Error *err);
 void qr_scene_free(qr_Scene *scene);
 int qr_read_file(void *ud, const char *path, char **data, size_t *len);
 
@@ -234,6 +238,8 @@ int qr_image_save(const qr_Image *img, const char *path, double stops,
 /* Reads either format back: PFM as stored, PPM as code / 255 (sRGB values,
    not radiance). */
 int qr_image_load(qr_Image **out, const char *path, qr_Error *err);
+int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
+                   size_t len, qr_Error *err);
 
 /* ---- Building blocks, exposed for tests and reuse ---------------------- */
 

@@ -1,215 +1,414 @@
-/* qr_internal.h - declarations shared between qmcrad's own files only.
+/* qr_internal.h - declarations shared between qmcrad's own files only;
+   nothing here is part of the public API in qmcrad.h.
 
-   Modules: halton.c (the Halton sequence), bvh.c (the ray caster), obj.c
-   (the OBJ/MTL loader), qmcrad.c (the walk and its results). Nothing here
-   is part of the public API in qmcrad.h. */
+   Conventions. Public names are qr_ (functions qr_noun_verb, types
+   qr_Noun, macros QR_). A name shared between the library's files carries
+   its module's letter after the prefix, as Lua's luaH_ marks lua_'s
+   internals: qrU_ util.c, qrH_ halton.c, qrB_ bvh.c, qrS_ scene.c,
+   qrP_ ppm.c, qrR_ raster.c, qrE_ elements.c, qrW_ walk.c (macros QRH_,
+   QRB_, ...). A name used in one file only is static and has no prefix.
+
+   The files and the one way they depend on each other (each uses only
+   files below it; qmcrad.h's types are everyone's):
+
+       main.c                  the command line (public API only)
+       qmcrad.c  table.c       qr_solve and its threads; the element table
+       walk.c                  section 2's quantities, the scheduler, a path
+       elements.c              the element grid of a subdivided triangle
+       obj.c  raster.c         the OBJ/MTL loader; the rasterizer
+       scene.c  ppm.c          scenes from arrays, their checks; image files
+       halton.c  bvh.c         the sequences; the ray caster
+       util.c                  errors, normals, files, memory, the C locale
+
+   The sections below follow that order, bottom up. */
 #ifndef QR_INTERNAL_H
 #define QR_INTERNAL_H
 
+/* _Alignas, _Static_assert and anonymous aligned memory are C11: a C99
+   build would compile with implicit declarations and fail at run time. */
+#if !defined(__STDC_VERSION__) || __STDC_VERSION__ < 201112L
+#error "qmcrad's library needs a C11 compiler (cc -std=c11): it uses _Alignas and _Static_assert"
+#endif
+
 #include <stdio.h>
+#include <stdlib.h>
 #include "qmcrad.h"
 
-/* Built with -DQR_TEST_ALLOC, every allocation of the library goes through
-   hooks that a test can make fail at the n-th call (tests/alloc.c). Every
-   .c file includes <stdlib.h> before this header. */
-#ifdef QR_TEST_ALLOC
-#include <stdlib.h>
-void *qr_test_malloc(size_t n);
-void *qr_test_calloc(size_t n, size_t size);
-void *qr_test_realloc(void *p, size_t n);
-void *qr_test_aligned_alloc(size_t align, size_t n);
-#define malloc(n) qr_test_malloc(n)
-#define calloc(n, s) qr_test_calloc(n, s)
-#define realloc(p, n) qr_test_realloc(p, n)
-#define aligned_alloc(a, n) qr_test_aligned_alloc(a, n)
+/* Memory. Every allocation of the library goes through these three, which
+   an embedder may define (all three, before compiling the library; or in
+   a header named by QR_ALLOC_HEADER, as the tests do for their failing
+   allocator). Memory the caller frees (a qr_ReadFn's buffer) pairs with
+   QR_FREE. */
+#ifdef QR_ALLOC_HEADER
+#include QR_ALLOC_HEADER
+#endif
+#if defined(QR_MALLOC) != defined(QR_FREE) || \
+    defined(QR_MALLOC) != defined(QR_REALLOC)
+#error "define all of QR_MALLOC, QR_REALLOC and QR_FREE, or none"
+#endif
+#ifndef QR_MALLOC
+#define QR_MALLOC(n) malloc(n)
+#define QR_REALLOC(p, n) realloc(p, n)
+#define QR_FREE(p) free(p)
 #endif
 
 /* A broken invariant is a bug in qmcrad, not a user mistake. */
 #include <assert.h>
 #define QR_ASSERT(c) assert(c)
 
-int qr_error(qr_Error *err, int code, const char *fmt, ...)
+/* Limits an override of qmcrad.h's could break. */
+_Static_assert(QR_MAX_DIMS >= 4 && QR_MAX_DIMS % 2 == 0,
+               "a path of j reflections takes 2j + 4 dimensions");
+_Static_assert(QR_MAX_DIMS <= 6542,
+               "digits are 16-bit: the bases, the first QR_MAX_DIMS primes, "
+               "must be below 65536");
+_Static_assert(QR_MAX_DIMS <= 4096,
+               "the random walk's path i takes QR_MAX_DIMS numbers from "
+               "output i * QR_MAX_DIMS of a stream of period 2^48, i < 2^36");
+_Static_assert(QR_MAX_VERTICES <= INT32_MAX && QR_MAX_TRIANGLES <= INT32_MAX,
+               "vertex and material indices are int32_t");
+_Static_assert(QR_MAX_ELEMENTS <= UINT32_MAX,
+               "a triangle's first element is a uint32_t (walk.c)");
+_Static_assert(QR_MAX_LINE > 0 && QR_MAX_LINE <= 0x7fffffff,
+               "a line's length limit is printed as an int");
+_Static_assert(QR_MAX_IMAGE >= 1 && QR_MAX_IMAGE <= 65536,
+               "the rasterizer's 1/256-pixel coordinates of a 2 * "
+               "QR_MAX_IMAGE frame are exact in its integer edge functions");
+_Static_assert((long long)QR_MAX_COORD >= 1 &&
+               (long long)QR_MAX_COORD <= 1000000000000000000LL,
+               "coordinates up to 1e18 keep the BVH's float boxes and its "
+               "float pre-test's products far from overflow");
+
+/* ---- util.c: the bottom layer ------------------------------------------- */
+
+/* Fills *err (if not NULL) with code and the message; returns code. */
+int qrU_error(qr_Error *err, int code, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))
 #endif
     ;
 
-/* ---- halton.c ---------------------------------------------------------- */
+/* n = the unit normal of the triangle (a, b, c), counter-clockwise front,
+   or 0 if it is degenerate; returns |(b - a) x (c - a)|, twice its area. */
+double qrU_unit_normal(const double a[3], const double b[3], const double c[3],
+                       double n[3]);
 
-#define QR_HALTON_DIGITS 53  /* K <= 53, reached in base 2 */
-#define QR_HALTON_LOW 6      /* bases 2 .. 13 step their lowest m digits as one */
+/* Seconds on a monotonic clock, for the timings a solution reports. */
+double qrU_seconds(void);
+
+/* n * size zeroed bytes from QR_MALLOC, or NULL (also if n * size
+   overflows). Free with QR_FREE. */
+void *qrU_calloc(size_t n, size_t size);
+/* n bytes aligned to align (a power of two, at most 256) from QR_MALLOC,
+   or NULL. Free with qrU_aligned_free, which takes NULL. */
+void *qrU_aligned_alloc(size_t align, size_t n);
+void qrU_aligned_free(void *p);
+
+/* The calling thread's numbers in the "C" locale until the matching
+   qrU_locale_end, whatever the host set with setlocale: a decimal point,
+   never a comma, when parsing and printing. Thread-local (POSIX uselocale):
+   other threads of the host keep theirs. */
+typedef struct qrU_Locale {
+    void *c, *old;   /* locale_t, kept opaque so that no file needs locale.h */
+} qrU_Locale;
+void qrU_locale_begin(qrU_Locale *l);
+void qrU_locale_end(qrU_Locale *l);
+
+/* Atomic output: write to a temporary file beside path, rename it into
+   place on success. "-" and anything that is not a regular file are
+   written directly. */
+typedef struct qrU_Out {
+    FILE *f;
+    char path[1024], tmp[1100];
+    int direct;
+    qrU_Locale locale;  /* numbers are written in the "C" locale */
+} qrU_Out;
+/* QR_OK or QR_EIO with the message; on success o->f is open. */
+int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err);
+/* Closes and commits; QR_EIO if any write, the close or the rename failed
+   (the temporary file is then removed). */
+int qrU_out_close(qrU_Out *o, qr_Error *err);
+
+/* ---- halton.c: the walk's sequences -------------------------------------- */
+
+#define QRH_DIGITS 53  /* K <= 53, reached in base 2 */
+#define QRH_LOW 6      /* bases 2 .. 13 step their lowest m digits as one */
 
 /* The first ndims primes and, per base b, its digit count K (the largest
    with b^K <= 2^53) and the place values pw[k] = b^(K-1-k). For the first
    nlow bases (b^2 <= 256), the m lowest digits are one number s below
    G = b^m <= 256, and low[d][s] is their part of the reversed integer. */
-typedef struct qr_HaltonTable {
+typedef struct qrH_Table {
     int ndims;
     uint32_t *base;
     int *K;
     double *bK;              /* b^K, exact in a double */
-    uint64_t *pw;            /* ndims rows of QR_HALTON_DIGITS */
+    uint64_t *pw;            /* ndims rows of QRH_DIGITS */
     uint16_t **perm;         /* per dimension a digit permutation, or NULL */
-    int nlow;                /* min(ndims, QR_HALTON_LOW) */
-    int m[QR_HALTON_LOW];
-    uint32_t G[QR_HALTON_LOW];
+    int nlow;                /* min(ndims, QRH_LOW) */
+    int m[QRH_LOW];
+    uint32_t G[QRH_LOW];
     uint64_t (*low)[256];    /* nlow rows */
-} qr_HaltonTable;
+} qrH_Table;
 
 /* The Halton vector of one index, stepped to the next in O(1) amortized.
-   r[d] / bK[d] is phi_base[d](index), digits in dig[d * QR_HALTON_DIGITS]
+   r[d] / bK[d] is phi_base[d](index), digits in dig[d * QRH_DIGITS]
    (for d < nlow: dig[0] is s, the m lowest digits together, then digits
    m .. K-1 in their places). */
-typedef struct qr_Halton {
-    const qr_HaltonTable *t;
+typedef struct qrH_Vector {
+    const qrH_Table *t;
     int ndims, capacity;     /* dimensions stepped, allocated */
     uint64_t index;
     uint64_t *r;
     uint16_t *dig;
-} qr_Halton;
+} qrH_Vector;
 
-int qr_halton_table_init(qr_HaltonTable *t, int ndims, qr_Sequence seq,
-                         uint64_t seed);
-void qr_halton_table_free(qr_HaltonTable *t);
-int qr_halton_init(qr_Halton *h, const qr_HaltonTable *t, int ndims);
-void qr_halton_free(qr_Halton *h);
-void qr_halton_seek(qr_Halton *h, uint64_t index, int ndims);
-void qr_halton_step(qr_Halton *h, double *v);  /* to index + 1; its values */
-double qr_halton_value(const qr_Halton *h, int d);
-void qr_halton_values(const qr_Halton *h, double *v);  /* all h->ndims */
-double qr_halton_direct(const qr_HaltonTable *t, int d, uint64_t index);
+/* The table of ndims dimensions (1 .. QR_MAX_DIMS) for seq, whose digit
+   permutations (halton-scrambled) come from seed. QR_OK or QR_ENOMEM (no
+   message: the caller names the scene); qrH_table_free releases it. */
+int qrH_table_init(qrH_Table *t, int ndims, qr_Sequence seq, uint64_t seed);
+void qrH_table_free(qrH_Table *t);
+/* A vector of up to ndims dimensions of t, at index 0 until a seek. QR_OK
+   or QR_ENOMEM; qrH_free releases it (and takes a zeroed vector). */
+int qrH_init(qrH_Vector *h, const qrH_Table *t, int ndims);
+void qrH_free(qrH_Vector *h);
+/* Moves to index, from its digits; steps the first ndims dimensions. */
+void qrH_seek(qrH_Vector *h, uint64_t index, int ndims);
+/* Moves to index + 1 and writes its h->ndims values to v. */
+void qrH_step(qrH_Vector *h, double *v);
+double qrH_value(const qrH_Vector *h, int d);
+void qrH_values(const qrH_Vector *h, double *v);  /* all h->ndims */
+/* Dimension d of the vector of index, from its digits: the reference. */
+double qrH_direct(const qrH_Table *t, int d, uint64_t index);
 
-/* ---- bvh.c ------------------------------------------------------------- */
+/* The drand48 generator (ALGORITHM.md section 6): the 48-bit LCG
+   x' = (a x + c) mod 2^48. seed as srand48 does it; skip n outputs in
+   O(log n); next: the following output in [0, 1), as drand48. */
+uint64_t qrH_lcg_seed(uint64_t seed);
+uint64_t qrH_lcg_skip(uint64_t x, uint64_t n);
+double qrH_lcg_next(uint64_t *x);
+
+/* ---- bvh.c: the ray caster ------------------------------------------------ */
 
 /* An 8-wide node: the boxes of its eight lanes, rows lo x, y, z, hi x, y, z
    (floats rounded outward), and what each lane holds (bvh.c). */
-#define QR_BVH_WIDTH 8
-typedef struct qr_BvhNode {
-    float b[6][QR_BVH_WIDTH];
-    int32_t child[QR_BVH_WIDTH];
+#define QRB_WIDTH 8
+typedef struct qrB_Node {
+    float b[6][QRB_WIDTH];
+    int32_t child[QRB_WIDTH];
     int32_t pad[8];  /* 256 bytes, aligned: four whole cache lines */
-} qr_BvhNode;
+} qrB_Node;
 
 /* Four triangles of a leaf in single precision, for the conservative
    pre-test that decides which ones get the exact test in double precision
    (bvh.c). Rows: corner a x, y, z, corner b x, y, z, corner c x, y, z,
    each relative to the block's anchor, so that small triangles far from
    the scene's origin keep their shape in floats. */
-typedef struct qr_BvhTri4 {
+typedef struct qrB_Tri4 {
     float p[9][4];
     int32_t id[4];    /* the scene's triangle index; -1: an unused lane */
     float anchor[3];  /* a point near the four triangles */
     float reach;      /* at least every |coordinate| in p */
     float pad[4];     /* 192 bytes: three whole cache lines */
-} qr_BvhTri4;
+} qrB_Tri4;
 
 /* The BVH refers to the scene's vertices and triangles, which must outlive
    it: the exact test reads the corners from there. */
-typedef struct qr_Bvh {
+typedef struct qrB_Bvh {
     size_t nnodes;
-    qr_BvhNode *nodes;
+    qrB_Node *nodes;
     size_t nblocks;
-    qr_BvhTri4 *blocks;
+    qrB_Tri4 *blocks;
     double big;                   /* the largest |coordinate| of a corner */
     const double (*vertices)[3];  /* the scene's */
     const qr_Triangle *triangles;
-} qr_Bvh;
+} qrB_Bvh;
 
-typedef struct qr_Hit {
+typedef struct qrB_Hit {
     double t;
     double b1, b2;   /* barycentric weights of corners b and c */
     int32_t tri;     /* -1: no hit */
-} qr_Hit;
+} qrB_Hit;
 
-int qr_bvh_build(qr_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
-void qr_bvh_free(qr_Bvh *bvh);
-size_t qr_bvh_bytes(const qr_Bvh *bvh);  /* nodes and triangle data */
+/* Builds the BVH of the scene's triangles of non-zero area (the scene's
+   indices must be valid). QR_OK; QR_ENOMEM, or QR_EINPUT for more than
+   2^29 - 1 triangles, with a message. qrB_free releases it (and takes a
+   zeroed or failed one). */
+int qrB_build(qrB_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
+void qrB_free(qrB_Bvh *bvh);
+size_t qrB_bytes(const qrB_Bvh *bvh);  /* nodes and triangle data */
 /* The closest hit along o + t d, 0 < t < tmax, ignoring triangle skip; of
-   equally close hits, the triangle of least index. */
-int qr_bvh_intersect(const qr_Bvh *bvh, const double o[3], const double d[3],
-                     double tmax, int32_t skip, qr_Hit *hit);
+   equally close hits, the triangle of least index. 1 and *hit if there is
+   one, else 0 (hit->tri = -1). */
+int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
+                  double tmax, int32_t skip, qrB_Hit *hit);
 /* The same, by testing every triangle: the reference for the tests. */
-int qr_bvh_intersect_brute(const qr_Bvh *bvh, const double o[3],
-                           const double d[3], double tmax, int32_t skip,
-                           qr_Hit *hit);
+int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
+                        const double d[3], double tmax, int32_t skip,
+                        qrB_Hit *hit);
 
-/* ---- raster.c ---------------------------------------------------------- */
+/* ---- scene.c: what a valid scene is --------------------------------------- */
+
+/* The loader's rules for one value, shared with qr_scene_new and qr_solve
+   so that a scene from arrays is held to the same ones: 0 if x obeys, else
+   -1 and why in msg ("Kd 1.5 is outside [0,1] (a reflectance)"). */
+int qrS_check_coord(double x, char *msg, size_t cap);
+int qrS_check_kd(const double kd[3], char *msg, size_t cap);
+int qrS_check_ke(const double ke[3], char *msg, size_t cap);
+/* A new material named name with the defaults of an MTL newmtl. */
+void qrS_material_init(qr_Material *m, const char *name);
+/* Every rule of a loaded scene: counts within the limits, vertices finite
+   and within QR_MAX_COORD, indices in range, materials valid. QR_OK or
+   QR_EINPUT with "name: what is wrong". */
+int qrS_validate(const qr_Scene *s, qr_Error *err);
+/* The count of triangles of zero area. */
+size_t qrS_degenerate(const qr_Scene *s);
+
+/* ---- ppm.c: image files ---------------------------------------------------- */
+
+/* The 8-bit sRGB code of a linear value (IEC 61966-2-1), clamped. */
+unsigned char qrP_srgb8(double linear);
+
+/* ---- raster.c: the rasterizer ---------------------------------------------- */
 
 /* A camera prepared for projecting: an orthonormal frame (r right, u up,
    f forward), pixels per unit of x/z, and the clip slopes of the guard
    band around the view. */
-typedef struct qr_View {
+typedef struct qrR_View {
     double eye[3], r[3], u[3], f[3];
     double scale, kx, ky, znear;
     int width, height;
-} qr_View;
+} qrR_View;
 
 /* A frame being drawn: linear colour, 1/z (0: empty) and, if asked for,
    the number of fragments each pixel received (before the depth test). */
-typedef struct qr_Raster {
+typedef struct qrR_Raster {
     int width, height;
     float *rgb;
     double *depth;
     uint32_t *count;
-} qr_Raster;
+} qrR_Raster;
 
-int qr_view_init(qr_View *v, const qr_Camera *cam, double znear);
-int qr_raster_init(qr_Raster *r, int width, int height, int count);
-void qr_raster_free(qr_Raster *r);
-void qr_raster_triangle(qr_Raster *r, const qr_View *v, const double p[3][3],
-                        const float col[3][3]);
-int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
-                      float (*col)[3]);
+/* 0, or -1 for a degenerate camera (eye = at, up along the view, fov
+   outside (0, 180)). */
+int qrR_view_init(qrR_View *v, const qr_Camera *cam, double znear);
+/* 0 or -1 (out of memory); qrR_free releases it. count: keep counts. */
+int qrR_init(qrR_Raster *r, int width, int height, int count);
+void qrR_free(qrR_Raster *r);
+/* Draws the triangle p with corner colours col, both sides, z-tested. */
+void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
+                  const float col[3][3]);
+/* col[3 e + k] = the colour of corner k of element e: L, or with flat = 0
+   its smoothed mean (raster.c). QR_OK or QR_ENOMEM. */
+int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
+                       float (*col)[3]);
 
-/* ---- ppm.c ------------------------------------------------------------- */
+/* ---- elements.c: a triangle cut into elements ------------------------------- */
 
-/* The 8-bit sRGB code of a linear value (IEC 61966-2-1), clamped. */
-unsigned char qr_srgb8(double linear);
-/* qr_image_load from memory; name is for messages. */
-int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
-                   size_t len, qr_Error *err);
+/* K, the cuts per side of triangle t, so that it has K^2 elements:
+   subdiv, or with max_edge > 0 the least K >= 1 whose element edges are
+   all at most max_edge (a double: it may exceed every limit). */
+double qrE_cuts(const qr_Scene *s, const qr_Triangle *t, int subdiv,
+                double max_edge);
+/* The element of a triangle cut K x K that holds barycentric (b1, b2):
+   row j of the grid in units of 1/K of (b1, b2) holds the upward cells
+   (i,j),(i+1,j),(i,j+1) at 2i and the downward cells (i+1,j),(i+1,j+1),
+   (i,j+1) at 2i+1, after the j(2K-j) cells of the rows below. Inline
+   here: the walk calls it at every hit, and a call would make it spill
+   its doubles around it. */
+static inline size_t qrE_local(uint32_t K, double b1, double b2)
+{
+    if (K == 1) return 0;
+    double x = b1 * K, y = b2 * K;
+    long i = (long)x, j = (long)y;
+    if (i < 0) i = 0;
+    if (j < 0) j = 0;
+    if (j > (long)K - 1) j = (long)K - 1;
+    if (i > (long)K - 1 - j) i = (long)K - 1 - j;
+    int down = (x - (double)i) + (y - (double)j) >= 1 && i + j <= (long)K - 2;
+    return (size_t)(j * (2 * (long)K - j) + 2 * i + down);
+}
+/* The corners of element local of triangle t cut K x K, counter-clockwise
+   as the triangle's. */
+void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
+                 double p[3][3]);
 
-/* ---- qmcrad.c ---------------------------------------------------------- */
-
-/* n = the unit normal of the triangle (a, b, c), counter-clockwise front,
-   or 0 if it is degenerate; returns |(b - a) x (c - a)|, twice its area. */
-double qr_unit_normal(const double a[3], const double b[3], const double c[3],
-                      double n[3]);
-/* A cosine-distributed direction about the unit vector n (ALGORITHM.md
-   section 3): theta = asin(sqrt(u)), phi = 2 pi v. */
-void qr_cosine_dir(const double n[3], double u, double v, double d[3]);
-/* *c = cos(2 pi v), *s = sin(2 pi v) for v in [0, 1], within 3e-16. */
-void qr_turn(double v, double *c, double *s);
+/* ---- walk.c: section 2's quantities, the scheduler, one path ----------------- */
 
 /* The inverse of a distribution function: for v in [0, 1), the least k
    with cdf[k] > v, or n - 1 if there is none; cdf rising (ties allowed).
    A guide table [CA74] of ncells >= 2 n cells, ncells a power of two,
    holds the answer for each cell's lower end. */
-typedef struct qr_Guide {
+typedef struct qrW_Guide {
     const double *cdf;
     size_t n, ncells;
     uint32_t *cell;
-} qr_Guide;
-int qr_guide_init(qr_Guide *g, const double *cdf, size_t n);  /* QR_ENOMEM */
-size_t qr_guide_find(const qr_Guide *g, double v);
+} qrW_Guide;
+/* QR_OK or QR_ENOMEM; QR_FREE(g->cell) releases it. */
+int qrW_guide_init(qrW_Guide *g, const double *cdf, size_t n);
+size_t qrW_guide_find(const qrW_Guide *g, double v);
 
-/* The element of a triangle cut K x K that holds barycentric (b1, b2). */
-size_t qr_element_local(uint32_t K, double b1, double b2);
+/* *c = cos(2 pi v), *s = sin(2 pi v) for v in [0, 1], within 3e-16. */
+void qrW_turn(double v, double *c, double *s);
+/* A cosine-distributed direction about the unit vector n (ALGORITHM.md
+   section 3): theta = asin(sqrt(u)), phi = 2 pi v. */
+void qrW_cosine_dir(const double n[3], double u, double v, double d[3]);
 
-/* The drand48 generator [ALGORITHM.md section 6]: 48-bit LCG. */
-uint64_t qr_lcg_seed(uint64_t seed);
-uint64_t qr_lcg_skip(uint64_t x, uint64_t n);
-double qr_lcg_next(uint64_t *x);
+/* What a reflection reads of the triangle it hit, together: 32 bytes,
+   aligned, so one cache line and never two (three separate arrays were
+   three misses a ray in the large scenes). */
+typedef struct qrW_Face {
+    double n[3];             /* the unit front normal */
+    uint32_t first, ksub;    /* cut into ksub^2 elements, first .. */
+} qrW_Face;
 
-/* Atomic output: write to path.tmp.PID, rename on success. "-" and
-   anything that is not a regular file are written directly. */
-typedef struct qr_Out {
-    FILE *f;
-    char path[1024], tmp[1100];
-    int direct;
-} qr_Out;
-int qr_out_open(qr_Out *o, const char *path, qr_Error *err);
-int qr_out_close(qr_Out *o, qr_Error *err);  /* commits; fails on any error */
-void qr_out_abort(qr_Out *o);
+/* The scene as the walk sees it, read-only while tracing: per triangle its
+   area, unit front normal and elements; per material rho / rho_bar; the
+   emitters' cumulative distribution; the scheduler's ranges. */
+typedef struct qrW_Walk {
+    const qr_Scene *scene;
+    const qr_Options *opt;
+    qrB_Bvh bvh;
+    double *area;
+    qrW_Face *face;
+    size_t nelements;
+    double (*atten)[3];      /* per material: rho / rho_bar, (3.3) */
+    double rho_bar;
+    size_t nemit;
+    int32_t *emit;           /* triangle of emitter k */
+    double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
+    qrW_Guide guide;         /* the emitter of v0, by the cdf */
+    double (*w0)[3];         /* P_k / (p_k N), the starting power */
+    double (*eframe)[2][3];  /* the frame (t, b) about emitter k's normal */
+    double unit, inv_unit;   /* fixed-point quantum of the power sums */
+    qr_Range ranges[QR_MAX_DIMS / 2];
+    int nranges;
+    uint64_t untraced;
+    int dims;                /* Halton dimensions of path 0, the longest */
+    double build_seconds;    /* the BVH */
+    qrH_Table halton;
+} qrW_Walk;
+
+/* What one worker has deposited. Powers are sums of integers in units of
+   Walk.unit, so they do not depend on the order of the additions: any
+   number of threads, any split of the paths, gives the same bits. */
+typedef struct qrW_Tally {
+    int64_t (*phi)[3];       /* per element */
+    int64_t escaped[3];
+    uint64_t rays;
+} qrW_Tally;
+
+/* Everything the paths need, for a valid scene and checked options: the
+   areas, normals and elements, rho_bar, the emitters, the BVH, the
+   schedule, the fixed-point unit and the Halton table. QR_OK, or
+   QR_EINPUT / QR_ENOMEM with a message; qrW_free releases it (on failure
+   it is released already). */
+int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
+             qr_Error *err);
+void qrW_free(qrW_Walk *w);
+/* Traces paths begin .. end-1, all with j reflections, into t; h (of
+   w->dims dimensions) and v (as many doubles) are the caller's scratch. */
+void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,
+                     double *v, uint64_t begin, uint64_t end, int j);
 
 #endif /* QR_INTERNAL_H */

@@ -13,7 +13,7 @@
    correctly (c/z and 1/z are linear in screen space); the depth buffer
    keeps the largest 1/z. Both sides of every element are drawn.
 
-   Invariants: a qr_Raster's buffers hold width * height pixels, rows
+   Invariants: a qrR_Raster's buffers hold width * height pixels, rows
    top-down; depth 0 means nothing drawn (1/z > 0 for all that is). */
 #include <math.h>
 #include <stdlib.h>
@@ -45,7 +45,7 @@ static int cmp_corner(const void *a, const void *b)
 }
 
 /* col[3 e + k] = the colour of corner k of element e. */
-int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
+int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
                       float (*col)[3])
 {
     size_t n = sol->nelements * 3;
@@ -55,16 +55,16 @@ int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
                 col[3 * e + k][c] = (float)sol->elements[e].L[c];
     if (flat || n == 0) return QR_OK;
 
-    Corner *cs = malloc(n * sizeof *cs);
-    double (*nrm)[3] = malloc(sol->nelements * sizeof *nrm);
+    Corner *cs = QR_MALLOC(n * sizeof *cs);
+    double (*nrm)[3] = QR_MALLOC(sol->nelements * sizeof *nrm);
     if (!cs || !nrm) {
-        free(cs);
-        free(nrm);
+        QR_FREE(cs);
+        QR_FREE(nrm);
         return QR_ENOMEM;
     }
     for (size_t e = 0; e < sol->nelements; e++) {
         const qr_Element *el = &sol->elements[e];
-        qr_unit_normal(el->p[0], el->p[1], el->p[2], nrm[e]);
+        qrU_unit_normal(el->p[0], el->p[1], el->p[2], nrm[e]);
         for (int k = 0; k < 3; k++)
             cs[3 * e + k] = (Corner){sol->elements[e].p[k], e, k};
     }
@@ -93,8 +93,8 @@ int qr_vertex_colours(const qr_Solution *sol, int flat, double crease,
         }
         g = h;
     }
-    free(cs);
-    free(nrm);
+    QR_FREE(cs);
+    QR_FREE(nrm);
     return QR_OK;
 }
 
@@ -120,7 +120,7 @@ static void cross3(const double a[3], const double b[3], double c[3])
     c[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-int qr_view_init(qr_View *v, const qr_Camera *cam, double znear)
+int qrR_view_init(qrR_View *v, const qr_Camera *cam, double znear)
 {
     for (int k = 0; k < 3; k++) v->f[k] = cam->at[k] - cam->eye[k];
     memcpy(v->eye, cam->eye, sizeof v->eye);
@@ -217,7 +217,7 @@ static int64_t bias(const SVert *a, const SVert *b)
     return (dy < 0 || (dy == 0 && dx > 0)) ? 0 : -1;
 }
 
-static void fill(qr_Raster *r, SVert v0, SVert v1, SVert v2)
+static void fill(qrR_Raster *r, SVert v0, SVert v1, SVert v2)
 {
     int64_t area = edge(&v0, &v1, v2.x, v2.y);
     if (area == 0) return;
@@ -264,7 +264,7 @@ static void fill(qr_Raster *r, SVert v0, SVert v1, SVert v2)
     }
 }
 
-void qr_raster_triangle(qr_Raster *r, const qr_View *v, const double p[3][3],
+void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
                         const float col[3][3])
 {
     CVert a[9], b[9];
@@ -294,27 +294,27 @@ void qr_raster_triangle(qr_Raster *r, const qr_View *v, const double p[3][3],
     for (int k = 1; k + 1 < n; k++) fill(r, s[0], s[k], s[k + 1]);
 }
 
-int qr_raster_init(qr_Raster *r, int width, int height, int count)
+int qrR_init(qrR_Raster *r, int width, int height, int count)
 {
     size_t n = (size_t)width * (size_t)height;
     memset(r, 0, sizeof *r);
     r->width = width;
     r->height = height;
-    r->rgb = calloc(3 * n + 1, sizeof *r->rgb);
-    r->depth = calloc(n + 1, sizeof *r->depth);
-    r->count = count ? calloc(n + 1, sizeof *r->count) : NULL;
+    r->rgb = qrU_calloc(3 * n + 1, sizeof *r->rgb);
+    r->depth = qrU_calloc(n + 1, sizeof *r->depth);
+    r->count = count ? qrU_calloc(n + 1, sizeof *r->count) : NULL;
     if (!r->rgb || !r->depth || (count && !r->count)) {
-        qr_raster_free(r);
+        qrR_free(r);
         return QR_ENOMEM;
     }
     return QR_OK;
 }
 
-void qr_raster_free(qr_Raster *r)
+void qrR_free(qrR_Raster *r)
 {
-    free(r->rgb);
-    free(r->depth);
-    free(r->count);
+    QR_FREE(r->rgb);
+    QR_FREE(r->depth);
+    QR_FREE(r->count);
     memset(r, 0, sizeof *r);
 }
 
@@ -329,13 +329,6 @@ qr_RenderOptions qr_render_options_default(void)
     return o;
 }
 
-void qr_image_free(qr_Image *img)
-{
-    if (!img) return;
-    free(img->rgb);
-    free(img);
-}
-
 int qr_render(qr_Image **out, const qr_Solution *sol,
               const qr_RenderOptions *opt, qr_Error *err)
 {
@@ -347,7 +340,7 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
         cam.height > QR_MAX_IMAGE || aa > 16 ||
         (double)cam.width * aa > QR_MAX_IMAGE * 2.0 ||
         (double)cam.height * aa > QR_MAX_IMAGE * 2.0)
-        return qr_error(err, QR_EINPUT, "image size %dx%d with --aa %d is not "
+        return qrU_error(err, QR_EINPUT, "image size %dx%d with --aa %d is not "
                         "in 1 .. %d per side", cam.width, cam.height, aa,
                         QR_MAX_IMAGE);
     qr_Camera big = cam;
@@ -359,35 +352,35 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
     for (size_t e = 0; e < sol->nelements; e++)
         for (int m = 0; m < 3; m++)
             diag = fmax(diag, fabs(sol->elements[e].p[0][m] - cam.eye[m]));
-    qr_View view;
-    if (qr_view_init(&view, &big, fmax(diag, 1e-300) * 1e-6) != 0)
-        return qr_error(err, QR_EINPUT, "the camera is degenerate (eye = at, "
+    qrR_View view;
+    if (qrR_view_init(&view, &big, fmax(diag, 1e-300) * 1e-6) != 0)
+        return qrU_error(err, QR_EINPUT, "the camera is degenerate (eye = at, "
                         "up along the view, or a field of view outside 0..180)");
 
-    float (*col)[3] = malloc((3 * sol->nelements + 1) * sizeof *col);
-    qr_Raster r;
-    qr_Image *img = calloc(1, sizeof *img);
-    if (!col || !img || qr_vertex_colours(sol, opt->flat, opt->crease, col) ||
-        qr_raster_init(&r, big.width, big.height, 0)) {
-        free(col);
-        free(img);
-        return qr_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
+    float (*col)[3] = QR_MALLOC((3 * sol->nelements + 1) * sizeof *col);
+    qrR_Raster r;
+    qr_Image *img = qrU_calloc(1, sizeof *img);
+    if (!col || !img || qrR_vertex_colours(sol, opt->flat, opt->crease, col) ||
+        qrR_init(&r, big.width, big.height, 0)) {
+        QR_FREE(col);
+        QR_FREE(img);
+        return qrU_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
                         big.width, big.height);
     }
     for (size_t e = 0; e < sol->nelements; e++)
-        qr_raster_triangle(&r, &view, (const double(*)[3])sol->elements[e].p,
+        qrR_triangle(&r, &view, (const double(*)[3])sol->elements[e].p,
                            (const float(*)[3])col[3 * e]);
-    free(col);
+    QR_FREE(col);
 
     /* Box-filter the aa x aa samples of each pixel. */
     img->width = cam.width;
     img->height = cam.height;
-    img->rgb = calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,
+    img->rgb = qrU_calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,
                       sizeof *img->rgb);
     if (!img->rgb) {
-        qr_raster_free(&r);
-        free(img);
-        return qr_error(err, QR_ENOMEM, "out of memory");
+        qrR_free(&r);
+        QR_FREE(img);
+        return qrU_error(err, QR_ENOMEM, "out of memory");
     }
     for (int y = 0; y < cam.height; y++)
         for (int x = 0; x < cam.width; x++)
@@ -400,7 +393,7 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
                 img->rgb[3 * ((size_t)y * (size_t)cam.width + (size_t)x) +
                          (size_t)c] = (float)(s / (aa * aa));
             }
-    qr_raster_free(&r);
+    qrR_free(&r);
     *out = img;
     return QR_OK;
 }

@@ -234,7 +234,7 @@ static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
     double *cdf = malloc(s->ntriangles * sizeof *cdf), total = 0, nrm[3];
     for (size_t t = 0; t < s->ntriangles; t++) {
         const int32_t *v = s->triangles[t].v;
-        total += 0.5 * qr_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
+        total += 0.5 * qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
                                       s->vertices[v[2]], nrm);
         cdf[t] = total;
     }
@@ -262,11 +262,11 @@ static void make_rays(const qr_Scene *s, int kind, size_t n, BenchRays *r)
         double u = rnd(), v = rnd();
         if (u + v > 1) { u = 1 - u; v = 1 - v; }
         for (int k = 0; k < 3; k++) o[k] = (1 - u - v) * A[k] + u * B[k] + v * C[k];
-        qr_unit_normal(A, B, C, nrm);
+        qrU_unit_normal(A, B, C, nrm);
         if (rnd() < 0.5)
             for (int k = 0; k < 3; k++) nrm[k] = -nrm[k];
         double q = rnd(), ph = rnd();
-        qr_cosine_dir(nrm, q, ph, d);
+        qrW_cosine_dir(nrm, q, ph, d);
         r->skip[i] = (int32_t)a;
     }
     free(cdf);
@@ -281,23 +281,23 @@ static void free_rays(BenchRays *r)
 
 /* ---- The walk's own rays ----------------------------------------------------
 
-   The bench is linked with -Wl,--wrap=qr_bvh_intersect (GNU ld, lld): the
+   The bench is linked with -Wl,--wrap=qrB_intersect (GNU ld, lld): the
    walk's calls arrive here first and, while recording, are kept, so that
    the caster can be timed on exactly the rays the walk casts. The bench's
-   own casts call __real_qr_bvh_intersect and bypass this. */
-int __real_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+   own casts call __real_qrB_intersect and bypass this. */
+int __real_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
                             const double d[3], double tmax, int32_t skip,
-                            qr_Hit *hit);
-int __wrap_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+                            qrB_Hit *hit);
+int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
                             const double d[3], double tmax, int32_t skip,
-                            qr_Hit *hit);
+                            qrB_Hit *hit);
 
 static BenchRays *recording;  /* set only around a walk on one thread */
 static size_t record_cap;
 
-int __wrap_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
+int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
                             const double d[3], double tmax, int32_t skip,
-                            qr_Hit *hit)
+                            qrB_Hit *hit)
 {
     BenchRays *r = recording;
     if (r && r->n < record_cap) {
@@ -305,7 +305,7 @@ int __wrap_qr_bvh_intersect(const qr_Bvh *bvh, const double o[3],
         memcpy(r->d[r->n], d, sizeof r->d[0]);
         r->skip[r->n++] = skip;
     }
-    return __real_qr_bvh_intersect(bvh, o, d, tmax, skip, hit);
+    return __real_qrB_intersect(bvh, o, d, tmax, skip, hit);
 }
 
 /* The first n rays of a walk of paths paths on one thread. */
@@ -334,7 +334,7 @@ static int record_walk(const qr_Scene *s, uint64_t paths, size_t n,
 /* ---- Casting ------------------------------------------------------------------ */
 
 typedef struct Slice {
-    const qr_Bvh *bvh;
+    const qrB_Bvh *bvh;
     const BenchRays *r;
     size_t a, b;
     size_t hits;
@@ -343,10 +343,10 @@ typedef struct Slice {
 static void *cast_slice(void *arg)
 {
     Slice *s = arg;
-    qr_Hit h;
+    qrB_Hit h;
     size_t hits = 0;  /* local: the slices share a cache line */
     for (size_t i = s->a; i < s->b; i++)
-        hits += (size_t)__real_qr_bvh_intersect(s->bvh, s->r->o[i], s->r->d[i],
+        hits += (size_t)__real_qrB_intersect(s->bvh, s->r->o[i], s->r->d[i],
                                                 INFINITY, s->r->skip[i], &h);
     s->hits = hits;
     return NULL;
@@ -354,7 +354,7 @@ static void *cast_slice(void *arg)
 
 /* Mrays/s of the rays on T threads, the faster of two passes (the first
    is sometimes slowed by the machine); sets *hits. */
-static double cast(const qr_Bvh *bvh, const BenchRays *r, int threads,
+static double cast(const qrB_Bvh *bvh, const BenchRays *r, int threads,
                    size_t *hits)
 {
     pthread_t tid[64];
@@ -408,15 +408,15 @@ static qr_Solution *timed_walk(const qr_Scene *s, uint64_t paths, int threads)
 static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
 {
     qr_Error err;
-    qr_Bvh bvh;
+    qrB_Bvh bvh;
     printf("\n== %s: %zu triangles\n", s->name, s->ntriangles);
     double t0 = now();
-    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
         printf("build: %s\n", err.message);
         return;
     }
     double build = now() - t0;
-    size_t bytes = qr_bvh_bytes(&bvh);
+    size_t bytes = qrB_bytes(&bvh);
     printf("BVH build %.1f ms (1 thread), %zu nodes, %.1f bytes per triangle\n",
            1e3 * build, bvh.nnodes, (double)bytes / (double)s->ntriangles);
     const char *kinds[3] = {"random rays in the box", "diffuse bounce rays",
@@ -448,7 +448,7 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
         printf("\n");
         free_rays(&r);
     }
-    qr_bvh_free(&bvh);
+    qrB_free(&bvh);
 
     for (int pass = 0; pass < 2; pass++) {
         int t = pass ? threads : 1;

@@ -18,7 +18,7 @@ void bench_bounds(const qr_Scene *s, double lo[3], double hi[3]);
    one: sets Mrays/s and, unless agree is NULL, how many rays hit the same
    triangle as qmcrad's caster (or miss in both). Returns -1 when the
    bench was built without Embree. */
-int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
+int bench_embree(const qr_Scene *s, const BenchRays *r, const qrB_Bvh *bvh,
                  int robust, double *mrays, size_t *agree);
 
 #endif

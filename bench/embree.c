@@ -11,7 +11,7 @@
 
 #ifndef QR_HAVE_EMBREE
 
-int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
+int bench_embree(const qr_Scene *s, const BenchRays *r, const qrB_Bvh *bvh,
                  int robust, double *mrays, size_t *agree)
 {
     (void)s, (void)r, (void)bvh, (void)robust, (void)mrays, (void)agree;
@@ -22,7 +22,7 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
 
 #include <embree3/rtcore.h>
 
-int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
+int bench_embree(const qr_Scene *s, const BenchRays *r, const qrB_Bvh *bvh,
                  int robust, double *mrays, size_t *agree)
 {
     RTCDevice dev = rtcNewDevice("threads=1");
@@ -82,8 +82,8 @@ int bench_embree(const qr_Scene *s, const BenchRays *r, const qr_Bvh *bvh,
     *mrays = (double)r->n / sec / 1e6;
     if (agree) *agree = 0;
     for (size_t i = 0; agree && i < r->n; i++) {
-        qr_Hit h;
-        int hit = qr_bvh_intersect(bvh, r->o[i], r->d[i], INFINITY, r->skip[i], &h);
+        qrB_Hit h;
+        int hit = qrB_intersect(bvh, r->o[i], r->d[i], INFINITY, r->skip[i], &h);
         *agree += hit ? prim[i] == (unsigned)h.tri : prim[i] == ~0u;
     }
     free(prim);

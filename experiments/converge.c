@@ -114,22 +114,22 @@ static double median_slope(const Study *st, int m)
 
 /* ---- Output ----------------------------------------------------------------- */
 
-static FILE *open_out(qr_Out *o, const char *dir, const char *name)
+static FILE *open_out(qrU_Out *o, const char *dir, const char *name)
 {
     char path[900];
     qr_Error err;
     snprintf(path, sizeof path, "%s/%s", dir, name);
-    if (qr_out_open(o, path, &err) != QR_OK) {
+    if (qrU_out_open(o, path, &err) != QR_OK) {
         fprintf(stderr, "converge: %s\n", err.message);
         exit(1);
     }
     return o->f;
 }
 
-static void close_out(qr_Out *o)
+static void close_out(qrU_Out *o)
 {
     qr_Error err;
-    if (qr_out_close(o, &err) != QR_OK) {
+    if (qrU_out_close(o, &err) != QR_OK) {
         fprintf(stderr, "converge: %s\n", err.message);
         exit(1);
     }
@@ -137,7 +137,7 @@ static void close_out(qr_Out *o)
 
 static void write_csv(const Study *st, const char *dir)
 {
-    qr_Out o;
+    qrU_Out o;
     FILE *f = open_out(&o, dir, "errors.csv");
     fprintf(f, "sequence,seed,N");
     for (int m = 0; m < NORMS; m++) fprintf(f, ",%s", study_norm_names[m]);
@@ -188,7 +188,7 @@ static void write_svg(const Study *st, int m, const char *dir)
 {
     char name[64];
     snprintf(name, sizeof name, "%s.svg", study_norm_names[m]);
-    qr_Out o;
+    qrU_Out o;
     FILE *f = open_out(&o, dir, name);
     double emin = HUGE_VAL, emax = 0, lo, med, hi;
     for (int k = 0; k < st->nsizes; k++) {
@@ -276,7 +276,7 @@ static void write_svg(const Study *st, int m, const char *dir)
 static void write_summary(const Study *st, const char *dir, double master_n,
                           const double master_spread[NMASTERS], double seconds)
 {
-    qr_Out o;
+    qrU_Out o;
     FILE *f = open_out(&o, dir, "summary.md");
     int last = st->nsizes - 1;
     fprintf(f, "Written by `make experiments` (experiments/converge.c).\n\n");

@@ -1,14 +1,11 @@
-/* alloc.c - the failing allocator behind -DQR_TEST_ALLOC (qr_internal.h):
-   allocation number qr_alloc_fail_at (counting from 0 after each reset)
+/* alloc.c - the failing allocator behind tests/alloc.h: allocation number
+   qr_alloc_fail_at (counting from 0 after each reset of qr_alloc_count)
    returns NULL; -1 never fails. */
 #include <stdlib.h>
 
-long qr_alloc_fail_at = -1, qr_alloc_count;
+#include "alloc.h"
 
-void *qr_test_malloc(size_t n);
-void *qr_test_calloc(size_t n, size_t size);
-void *qr_test_realloc(void *p, size_t n);
-void *qr_test_aligned_alloc(size_t align, size_t n);
+long qr_alloc_fail_at = -1, qr_alloc_count;
 
 static int fail(void)
 {
@@ -20,17 +17,7 @@ void *qr_test_malloc(size_t n)
     return fail() ? NULL : malloc(n);
 }
 
-void *qr_test_calloc(size_t n, size_t size)
-{
-    return fail() ? NULL : calloc(n, size);
-}
-
 void *qr_test_realloc(void *p, size_t n)
 {
     return fail() ? NULL : realloc(p, n);
-}
-
-void *qr_test_aligned_alloc(size_t align, size_t n)
-{
-    return fail() ? NULL : aligned_alloc(align, n);
 }

@@ -123,9 +123,9 @@ static void test_halton(void)
     CHECK(fabs(qr_radical_inverse(7919, 7920) - (1. / 7919 + 1. / 7919 / 7919))
           < 1e-18, "phi_7919(7920)");
 
-    qr_HaltonTable t;
-    qr_Halton h;
-    CHECK(qr_halton_table_init(&t, 1000, QR_SEQ_HALTON, 0) == QR_OK,
+    qrH_Table t;
+    qrH_Vector h;
+    CHECK(qrH_table_init(&t, 1000, QR_SEQ_HALTON, 0) == QR_OK,
           "table of 1000 primes");
     CHECK(t.base[0] == 2 && t.base[1] == 3 && t.base[24] == 97 &&
           t.base[999] == 7919, "primes 1, 2, 25, 1000 are 2, 3, 97, 7919");
@@ -135,48 +135,48 @@ static void test_halton(void)
     for (int k = 0; k < 20000; k++) {
         int d = (int)(rnd() * 1000);
         uint64_t i = (uint64_t)(rnd() * (double)QR_MAX_PATHS);
-        double e = fabs((double)(qr_halton_direct(&t, d, i) -
+        double e = fabs((double)(qrH_direct(&t, d, i) -
                                  radical_inverse_naive(t.base[d], i)));
         if (e > worst) worst = e;
     }
     CHECK(worst < 2e-16, "direct vs naive: worst error %g", worst);
 
     /* Stepping against the direct value, bit for bit, from several starts. */
-    qr_halton_init(&h, &t, 64);
+    qrH_init(&h, &t, 64);
     uint64_t starts[] = {0, 123456789, QR_MAX_PATHS - 1000001};
     for (int s = 0; s < 3; s++) {
         long bad = 0;
         int steps = quick ? 20000 : s == 0 ? 1000000 : 200000;
         double v[64];  /* the values the step writes, of the next index */
-        qr_halton_seek(&h, starts[s], 64);
+        qrH_seek(&h, starts[s], 64);
         for (int k = 0; k < steps; k++) {
             for (int d = 0; d < 64; d++)
-                bad += qr_halton_value(&h, d) !=
-                       qr_halton_direct(&t, d, starts[s] + (uint64_t)k) ||
-                       (k > 0 && v[d] != qr_halton_value(&h, d));
-            qr_halton_step(&h, v);
+                bad += qrH_value(&h, d) !=
+                       qrH_direct(&t, d, starts[s] + (uint64_t)k) ||
+                       (k > 0 && v[d] != qrH_value(&h, d));
+            qrH_step(&h, v);
         }
         CHECK(bad == 0, "stepped != direct %ld times from %llu", bad,
               (unsigned long long)starts[s]);
     }
     /* A value never reaches 1: the largest index in base 2 with 53 ones. */
-    CHECK(qr_halton_direct(&t, 0, (1ull << 53) - 1) < 1, "phi < 1");
-    qr_halton_free(&h);
-    qr_halton_table_free(&t);
+    CHECK(qrH_direct(&t, 0, (1ull << 53) - 1) < 1, "phi < 1");
+    qrH_free(&h);
+    qrH_table_free(&t);
 
     /* The permuted variants: Faure's sigma_5 = (0 3 2 1 4) and sigma_7 =
        (0 2 5 3 1 4 6) [Fau92]; random permutations are permutations and
        differ by seed; stepping is exact for both. */
-    qr_HaltonTable tf, ts, ts2;
-    qr_halton_table_init(&tf, 200, QR_SEQ_HALTON_FAURE, 0);
-    qr_halton_table_init(&ts, 200, QR_SEQ_HALTON_SCRAMBLED, 1);
-    qr_halton_table_init(&ts2, 200, QR_SEQ_HALTON_SCRAMBLED, 2);
+    qrH_Table tf, ts, ts2;
+    qrH_table_init(&tf, 200, QR_SEQ_HALTON_FAURE, 0);
+    qrH_table_init(&ts, 200, QR_SEQ_HALTON_SCRAMBLED, 1);
+    qrH_table_init(&ts2, 200, QR_SEQ_HALTON_SCRAMBLED, 2);
     const int s5[] = {0, 3, 2, 1, 4}, s7[] = {0, 2, 5, 3, 1, 4, 6};
     int ok = 1;
-    for (int i = 0; i < 5; i++) ok &= qr_halton_direct(&tf, 2, i) == s5[i] / 5.0;
-    for (int i = 0; i < 7; i++) ok &= qr_halton_direct(&tf, 3, i) == s7[i] / 7.0;
+    for (int i = 0; i < 5; i++) ok &= qrH_direct(&tf, 2, i) == s5[i] / 5.0;
+    for (int i = 0; i < 7; i++) ok &= qrH_direct(&tf, 3, i) == s7[i] / 7.0;
     /* 7 = 12 in base 5: sigma(2)/5 + sigma(1)/25. */
-    ok &= fabs(qr_halton_direct(&tf, 2, 7) - (2 / 5.0 + 3 / 25.0)) < 1e-16;
+    ok &= fabs(qrH_direct(&tf, 2, 7) - (2 / 5.0 + 3 / 25.0)) < 1e-16;
     CHECK(ok, "Faure permutations");
     int perms = 1, differ = 0;
     for (int d = 0; d < 200; d++) {
@@ -192,41 +192,41 @@ static void test_halton(void)
     }
     CHECK(perms, "digit permutations are permutations, Faure's fixing 0");
     CHECK(differ >= 190, "seeds 1 and 2 differ in only %d of 200 bases", differ);
-    const qr_HaltonTable *tabs[2] = {&tf, &ts};
+    const qrH_Table *tabs[2] = {&tf, &ts};
     for (int k = 0; k < 2; k++) {
-        qr_Halton g;
+        qrH_Vector g;
         long bad = 0;
-        qr_halton_init(&g, tabs[k], 200);
+        qrH_init(&g, tabs[k], 200);
         uint64_t start = 987654321;
         double v[200];
-        qr_halton_seek(&g, start, 200);
+        qrH_seek(&g, start, 200);
         for (int n = 0; n < (quick ? 2000 : 50000); n++) {
             for (int d = 0; d < 200; d++)
-                bad += qr_halton_value(&g, d) !=
-                       qr_halton_direct(tabs[k], d, start + (uint64_t)n) ||
-                       (n > 0 && v[d] != qr_halton_value(&g, d));
-            qr_halton_step(&g, v);
+                bad += qrH_value(&g, d) !=
+                       qrH_direct(tabs[k], d, start + (uint64_t)n) ||
+                       (n > 0 && v[d] != qrH_value(&g, d));
+            qrH_step(&g, v);
         }
         CHECK(bad == 0, "%s: stepped != direct %ld times",
               k ? "scrambled" : "faure", bad);
-        qr_halton_free(&g);
+        qrH_free(&g);
     }
-    qr_halton_table_free(&tf);
-    qr_halton_table_free(&ts);
-    qr_halton_table_free(&ts2);
+    qrH_table_free(&tf);
+    qrH_table_free(&ts);
+    qrH_table_free(&ts2);
 
     /* drand48: skipping n steps equals stepping n times; srand48(0) gives
        the well-known first output 0.170828036106. */
-    uint64_t x = qr_lcg_seed(0), y = x;
-    double first = qr_lcg_next(&x);
+    uint64_t x = qrH_lcg_seed(0), y = x;
+    double first = qrH_lcg_next(&x);
     CHECK(fabs(first - 0.170828036106) < 1e-12, "drand48 first %.12f", first);
-    x = qr_lcg_seed(7);
+    x = qrH_lcg_seed(7);
     y = x;
-    for (int k = 0; k < 12345; k++) qr_lcg_next(&x);
-    CHECK(qr_lcg_skip(y, 12345) == x, "lcg skip");
+    for (int k = 0; k < 12345; k++) qrH_lcg_next(&x);
+    CHECK(qrH_lcg_skip(y, 12345) == x, "lcg skip");
 }
 
-/* The walk's own sampling arithmetic: qr_turn against long double, the
+/* The walk's own sampling arithmetic: qrW_turn against long double, the
    cosine direction's length and angle, the emitter guide against a scan. */
 static void test_sampling(void)
 {
@@ -235,16 +235,16 @@ static void test_sampling(void)
     int n = quick ? 100000 : 2000000;
     for (int k = 0; k <= n; k++) {
         double v = k % 2 ? rnd() : (double)k / n, c, s;
-        qr_turn(v, &c, &s);
+        qrW_turn(v, &c, &s);
         double e = fmax(fabs((double)(c - cosl(two_pi * v))),
                         fabs((double)(s - sinl(two_pi * v))));
         if (e > worst) worst = e;
     }
-    CHECK(worst < 3e-16, "qr_turn: worst error %g", worst);
+    CHECK(worst < 3e-16, "qrW_turn: worst error %g", worst);
     double c[4], s[4];
-    for (int q = 0; q < 4; q++) qr_turn(q / 4.0, &c[q], &s[q]);
+    for (int q = 0; q < 4; q++) qrW_turn(q / 4.0, &c[q], &s[q]);
     CHECK(c[0] == 1 && s[0] == 0 && c[1] == 0 && s[1] == 1 && c[2] == -1 &&
-          s[2] == 0 && c[3] == 0 && s[3] == -1, "qr_turn: quarter turns exact");
+          s[2] == 0 && c[3] == 0 && s[3] == -1, "qrW_turn: quarter turns exact");
 
     /* |d| = 1 and d . n = cos theta = sqrt(1 - u), about random normals. */
     double wlen = 0, wcos = 0;
@@ -253,7 +253,7 @@ static void test_sampling(void)
         double len = sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
         for (int a = 0; a < 3; a++) nv[a] /= len;
         double u = rnd();
-        qr_cosine_dir(nv, u, rnd(), d);
+        qrW_cosine_dir(nv, u, rnd(), d);
         wlen = fmax(wlen, fabs(sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) - 1));
         wcos = fmax(wcos, fabs(d[0] * nv[0] + d[1] * nv[1] + d[2] * nv[2] -
                                sqrt(1 - u)));
@@ -273,8 +273,8 @@ static void test_sampling(void)
         }
         for (size_t k = 0; k < m; k++) cdf[k] /= acc;
         cdf[m - 1] = 1;
-        qr_Guide g;
-        if (qr_guide_init(&g, cdf, m) != QR_OK) { bad++; continue; }
+        qrW_Guide g;
+        if (qrW_guide_init(&g, cdf, m) != QR_OK) { bad++; continue; }
         for (int q = 0; q < 400; q++) {
             double v;
             if (q < 100) v = rnd();
@@ -284,7 +284,7 @@ static void test_sampling(void)
             if (v >= 1) v = nextafter(1, 0);
             size_t want = 0;
             while (want + 1 < m && cdf[want] <= v) want++;
-            bad += qr_guide_find(&g, v) != want;
+            bad += qrW_guide_find(&g, v) != want;
             queries++;
         }
         free(g.cell);
@@ -357,12 +357,12 @@ static void random_dir(double d[3])
 /* Casts one ray through the BVH and by brute force: 1 if the answers
    differ (ties of distance go to the least index, whatever the order, so
    the triangles must agree too). Counts brute force's hits in *hits. */
-static int cast_differs(const qr_Bvh *bvh, const double o[3], const double d[3],
+static int cast_differs(const qrB_Bvh *bvh, const double o[3], const double d[3],
                         int32_t skip, int *hits)
 {
-    qr_Hit a, b;
-    int ha = qr_bvh_intersect(bvh, o, d, INFINITY, skip, &a);
-    int hb = qr_bvh_intersect_brute(bvh, o, d, INFINITY, skip, &b);
+    qrB_Hit a, b;
+    int ha = qrB_intersect(bvh, o, d, INFINITY, skip, &a);
+    int hb = qrB_intersect_brute(bvh, o, d, INFINITY, skip, &b);
     *hits += hb;
     return ha != hb || (hb && (a.t != b.t || a.tri != b.tri));
 }
@@ -371,9 +371,9 @@ static int cast_differs(const qr_Bvh *bvh, const double o[3], const double d[3],
    from random points in its box: BVH and brute force agree. */
 static void compare_casts(const qr_Scene *s, int nrays, const char *what)
 {
-    qr_Bvh bvh;
+    qrB_Bvh bvh;
     qr_Error err;
-    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
         CHECK(0, "%s: build: %s", what, err.message);
         return;
     }
@@ -406,7 +406,7 @@ static void compare_casts(const qr_Scene *s, int nrays, const char *what)
     /* Enough hits that the comparison says something (a soup of 10 small
        triangles is hit by 0.4 to 2 % of the rays, as the draw falls). */
     CHECK(hits > nrays / 500, "%s: only %d hits", what, hits);
-    qr_bvh_free(&bvh);
+    qrB_free(&bvh);
 }
 
 static qr_Scene *triangle_soup(int n)
@@ -442,8 +442,8 @@ static void test_watertight(void)
         "f 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
     qr_Error err;
     qr_Scene *s = parse(cube, &err);
-    qr_Bvh bvh;
-    qr_bvh_build(&bvh, s, &err);
+    qrB_Bvh bvh;
+    qrB_build(&bvh, s, &err);
     int miss = 0, n = quick ? 20000 : 100000;
     for (int r = 0; r < n; r++) {
         double o[3], target[3], d[3];
@@ -459,12 +459,12 @@ static void test_watertight(void)
             target[(axis + 1) % 3] = target[(axis + 2) % 3] ? 1 - t : t;
         }                                               /* else a corner */
         for (int k = 0; k < 3; k++) d[k] = target[k] - o[k];
-        qr_Hit h;
-        if (!qr_bvh_intersect(&bvh, o, d, INFINITY, -1, &h)) miss++;
+        qrB_Hit h;
+        if (!qrB_intersect(&bvh, o, d, INFINITY, -1, &h)) miss++;
     }
     CHECK(miss == 0, "%d of %d rays at edges and corners escaped the cube",
           miss, n);
-    qr_bvh_free(&bvh);
+    qrB_free(&bvh);
     qr_scene_free(s);
 }
 
@@ -510,9 +510,9 @@ static qr_Scene *fine_grid(void)
 static void test_fine_grid(int nrays)
 {
     qr_Scene *s = fine_grid();
-    qr_Bvh bvh;
+    qrB_Bvh bvh;
     qr_Error err;
-    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
         CHECK(0, "fine grid: build: %s", err.message);
         qr_scene_free(s);
         return;
@@ -537,7 +537,7 @@ static void test_fine_grid(int nrays)
     /* Not all hit: a ray aimed at the grid's outer rim may pass it. */
     CHECK(bad == 0 && hits > nrays - nrays / 100, "fine grid: %d of %d rays "
           "differ from brute force, %d hits", bad, nrays, hits);
-    qr_bvh_free(&bvh);
+    qrB_free(&bvh);
     qr_scene_free(s);
 }
 
@@ -545,9 +545,9 @@ static void test_fine_grid(int nrays)
    of floats' subnormal range, whose inverses overflow. */
 static void test_axis_rays(const qr_Scene *s)
 {
-    qr_Bvh bvh;
+    qrB_Bvh bvh;
     qr_Error err;
-    if (qr_bvh_build(&bvh, s, &err) != QR_OK) {
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
         CHECK(0, "axis rays: build: %s", err.message);
         return;
     }
@@ -567,7 +567,7 @@ static void test_axis_rays(const qr_Scene *s)
     }
     CHECK(bad == 0 && hits > n / 3, "axis rays: %d of %d differ from brute "
           "force, %d hits", bad, n, hits);
-    qr_bvh_free(&bvh);
+    qrB_free(&bvh);
 }
 
 static void test_bvh(void)
@@ -913,10 +913,10 @@ static void test_determinism(void)
 
 /* A camera at (0,0,-1) looking at the plane z = 0 with a 90 degree view:
    world x, y in [-1, 1] fill the w x w image. */
-static void plane_view(qr_View *v, int w)
+static void plane_view(qrR_View *v, int w)
 {
     qr_Camera c = {{0, 0, -1}, {0, 0, 0}, {0, 1, 0}, 90, w, w};
-    qr_view_init(v, &c, 1e-6);
+    qrR_view_init(v, &c, 1e-6);
 }
 
 static void tri3(double p[3][3], double ax, double ay, double bx, double by,
@@ -949,16 +949,16 @@ static void check_cover(const char *what, const double (*pts)[2],
                         const int (*tris)[3], int ntris,
                         const double (*outline)[2], int nout, int w)
 {
-    qr_View v;
-    qr_Raster r;
+    qrR_View v;
+    qrR_Raster r;
     double p[3][3], scr[64][2];
     plane_view(&v, w);
-    qr_raster_init(&r, w, w, 1);
+    qrR_init(&r, w, w, 1);
     for (int t = 0; t < ntris; t++) {
         const double *a = pts[tris[t][0]], *b = pts[tris[t][1]],
                      *c = pts[tris[t][2]];
         tri3(p, a[0], a[1], b[0], b[1], c[0], c[1], 0);
-        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+        qrR_triangle(&r, &v, (const double(*)[3])p, white);
     }
     /* In pixels: looking along +z with y up, right is -x (right-handed). */
     for (int k = 0; k < nout; k++) {
@@ -978,13 +978,13 @@ static void check_cover(const char *what, const double (*pts)[2],
     CHECK(twice == 0 && bad == 0 && inside > w * w / 10,
           "%s: %d pixels written twice, %d differ from the brute-force cover "
           "(%d inside)", what, twice, bad, inside);
-    qr_raster_free(&r);
+    qrR_free(&r);
 }
 
 static void test_raster(void)
 {
-    qr_View v;
-    qr_Raster r;
+    qrR_View v;
+    qrR_Raster r;
     double p[3][3];
     int w = 64;
 
@@ -993,16 +993,16 @@ static void test_raster(void)
     for (int k = 0; k < 2; k++) {
         double s = k ? 7.3 : 1;
         plane_view(&v, w);
-        qr_raster_init(&r, w, w, 1);
+        qrR_init(&r, w, w, 1);
         tri3(p, -s, -s, s, -s, s, s, 0);
-        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+        qrR_triangle(&r, &v, (const double(*)[3])p, white);
         tri3(p, -s, -s, s, s, -s, s, 0);
-        qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+        qrR_triangle(&r, &v, (const double(*)[3])p, white);
         int bad = 0;
         for (int i = 0; i < w * w; i++) bad += r.count[i] != 1;
         CHECK(bad == 0, "full-screen quad (size %g): %d pixels not written "
               "exactly once", s, bad);
-        qr_raster_free(&r);
+        qrR_free(&r);
     }
 
     /* A fan of 13 triangles about an off-centre point, and a strip. */
@@ -1050,35 +1050,35 @@ static void test_raster(void)
         const float red[3][3] = {{1, 0, 0}, {1, 0, 0}, {1, 0, 0}};
         const float blue[3][3] = {{0, 0, 1}, {0, 0, 1}, {0, 0, 1}};
         plane_view(&v, w);
-        qr_raster_init(&r, w, w, 0);
+        qrR_init(&r, w, w, 0);
         double near[3][3], far[3][3];
         tri3(near, -0.5, -0.5, 0.5, -0.5, 0, 0.5, 0.2);
         tri3(far, -0.9, -0.9, 0.9, -0.9, 0, 0.9, 0.5);
         for (int k = 0; k < 2; k++) {
             int n = (k == order);
-            qr_raster_triangle(&r, &v, (const double(*)[3])(n ? near : far),
+            qrR_triangle(&r, &v, (const double(*)[3])(n ? near : far),
                                n ? red : blue);
         }
         size_t c = (size_t)(w / 2) * (size_t)w + (size_t)(w / 2);
         CHECK(r.rgb[3 * c] == 1 && r.rgb[3 * c + 2] == 0,
               "z-test, order %d: centre %g %g", order, r.rgb[3 * c],
               r.rgb[3 * c + 2]);
-        qr_raster_free(&r);
+        qrR_free(&r);
     }
 
     /* The near plane: a triangle behind the eye draws nothing; one reaching
        behind the eye draws only its visible part, without smearing. */
     plane_view(&v, w);
-    qr_raster_init(&r, w, w, 1);
+    qrR_init(&r, w, w, 1);
     double behind[3][3] = {{-1, -1, -2}, {1, -1, -2}, {0, 1, -3}};
-    qr_raster_triangle(&r, &v, (const double(*)[3])behind, white);
+    qrR_triangle(&r, &v, (const double(*)[3])behind, white);
     int drawn = 0;
     for (int i = 0; i < w * w; i++) drawn += r.count[i];
     CHECK(drawn == 0, "triangle behind the eye drew %d pixels", drawn);
     /* A floor y = -0.5 reaching from z = 1 to z = -5 (behind the eye at
        z = -1): only the lower half of the image can show it. */
     double floor_tri[3][3] = {{-3, -0.5, 1}, {3, -0.5, 1}, {0, -0.5, -5}};
-    qr_raster_triangle(&r, &v, (const double(*)[3])floor_tri, white);
+    qrR_triangle(&r, &v, (const double(*)[3])floor_tri, white);
     int upper = 0, lower = 0;
     for (int y = 0; y < w; y++)
         for (int x = 0; x < w; x++) {
@@ -1088,14 +1088,14 @@ static void test_raster(void)
         }
     CHECK(upper == 0 && lower > w * w / 8, "crossing the eye plane: %d above "
           "the horizon, %d below", upper, lower);
-    qr_raster_free(&r);
+    qrR_free(&r);
 
     /* A triangle's pixel count against its projected area: within the
        pixels its edges touch (its perimeter in pixels). */
     plane_view(&v, 128);
-    qr_raster_init(&r, 128, 128, 1);
+    qrR_init(&r, 128, 128, 1);
     tri3(p, -0.71, -0.43, 0.66, -0.12, 0.05, 0.77, 0.4);
-    qr_raster_triangle(&r, &v, (const double(*)[3])p, white);
+    qrR_triangle(&r, &v, (const double(*)[3])p, white);
     double sx[3], sy[3], per = 0;
     for (int k = 0; k < 3; k++) {
         sx[k] = 64 - 64 * p[k][0] / 1.4;
@@ -1109,7 +1109,7 @@ static void test_raster(void)
     for (int i = 0; i < 128 * 128; i++) count += r.count[i];
     CHECK(fabs((double)count - area) < per, "triangle: %ld pixels, area %.1f, "
           "perimeter %.1f", count, area, per);
-    qr_raster_free(&r);
+    qrR_free(&r);
 }
 
 /* ---- 9. PPM and PFM -------------------------------------------------------------------- */
@@ -1148,7 +1148,7 @@ static void test_images(void)
     if (qr_image_load(&back, ppm, &err) == QR_OK) {
         int bad = 0;
         for (int i = 0; i < 37 * 23 * 3; i++)
-            bad += back->rgb[i] != (float)(qr_srgb8(img.rgb[i]) / 255.0);
+            bad += back->rgb[i] != (float)(qrP_srgb8(img.rgb[i]) / 255.0);
         CHECK(bad == 0, "ppm round trip: %d values differ", bad);
         qr_image_free(back);
     } else {
@@ -1156,8 +1156,8 @@ static void test_images(void)
     }
     /* The sRGB curve at known points; the first pixel row of the PFM file is
        the image's bottom row. */
-    CHECK(qr_srgb8(0) == 0 && qr_srgb8(1) == 255 && qr_srgb8(0.5) == 188 &&
-          qr_srgb8(0.18) == 118 && qr_srgb8(0.002) == 7, "sRGB codes");
+    CHECK(qrP_srgb8(0) == 0 && qrP_srgb8(1) == 255 && qrP_srgb8(0.5) == 188 &&
+          qrP_srgb8(0.18) == 118 && qrP_srgb8(0.002) == 7, "sRGB codes");
     char *data;
     size_t len;
     if (qr_read_file(NULL, pfm, &data, &len) == 0) {
@@ -1206,12 +1206,12 @@ static void test_furnace_picture(void)
         double stops = log2(0.18 / 2);
         int lo = 255, hi = 0;
         for (int i = 0; i < 96 * 72 * 3; i++) {
-            int c = qr_srgb8(img->rgb[i] * exp2(stops));
+            int c = qrP_srgb8(img->rgb[i] * exp2(stops));
             lo = c < lo ? c : lo;
             hi = c > hi ? c : hi;
         }
         printf("furnace picture: codes %d .. %d (L = 2 is %d)\n", lo, hi,
-               qr_srgb8(0.18));
+               qrP_srgb8(0.18));
         CHECK(hi - lo <= (quick ? 2 : 1) && lo > 100,
               "furnace picture: codes %d .. %d", lo, hi);
     }
@@ -1283,7 +1283,7 @@ static void test_subdivision(void)
                qv = q[0] * v[0] + q[1] * v[1] + q[2] * v[2];
         double det = uu * vv - uv * uv;
         double b1 = (qu * vv - qv * uv) / det, b2 = (qv * uu - qu * uv) / det;
-        bad += qr_element_local((uint32_t)K, b1, b2) != i - first;
+        bad += qrE_local((uint32_t)K, b1, b2) != i - first;
     }
     CHECK(bad == 0, "%d elements not found at their own centroid", bad);
     qr_solution_free(one);

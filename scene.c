@@ -1,0 +1,177 @@
+/* scene.c - what a valid scene is, and scenes built from arrays.
+
+   The rules (README, "Scenes"): at most QR_MAX_VERTICES vertices and
+   QR_MAX_TRIANGLES triangles, every coordinate finite and within
+   QR_MAX_COORD, every vertex and material index in range, every
+   reflectance Kd in [0,1] and every emitted radiance Ke finite and >= 0.
+   The loader (obj.c) applies them line by line and names the line;
+   qr_scene_new applies them to the arrays it is given, and qr_solve to
+   every scene it gets, so that a hand-filled qr_Scene is held to the same
+   rules with the same words ("Kd 1.5 is outside [0,1] (a reflectance)").
+   Zero-area triangles are valid: they are kept and never hit. */
+#include <math.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+int qrS_check_coord(double x, char *msg, size_t cap)
+{
+    if (!isfinite(x))
+        snprintf(msg, cap, "coordinate %g is not finite", x);
+    else if (fabs(x) > QR_MAX_COORD)
+        snprintf(msg, cap, "coordinate %g is too large (limit %g)", x,
+                 QR_MAX_COORD);
+    else
+        return 0;
+    return -1;
+}
+
+int qrS_check_kd(const double kd[3], char *msg, size_t cap)
+{
+    for (int k = 0; k < 3; k++)
+        if (!(kd[k] >= 0 && kd[k] <= 1)) {  /* NaN too */
+            snprintf(msg, cap, "Kd %g is outside [0,1] (a reflectance)", kd[k]);
+            return -1;
+        }
+    return 0;
+}
+
+int qrS_check_ke(const double ke[3], char *msg, size_t cap)
+{
+    for (int k = 0; k < 3; k++)
+        if (!(ke[k] >= 0 && isfinite(ke[k]))) {
+            snprintf(msg, cap, ke[k] < 0 ? "Ke %g is negative (an emitted "
+                                           "radiance)" : "Ke %g is not finite",
+                     ke[k]);
+            return -1;
+        }
+    return 0;
+}
+
+void qrS_material_init(qr_Material *m, const char *name)
+{
+    memset(m, 0, sizeof *m);
+    snprintf(m->name, sizeof m->name, "%s", name);
+    m->kd[0] = m->kd[1] = m->kd[2] = 0.5;  /* README: the default material */
+    m->d = 1;
+}
+
+size_t qrS_degenerate(const qr_Scene *s)
+{
+    size_t n = 0;
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        const int32_t *v = s->triangles[i].v;
+        double nrm[3];
+        n += qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
+                             s->vertices[v[2]], nrm) == 0;
+    }
+    return n;
+}
+
+/* The scene's name for messages: its own, or "(scene)" if it has none or
+   it is not a string. */
+static const char *name_of(const qr_Scene *s)
+{
+    return s->name[0] && memchr(s->name, 0, sizeof s->name) ? s->name
+                                                            : "(scene)";
+}
+
+static int check_materials(const qr_Scene *s, qr_Error *err)
+{
+    char msg[200];
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        const qr_Material *mt = &s->materials[m];
+        if (qrS_check_kd(mt->kd, msg, sizeof msg) == 0 &&
+            qrS_check_ke(mt->ke, msg, sizeof msg) == 0)
+            continue;
+        return qrU_error(err, QR_EINPUT, "%s: material %zu '%.100s': %s",
+                         name_of(s), m,
+                         memchr(mt->name, 0, sizeof mt->name) ? mt->name : "?",
+                         msg);
+    }
+    return QR_OK;
+}
+
+int qrS_validate(const qr_Scene *s, qr_Error *err)
+{
+    char msg[200];
+    const char *name = name_of(s);
+    if (s->nvertices > QR_MAX_VERTICES || s->ntriangles > QR_MAX_TRIANGLES)
+        return qrU_error(err, QR_EINPUT, "%s: %zu vertices and %zu triangles "
+                         "(limits %d and %d)", name, s->nvertices,
+                         s->ntriangles, QR_MAX_VERTICES, QR_MAX_TRIANGLES);
+    if ((s->nvertices && !s->vertices) || (s->ntriangles && !s->triangles) ||
+        (s->nmaterials && !s->materials))
+        return qrU_error(err, QR_EINPUT, "%s: an array is NULL but its count "
+                         "is not 0", name);
+    for (size_t i = 0; i < s->nvertices; i++)
+        for (int k = 0; k < 3; k++)
+            if (qrS_check_coord(s->vertices[i][k], msg, sizeof msg))
+                return qrU_error(err, QR_EINPUT, "%s: vertex %zu: %s", name, i,
+                                 msg);
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        const qr_Triangle *t = &s->triangles[i];
+        for (int k = 0; k < 3; k++)
+            if (t->v[k] < 0 || (size_t)t->v[k] >= s->nvertices)
+                return qrU_error(err, QR_EINPUT, "%s: triangle %zu: vertex "
+                                 "index %d out of range (%zu vertices)", name,
+                                 i, (int)t->v[k], s->nvertices);
+        if (t->material < 0 || (size_t)t->material >= s->nmaterials)
+            return qrU_error(err, QR_EINPUT, "%s: triangle %zu: material index "
+                             "%d out of range (%zu materials)", name, i,
+                             (int)t->material, s->nmaterials);
+    }
+    return check_materials(s, err);
+}
+
+int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
+                 size_t nvertices, const qr_Triangle *triangles,
+                 size_t ntriangles, const qr_Material *materials,
+                 size_t nmaterials, qr_Error *err)
+{
+    /* The arrays seen as a scene, to be checked before anything is copied
+       (the casts drop const: qrS_validate only reads). */
+    qr_Scene view = {.nvertices = nvertices,
+                     .vertices = (double(*)[3])vertices,
+                     .ntriangles = ntriangles,
+                     .triangles = (qr_Triangle *)triangles,
+                     .nmaterials = nmaterials,
+                     .materials = (qr_Material *)materials};
+    *out = NULL;
+    snprintf(view.name, sizeof view.name, "%s", name ? name : "(scene)");
+    int rc = qrS_validate(&view, err);
+    if (rc != QR_OK) return rc;
+    qr_Scene *s = qrU_calloc(1, sizeof *s);
+    if (!s) return qrU_error(err, QR_ENOMEM, "%s: out of memory", view.name);
+    memcpy(s->name, view.name, sizeof s->name);
+    s->vertices = QR_MALLOC(nvertices * sizeof *s->vertices + 1);
+    s->triangles = QR_MALLOC(ntriangles * sizeof *s->triangles + 1);
+    s->materials = QR_MALLOC(nmaterials * sizeof *s->materials + 1);
+    if (!s->vertices || !s->triangles || !s->materials) {
+        qr_scene_free(s);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", view.name);
+    }
+    if (nvertices) memcpy(s->vertices, vertices, nvertices * sizeof *s->vertices);
+    if (ntriangles)
+        memcpy(s->triangles, triangles, ntriangles * sizeof *s->triangles);
+    for (size_t m = 0; m < nmaterials; m++) {
+        s->materials[m] = materials[m];
+        s->materials[m].name[sizeof s->materials[m].name - 1] = 0;
+        s->materials[m].map_kd[sizeof s->materials[m].map_kd - 1] = 0;
+    }
+    s->nvertices = nvertices;
+    s->ntriangles = ntriangles;
+    s->nmaterials = nmaterials;
+    s->ndegenerate = qrS_degenerate(s);
+    return QR_OK;
+}
+
+void qr_scene_free(qr_Scene *scene)
+{
+    if (!scene) return;
+    QR_FREE(scene->vertices);
+    QR_FREE(scene->triangles);
+    QR_FREE(scene->materials);
+    QR_FREE(scene->warnings);
+    QR_FREE(scene);
+}

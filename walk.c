@@ -1,0 +1,469 @@
+/* walk.c - the quasi-random walk of [Kel96] 3.1, one path at a time:
+   the scene quantities of ALGORITHM.md section 2 (areas, rho_bar, the
+   emitters' distribution p_k), the paper's scheduler (section 4), and the
+   path itself (sections 3 and 4): v_0 chooses the emitter, (u, v_1) the
+   start point, (v_2, v_3) the first direction; the particle starts with
+   w = P_k / (p_k N), deposits w on every element it hits and is attenuated
+   by rho / rho_bar at each reflection (3.3) instead of being killed.
+
+   Invariant: path i is a pure function of (scene, N, i). Its numbers come
+   from the Halton vector of index i (or from the i-th block of the drand48
+   stream), never from state left by other paths, so any range of indices
+   traced alone deposits the same powers. A qrW_Walk is read-only while
+   tracing: the threads of qmcrad.c share one. */
+#include <math.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+#define PI 3.14159265358979323846
+
+_Static_assert(sizeof(qrW_Face) == 32, "a face is one aligned 32-byte record");
+
+/* ---- Scene quantities (section 2) ---------------------------------------- */
+
+static double mean3(const double v[3])
+{
+    return (v[0] + v[1] + v[2]) / 3;  /* s(.), the scalar of an RGB value */
+}
+
+/* The area of triangle t and its unit front normal n. */
+static double tri_normal(const qr_Scene *s, const qr_Triangle *t, double n[3])
+{
+    return qrU_unit_normal(s->vertices[t->v[0]], s->vertices[t->v[1]],
+                          s->vertices[t->v[2]], n) / 2;
+}
+
+/* The orthonormal frame (t, b, n) about the unit vector n [Duff17]. */
+static inline void frame_of(const double n[3], double t[3], double b[3])
+{
+    double sign = copysign(1.0, n[2]);
+    double a = -1 / (sign + n[2]), c = n[0] * n[1] * a;
+    t[0] = 1 + sign * n[0] * n[0] * a;
+    t[1] = sign * c;
+    t[2] = -sign * n[0];
+    b[0] = c;
+    b[1] = sign + n[1] * n[1] * a;
+    b[2] = -n[1];
+}
+
+void qrW_free(qrW_Walk *w)
+{
+    qrB_free(&w->bvh);
+    qrH_table_free(&w->halton);
+    QR_FREE(w->area);
+    qrU_aligned_free(w->face);
+    QR_FREE(w->atten);
+    QR_FREE(w->emit);
+    QR_FREE(w->cdf);
+    QR_FREE(w->guide.cell);
+    QR_FREE(w->w0);
+    QR_FREE(w->eframe);
+    memset(w, 0, sizeof *w);
+}
+
+/* The per-triangle and per-material arrays (one more than needed, so that
+   an empty scene allocates too). */
+static int walk_alloc(qrW_Walk *w, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    size_t nt = s->ntriangles + 1;
+    w->area = QR_MALLOC(nt * sizeof *w->area);
+    w->face = qrU_aligned_alloc(sizeof *w->face, nt * sizeof *w->face);
+    w->atten = QR_MALLOC((s->nmaterials + 1) * sizeof *w->atten);
+    w->emit = QR_MALLOC(nt * sizeof *w->emit);
+    w->cdf = QR_MALLOC(nt * sizeof *w->cdf);
+    w->w0 = QR_MALLOC(nt * sizeof *w->w0);
+    if (!w->area || !w->face || !w->atten || !w->emit || !w->cdf || !w->w0)
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    return QR_OK;
+}
+
+/* Areas and normals; rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-
+   weighted, and the attenuation rho / rho_bar of (3.3); the emitters, with
+   the cumulative sum of |A_k| s(Le_k) in cdf (normalized by
+   walk_emitters), their total in *emitted. */
+static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    size_t nt = s->ntriangles, ndegenerate = 0;
+    double total = 0, reflect = 0;
+    *emitted = 0;
+    for (size_t i = 0; i < nt; i++) {
+        const qr_Material *m = &s->materials[s->triangles[i].material];
+        w->area[i] = tri_normal(s, &s->triangles[i], w->face[i].n);
+        ndegenerate += w->area[i] == 0;
+        total += w->area[i];
+        reflect += w->area[i] * mean3(m->kd);
+        if (w->area[i] > 0 && mean3(m->ke) > 0) {
+            *emitted += w->area[i] * mean3(m->ke);
+            w->emit[w->nemit] = (int32_t)i;
+            w->cdf[w->nemit++] = *emitted;
+        }
+    }
+    if (nt == 0 || ndegenerate == nt)
+        return qrU_error(err, QR_EINPUT, nt ? "%s: all %zu triangles have zero "
+                         "area" : "%s: the scene has no triangles", s->name, nt);
+    if (w->nemit == 0)
+        return qrU_error(err, QR_EINPUT,
+                         "%s: the scene has no light: no face of non-zero area "
+                         "has a material with Ke > 0", s->name);
+    w->rho_bar = total > 0 ? reflect / total : 0;
+    if (w->rho_bar >= 1)
+        return qrU_error(err, QR_EINPUT,
+                         "%s: every surface reflects all light (Kd = 1): the "
+                         "Neumann series does not converge", s->name);
+    for (size_t m = 0; m < s->nmaterials; m++)
+        for (int c = 0; c < 3; c++)
+            w->atten[m][c] = w->rho_bar > 0 ? s->materials[m].kd[c] / w->rho_bar
+                                            : 0;
+    return QR_OK;
+}
+
+/* p_k = |A_k| s(Le_k) / sum, as the cumulative P(k) with its guide table;
+   w_0 = P_k / (p_k N) = pi sum Le_k / (s(Le_k) N); each emitter's frame. */
+static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    uint64_t n = w->opt->paths;
+    for (size_t k = 0; k < w->nemit; k++) {
+        const double *le = s->materials[s->triangles[w->emit[k]].material].ke;
+        w->cdf[k] /= emitted;
+        for (int c = 0; c < 3; c++)
+            w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
+    }
+    w->cdf[w->nemit - 1] = 1;
+    w->eframe = QR_MALLOC(w->nemit * sizeof *w->eframe);
+    if (!w->eframe || qrW_guide_init(&w->guide, w->cdf, w->nemit) != QR_OK)
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    for (size_t k = 0; k < w->nemit; k++)
+        frame_of(w->face[w->emit[k]].n, w->eframe[k][0], w->eframe[k][1]);
+    return QR_OK;
+}
+
+/* How many elements each triangle gets (qrE_cuts), and where its first
+   one is. */
+static int walk_elements(qrW_Walk *w, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    size_t total = 0;
+    for (size_t i = 0; i < s->ntriangles; i++) {
+        double k = qrE_cuts(s, &s->triangles[i], w->opt->subdiv,
+                            w->opt->max_edge);
+        if (k * k > (double)(QR_MAX_ELEMENTS - total))
+            return qrU_error(err, QR_EINPUT, "%s: more than %d elements; use a "
+                             "larger --max-edge or a smaller --subdiv", s->name,
+                             QR_MAX_ELEMENTS);
+        w->face[i].ksub = (uint32_t)k;
+        w->face[i].first = (uint32_t)total;  /* < QR_MAX_ELEMENTS */
+        total += (size_t)(k * k);
+    }
+    w->nelements = total;
+    return QR_OK;
+}
+
+/* The fixed-point quantum. A path continued past reflection j carries at
+   most w0_max g^j, g = max rho / rho_bar, and the schedule says how many
+   do, so the sum B of all deposits in units of w0_max is bounded in
+   advance; the unit w0_max 2^-s with 2^s B <= 2^62 keeps every sum below
+   2^62 (no overflow), and s <= 52 keeps a deposit's rounding below 2^-53
+   of w0_max's when B allows it (it does for N < 2^30 at g < 2). */
+static void walk_unit(qrW_Walk *w)
+{
+    double g = 1, w0max = 0, bound = 0;
+    for (size_t m = 0; m < w->scene->nmaterials; m++)
+        for (int c = 0; c < 3; c++) g = fmax(g, w->atten[m][c]);
+    for (size_t k = 0; k < w->nemit; k++)
+        for (int c = 0; c < 3; c++) w0max = fmax(w0max, w->w0[k][c]);
+    for (int r = 0; r < w->nranges; r++) {
+        double count = (double)(w->ranges[r].end - w->ranges[r].begin), sum = 0;
+        for (int l = 0; l <= w->ranges[r].reflections; l++) sum += pow(g, l);
+        bound += count * sum;
+    }
+    int s = (int)floor(62 - log2(fmax(bound, 1)));
+    if (s > 52) s = 52;
+    w->unit = ldexp(w0max, -s);
+    w->inv_unit = 1 / w->unit;
+}
+
+/* The paper's schedule; path 0's reflections fix the Halton dimensions. */
+static int walk_schedule(qrW_Walk *w, qr_Error *err)
+{
+    w->nranges = qr_schedule(w->opt->paths, w->rho_bar, w->ranges,
+                             QR_MAX_DIMS / 2 - 2, &w->untraced);
+    if (w->nranges < 0)
+        return qrU_error(err, QR_EINPUT,
+                         "%s: rho_bar = %.6f is so close to 1 that path 0 would "
+                         "need more than %d reflections", w->scene->name,
+                         w->rho_bar, QR_MAX_DIMS / 2 - 3);
+    w->dims = 2 * (w->nranges > 0 ? w->nranges - 1 : 0) + 4;
+    return QR_OK;
+}
+
+int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
+             qr_Error *err)
+{
+    double emitted;
+    memset(w, 0, sizeof *w);
+    w->scene = s;
+    w->opt = opt;
+    int rc = walk_alloc(w, err);
+    if (rc == QR_OK) rc = walk_reflectance(w, &emitted, err);
+    if (rc == QR_OK) rc = walk_emitters(w, emitted, err);
+    if (rc == QR_OK) rc = walk_elements(w, err);
+    if (rc == QR_OK) {
+        double t0 = qrU_seconds();
+        rc = qrB_build(&w->bvh, s, err);
+        w->build_seconds = qrU_seconds() - t0;
+    }
+    if (rc == QR_OK) rc = walk_schedule(w, err);
+    if (rc == QR_OK) {
+        walk_unit(w);
+        if (qrH_table_init(&w->halton, w->dims, opt->sequence, opt->seed))
+            rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    }
+    if (rc != QR_OK) qrW_free(w);
+    return rc;
+}
+
+/* ---- The scheduler (section 4) ------------------------------------------- */
+
+/* [Kel96] section 3.1, line by line; start is a double as in the paper. */
+int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
+                uint64_t *untraced)
+{
+    int j = 0;
+    double start = (double)n;
+    uint64_t end = n;
+    for (;;) {
+        end = (uint64_t)start;
+        start *= rho_bar;
+        if ((uint64_t)start >= end) break;
+        if (j == max) return -1;
+        ranges[j].begin = (uint64_t)start;
+        ranges[j].end = end;
+        ranges[j].reflections = j;
+        j++;
+    }
+    /* The loop stops once floor(start) no longer falls: paths 0..end-1
+       are then never traced (README, "Departures"). */
+    *untraced = end;
+    return j;
+}
+
+/* ---- One path (sections 3 and 4) ----------------------------------------- */
+
+/* cos(2 pi v) and sin(2 pi v) for v in [0, 1], without libm: w = 4 v is
+   the angle in quarter turns, exact; q = round(w) the quarter, f = w - q
+   in [-1/2, 1/2] the rest, exact too (Sterbenz), and t = f pi / 2 in
+   [-pi/4, pi/4]. There cos t and sin t are their Taylor series to t^16
+   and t^15 (the first terms left out, t^18 / 18! and t^17 / 17!, are below
+   2e-18 and 5e-17), summed by Estrin's scheme in powers of x = t^2 so that
+   the additions do not wait on one another; turning by q quarters swaps
+   and negates them, exactly. The error is below 3e-16 (tested against long
+   double); libm's cos(2 * PI * v) is off by up to 4e-16 already from
+   rounding its argument. */
+static inline void turn(double v, double *c, double *s)
+{
+    static const double sign_c[4] = {1, -1, -1, 1}, sign_s[4] = {1, 1, -1, -1};
+    double w = 4 * v;
+    int q = (int)(w + 0.5);
+    double t = (w - q) * (PI / 2);
+    double x = t * t, x2 = x * x, x4 = x2 * x2;
+    double cos_t = (1 - x * 0.5) + x2 * (1.0 / 24 - x * (1.0 / 720)) +
+                   x4 * ((1.0 / 40320 - x * (1.0 / 3628800)) +
+                         x2 * (1.0 / 479001600 - x * (1.0 / 87178291200))) +
+                   x4 * x4 * (1.0 / 20922789888000);
+    double sin_t = t * ((1 - x * (1.0 / 6)) + x2 * (1.0 / 120 - x * (1.0 / 5040)) +
+                        x4 * ((1.0 / 362880 - x * (1.0 / 39916800)) +
+                              x2 * (1.0 / 6227020800 - x * (1.0 / 1307674368000))));
+    double cs[2] = {cos_t, sin_t};
+    q &= 3;
+    *c = sign_c[q] * cs[q & 1];
+    *s = sign_s[q] * cs[(q & 1) ^ 1];
+}
+
+/* The walk's helpers are static inline: called, each would make trace_path
+   spill its live doubles around the call (every xmm register is the
+   caller's to save), about 2 ns a ray (docs/PERFORMANCE.md). The qr_
+   versions are the same, for the tests. */
+void qrW_turn(double v, double *c, double *s)
+{
+    turn(v, c, s);
+}
+
+/* A cosine-distributed direction [ALGORITHM.md section 3], theta =
+   asin(sqrt(u)), phi = 2 pi v, in two steps: l in the frame of the normal,
+   which needs only (u, v), then d = l[0] t + l[1] b + l[2] n in the frame
+   (t, b, n) of [Duff17] about the unit vector n. */
+static inline void cosine_local(double u, double v, double l[3])
+{
+    double r = sqrt(u), c, s;
+    turn(v, &c, &s);
+    l[0] = c * r;
+    l[1] = s * r;
+    l[2] = sqrt(1 - u);
+}
+
+/* d = l[0] t + l[1] b + l[2] n. */
+static inline void from_frame(const double t[3], const double b[3],
+                              const double n[3], const double l[3], double d[3])
+{
+    for (int k = 0; k < 3; k++) d[k] = l[0] * t[k] + l[1] * b[k] + l[2] * n[k];
+}
+
+static inline void to_frame(const double n[3], const double l[3], double d[3])
+{
+    double t[3], b[3];
+    frame_of(n, t, b);
+    from_frame(t, b, n, l, d);
+}
+
+void qrW_cosine_dir(const double n[3], double u, double v, double d[3])
+{
+    double l[3];
+    cosine_local(u, v, l);
+    to_frame(n, l, d);
+}
+
+/* A ray origin on triangle tri at barycentric (b1, b2), moved 1e-7 of the
+   way to the centroid. Low-discrepancy points land exactly on vertices and
+   edges (u = 0 when v_0 is a boundary of P, path 0 is all zeros), and a ray
+   from a room's corner edge would pass the floor at t = 0 and leak; inside
+   by 1e-7 of the triangle, the floor is met at t > 0, and a coplanar
+   neighbour is never met (its edge tests fail by a margin ~10^9 times the
+   rounding). The shift moves a sample by 1e-7 of an edge at most. */
+static inline void ray_origin(const qr_Scene *s, int32_t tri, double b1,
+                              double b2, double x[3])
+{
+    const double shrink = 1 - 3e-7;
+    b1 = 1e-7 + shrink * b1;
+    b2 = 1e-7 + shrink * b2;
+    const qr_Triangle *t = &s->triangles[tri];
+    const double *a = s->vertices[t->v[0]], *b = s->vertices[t->v[1]],
+                 *c = s->vertices[t->v[2]];
+    for (int k = 0; k < 3; k++)
+        x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
+}
+
+/* [CA74]: cell c covers [c / ncells, (c + 1) / ncells) and holds the
+   answer for its lower end; as cdf rises, that of any v in the cell is the
+   same or a later one, found by a short scan (with ncells >= 2 n, rarely
+   more than one step). No rounding anywhere: ncells is a power of two, so
+   c / ncells and v ncells are exact. */
+int qrW_guide_init(qrW_Guide *g, const double *cdf, size_t n)
+{
+    QR_ASSERT(n >= 1 && n <= UINT32_MAX);
+    g->cdf = cdf;
+    g->n = n;
+    g->ncells = 2;
+    while (g->ncells < 2 * n) g->ncells *= 2;
+    if (!(g->cell = QR_MALLOC(g->ncells * sizeof *g->cell))) return QR_ENOMEM;
+    for (size_t c = 0, k = 0; c < g->ncells; c++) {
+        double v = (double)c / (double)g->ncells;
+        while (k + 1 < n && cdf[k] <= v) k++;
+        g->cell[c] = (uint32_t)k;
+    }
+    return QR_OK;
+}
+
+static inline size_t guide_find(const qrW_Guide *g, double v)
+{
+    size_t c = (size_t)(v * (double)g->ncells);
+    size_t k = g->cell[c < g->ncells ? c : g->ncells - 1];
+    while (k + 1 < g->n && g->cdf[k] <= v) k++;
+    return k;
+}
+
+size_t qrW_guide_find(const qrW_Guide *g, double v)
+{
+    return guide_find(g, v);
+}
+
+/* Adds power to a fixed-point sum; the rounding depends on power alone. */
+static void deposit(const qrW_Walk *w, int64_t sum[3], const double power[3])
+{
+    for (int c = 0; c < 3; c++)
+        sum[c] += (int64_t)(power[c] * w->inv_unit + 0.5);
+}
+
+/* Traces one particle with j reflections on the numbers v[0 .. 2j+3]. */
+static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int j)
+{
+    const qr_Scene *s = w->scene;
+    double x[3], d[3], n[3], power[3];
+
+    /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
+       inside that interval. */
+    size_t k = guide_find(&w->guide, v[0]);
+    double lo = k > 0 ? w->cdf[k - 1] : 0;
+    double u = (v[0] - lo) / (w->cdf[k] - lo);
+    if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
+    int32_t tri = w->emit[k];
+
+    /* (u, v_1): start point, area preserving [SWZ96]; s = sqrt(u). */
+    double sq = sqrt(u);
+    ray_origin(s, tri, sq * (1 - v[1]), sq * v[1], x);
+    memcpy(power, w->w0[k], sizeof power);
+
+    /* (v_2, v_3): first direction, about the emitter's front normal (its
+       frame made once, in walk_init). */
+    double local[3];
+    cosine_local(v[2], v[3], local);
+    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);
+
+    for (int l = 0;; l++) {
+        qrB_Hit hit;
+        /* The next direction in its frame needs no hit: computed before
+           the cast, it runs alongside the cast's first steps instead of
+           delaying the next ray (docs/PERFORMANCE.md). */
+        double next[3] = {0, 0, 0};
+        if (l < j) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
+        tally->rays++;
+        if (!qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
+            deposit(w, tally->escaped, power);
+            return;
+        }
+        /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
+        tri = hit.tri;
+        const qrW_Face *f = &w->face[tri];
+        size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
+        deposit(w, tally->phi[e], power);
+        if (l == j) return;
+
+        /* (3.3) w *= rho(x) / rho_bar: fractional absorption. */
+        const double *at = w->atten[s->triangles[tri].material];
+        for (int c = 0; c < 3; c++) power[c] *= at[c];
+        if (power[0] == 0 && power[1] == 0 && power[2] == 0)
+            return;  /* every further deposit would add zero */
+
+        /* Reflect into the hemisphere the particle came from, with
+           (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
+        ray_origin(s, tri, hit.b1, hit.b2, x);
+        double sgn = d[0] * f->n[0] + d[1] * f->n[1] + d[2] * f->n[2] > 0 ? -1 : 1;
+        for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];
+        to_frame(n, next, d);
+    }
+}
+
+void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,
+                     double *v, uint64_t begin, uint64_t end, int j)
+{
+    int dims = 2 * j + 4;
+    if (w->opt->sequence != QR_SEQ_RANDOM) {
+        qrH_seek(h, begin, dims);
+        qrH_values(h, v);
+        for (uint64_t i = begin; i < end; i++) {
+            trace_path(w, t, v, j);
+            qrH_step(h, v);
+        }
+    } else {
+        /* Path i draws outputs i*QR_MAX_DIMS+1 .. of the drand48 stream. */
+        uint64_t x0 = qrH_lcg_seed(w->opt->seed);
+        for (uint64_t i = begin; i < end; i++) {
+            uint64_t x = qrH_lcg_skip(x0, i * QR_MAX_DIMS);
+            for (int d = 0; d < dims; d++) v[d] = qrH_lcg_next(&x);
+            trace_path(w, t, v, j);
+        }
+    }
+}
