@@ -2,6 +2,9 @@
 
 CC      ?= cc
 CXX     ?= c++
+LD      ?= ld
+OBJCOPY ?= objcopy
+AR      ?= ar
 OPT     ?= -O2
 WARN     = -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wstrict-prototypes \
            -Wmissing-prototypes -Wvla
@@ -26,6 +29,41 @@ EXP_SRC  = experiments/converge.c experiments/study.c experiments/study.h
 
 all: qmcrad
 
+# The library for embedding: one relocatable object whose only global
+# symbols are the public qr_ ones (everything else compiled with hidden
+# visibility, then made local), in libqmcrad.a. Needs GNU binutils' ld -r
+# and objcopy; elsewhere, compile the .c files with the program instead.
+LIB_OBJ = $(LIB_SRC:%.c=build/%.o)
+
+build/%.o: %.c $(LIB_HDR)
+	@mkdir -p build
+	$(CC) $(ALL_CFLAGS) -fvisibility=hidden -c -o $@ $<
+
+libqmcrad.a: $(LIB_OBJ)
+	$(LD) -r -o build/qmcrad-lib.o $(LIB_OBJ)
+	$(OBJCOPY) --localize-hidden build/qmcrad-lib.o
+	rm -f $@
+	$(AR) rcs $@ build/qmcrad-lib.o
+
+lib: libqmcrad.a
+
+# A German locale for the locale test (decimal commas), if the system has
+# none and localedef is here; without one, that test says it did not run.
+tests/locale:
+	@mkdir -p tests/locale.tmp
+	@if localedef -i de_DE -f UTF-8 tests/locale.tmp/de_DE.UTF-8 2>/dev/null || \
+	    [ -f tests/locale.tmp/de_DE.UTF-8/LC_NUMERIC ]; then \
+	    mv tests/locale.tmp tests/locale; \
+	else rm -rf tests/locale.tmp; echo "no localedef: the locale test will not run"; fi
+
+# An embedding of the library (examples/arrays.c) and the ray caster alone
+# (bvh.c and util.c): the tests run both.
+examples/arrays: examples/arrays.c qmcrad.h libqmcrad.a
+	$(CC) $(ALL_CFLAGS) -I. -o $@ examples/arrays.c libqmcrad.a $(LDLIBS)
+
+tests/caster: tests/caster.c bvh.c util.c $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm
+
 qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
 
@@ -39,7 +77,7 @@ tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HD
 # First the header as C++ (if there is a C++ compiler), then the suite under
 # the sanitizers with smaller loops (and the ray caster's plain C loops
 # instead of its SSE2 ones, so both are tested), then the whole suite.
-test: qmcrad tests/run tests/run-san $(REPLAYS)
+test: qmcrad tests/run tests/run-san tests/caster examples/arrays tests/locale $(REPLAYS)
 	./tests/fuzz/replay_obj tests/corpus/obj
 	./tests/fuzz/replay_mtl tests/corpus/mtl
 	./tests/fuzz/replay_image tests/corpus/image
@@ -110,7 +148,8 @@ fuzz: $(FUZZERS)
 	        tests/fuzz/work/$$f tests/corpus/$$f || exit 1; done
 
 clean:
-	rm -f qmcrad tests/run tests/run-san experiments/converge bench/bench cornell.elements cornell.ppm
-	rm -rf bench/conference tests/fuzz/work $(FUZZERS) $(REPLAYS)
+	rm -f qmcrad tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
+	rm -f experiments/converge bench/bench cornell.elements cornell.ppm
+	rm -rf build bench/conference tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all test check demo experiments bench fuzz valgrind clean
+.PHONY: all lib test check demo experiments bench fuzz valgrind clean

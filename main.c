@@ -191,105 +191,215 @@ static int on_preview(void *ud, const qr_Solution *partial, uint64_t remaining)
     return render_and_save(cli, partial, &stops);
 }
 
+/* ---- Options: one handler each, found by name in the table below ---- */
+
+static int set_paths(Cli *c, const char *v)
+{
+    if (parse_count(v, &c->opt.paths) || c->opt.paths < 1 ||
+        c->opt.paths > QR_MAX_PATHS)
+        return usage_error("-n: '%s' is not a whole number of paths in "
+                           "1 .. 2^36", v);
+    return 0;
+}
+
+static int set_elements(Cli *c, const char *v)
+{
+    c->elements = v;
+    return 0;
+}
+
+static int set_image(Cli *c, const char *v)
+{
+    c->image = v;
+    return 0;
+}
+
+static int set_sequence(Cli *c, const char *v)
+{
+    if (qr_sequence_parse(v, &c->opt.sequence))
+        return usage_error("--seq: unknown sequence '%s' (halton, random, "
+                           "halton-scrambled or halton-faure)", v);
+    return 0;
+}
+
+static int set_seed(Cli *c, const char *v)
+{
+    if (parse_count(v, &c->opt.seed))
+        return usage_error("--seed: '%s' is not a whole number", v);
+    return 0;
+}
+
+static int set_subdiv(Cli *c, const char *v)
+{
+    uint64_t n;
+    if (parse_count(v, &n) || n < 1 || n > 4096)
+        return usage_error("--subdiv: '%s' is not in 1 .. 4096", v);
+    c->opt.subdiv = (int)n;
+    return 0;
+}
+
+static int set_max_edge(Cli *c, const char *v)
+{
+    if (parse_real(v, &c->opt.max_edge) || !(c->opt.max_edge > 0))
+        return usage_error("--max-edge: '%s' is not a positive length", v);
+    return 0;
+}
+
+static int set_threads(Cli *c, const char *v)
+{
+    uint64_t n;
+    if (parse_count(v, &n) || n < 1 || n > 64)
+        return usage_error("-j: '%s' is not in 1 .. 64", v);
+    c->opt.threads = (int)n;
+    return 0;
+}
+
+static int set_preview(Cli *c, const char *v)
+{
+    if (parse_count(v, &c->opt.preview_every) || c->opt.preview_every < 1)
+        return usage_error("--preview-every: '%s' is not a positive number "
+                           "of paths", v);
+    return 0;
+}
+
+static int set_size(Cli *c, const char *v)
+{
+    int w, h;
+    char tail;
+    if (sscanf(v, "%dx%d%c", &w, &h, &tail) != 2 || w < 1 || h < 1 ||
+        w > QR_MAX_IMAGE || h > QR_MAX_IMAGE)
+        return usage_error("--size: '%s' is not WxH in 1 .. 16384", v);
+    c->ropt.camera.width = w;
+    c->ropt.camera.height = h;
+    return 0;
+}
+
+static int set_vec(const char *v, double dst[3], int *have)
+{
+    if (parse_vec(v, dst)) return usage_error("'%s' is not three numbers x,y,z", v);
+    *have = 1;
+    return 0;
+}
+
+static int set_eye(Cli *c, const char *v)
+{
+    return set_vec(v, c->ropt.camera.eye, &c->have_eye);
+}
+
+static int set_at(Cli *c, const char *v)
+{
+    return set_vec(v, c->ropt.camera.at, &c->have_at);
+}
+
+static int set_up(Cli *c, const char *v)
+{
+    return set_vec(v, c->ropt.camera.up, &c->have_up);
+}
+
+static int set_fov(Cli *c, const char *v)
+{
+    double x;
+    if (parse_real(v, &x) || !(x > 0 && x < 180))
+        return usage_error("--fov: '%s' is not in (0, 180)", v);
+    c->ropt.camera.fov = x;
+    return 0;
+}
+
+static int set_exposure(Cli *c, const char *v)
+{
+    if (parse_real(v, &c->exposure) || fabs(c->exposure) > 1000)
+        return usage_error("--exposure: '%s' is not a number of stops", v);
+    c->have_exposure = 1;
+    return 0;
+}
+
+static int set_aa(Cli *c, const char *v)
+{
+    uint64_t n;
+    if (parse_count(v, &n) || n < 1 || n > 16)
+        return usage_error("--aa: '%s' is not in 1 .. 16", v);
+    c->ropt.aa = (int)n;
+    return 0;
+}
+
+static int set_crease(Cli *c, const char *v)
+{
+    if (parse_real(v, &c->ropt.crease) || c->ropt.crease < 0 ||
+        c->ropt.crease > 180)
+        return usage_error("--crease: '%s' is not in 0 .. 180", v);
+    return 0;
+}
+
+static int set_quiet(Cli *c, const char *v)
+{
+    (void)v;
+    c->quiet = 1;
+    return 0;
+}
+
+static int set_flat(Cli *c, const char *v)
+{
+    (void)v;
+    c->ropt.flat = 1;
+    return 0;
+}
+
+/* --help and --version answer at once and end the run (status 0). */
+static int show_help(Cli *c, const char *v)
+{
+    (void)c;
+    (void)v;
+    fputs(usage_text, stdout);
+    return -1;
+}
+
+static int show_version(Cli *c, const char *v)
+{
+    (void)c;
+    (void)v;
+    printf("qmcrad %s\n", QR_VERSION);
+    return -1;
+}
+
+typedef struct Option {
+    const char *name;
+    int takes_value;
+    int (*set)(Cli *c, const char *value);  /* 0, 2 (usage), -1 (done) */
+} Option;
+
+static const Option options[] = {
+    {"-n", 1, set_paths},           {"--seq", 1, set_sequence},
+    {"--seed", 1, set_seed},        {"--subdiv", 1, set_subdiv},
+    {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
+    {"--elements", 1, set_elements}, {"-o", 1, set_image},
+    {"--preview-every", 1, set_preview}, {"--size", 1, set_size},
+    {"--eye", 1, set_eye},          {"--at", 1, set_at},
+    {"--up", 1, set_up},            {"--fov", 1, set_fov},
+    {"--exposure", 1, set_exposure}, {"--aa", 1, set_aa},
+    {"--crease", 1, set_crease},    {"--flat", 0, set_flat},
+    {"-q", 0, set_quiet},           {"--help", 0, show_help},
+    {"-h", 0, show_help},           {"--version", 0, show_version},
+};
+
+/* 0 to run, 2 for a usage error, -1 when --help or --version answered. */
 static int parse_args(Cli *c, int argc, char **argv)
 {
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage_text, stdout);
-            exit(0);
-        } else if (!strcmp(a, "--version")) {
-            printf("qmcrad %s\n", QR_VERSION);
-            exit(0);
-        } else if (!strcmp(a, "-q")) {
-            c->quiet = 1;
-        } else if (!strcmp(a, "--flat")) {
-            c->ropt.flat = 1;
-        } else if (a[0] == '-' && a[1]) {
-            static const char *with_value[] = {
-                "-n", "--elements", "--seq", "--seed", "--subdiv", "--max-edge",
-                "-j", "-o", "--preview-every", "--size", "--eye", "--at", "--up",
-                "--fov", "--exposure", "--aa", "--crease", NULL};
-            int known = 0;
-            for (int k = 0; with_value[k]; k++) known |= !strcmp(a, with_value[k]);
-            if (!known) return usage_error("unknown option '%s'", a);
-            if (i + 1 >= argc) return usage_error("%s needs a value", a);
-            const char *v = argv[++i];
-            uint64_t n;
-            double x;
-            int w, h;
-            char tail;
-            if (!strcmp(a, "-n")) {
-                if (parse_count(v, &c->opt.paths) || c->opt.paths < 1 ||
-                    c->opt.paths > QR_MAX_PATHS)
-                    return usage_error("-n: '%s' is not a whole number of paths "
-                                       "in 1 .. 2^36", v);
-            } else if (!strcmp(a, "--elements")) {
-                c->elements = v;
-            } else if (!strcmp(a, "-o")) {
-                c->image = v;
-            } else if (!strcmp(a, "--seq")) {
-                if (qr_sequence_parse(v, &c->opt.sequence))
-                    return usage_error("--seq: unknown sequence '%s' (halton, "
-                                       "random, halton-scrambled or "
-                                       "halton-faure)", v);
-            } else if (!strcmp(a, "--seed")) {
-                if (parse_count(v, &c->opt.seed))
-                    return usage_error("--seed: '%s' is not a whole number", v);
-            } else if (!strcmp(a, "--subdiv")) {
-                if (parse_count(v, &n) || n < 1 || n > 4096)
-                    return usage_error("--subdiv: '%s' is not in 1 .. 4096", v);
-                c->opt.subdiv = (int)n;
-            } else if (!strcmp(a, "--max-edge")) {
-                if (parse_real(v, &c->opt.max_edge) || !(c->opt.max_edge > 0))
-                    return usage_error("--max-edge: '%s' is not a positive "
-                                       "length", v);
-            } else if (!strcmp(a, "-j")) {
-                if (parse_count(v, &n) || n < 1 || n > 64)
-                    return usage_error("-j: '%s' is not in 1 .. 64", v);
-                c->opt.threads = (int)n;
-            } else if (!strcmp(a, "--preview-every")) {
-                if (parse_count(v, &c->opt.preview_every) ||
-                    c->opt.preview_every < 1)
-                    return usage_error("--preview-every: '%s' is not a "
-                                       "positive number of paths", v);
-            } else if (!strcmp(a, "--size")) {
-                if (sscanf(v, "%dx%d%c", &w, &h, &tail) != 2 || w < 1 || h < 1 ||
-                    w > QR_MAX_IMAGE || h > QR_MAX_IMAGE)
-                    return usage_error("--size: '%s' is not WxH in 1 .. 16384", v);
-                c->ropt.camera.width = w;
-                c->ropt.camera.height = h;
-            } else if (!strcmp(a, "--eye") || !strcmp(a, "--at") ||
-                       !strcmp(a, "--up")) {
-                double *dst = a[2] == 'e' ? c->ropt.camera.eye
-                            : a[2] == 'a' ? c->ropt.camera.at : c->ropt.camera.up;
-                if (parse_vec(v, dst))
-                    return usage_error("'%s' is not three numbers x,y,z", v);
-                *(a[2] == 'e' ? &c->have_eye : a[2] == 'a' ? &c->have_at
-                                                           : &c->have_up) = 1;
-            } else if (!strcmp(a, "--fov")) {
-                if (parse_real(v, &x) || !(x > 0 && x < 180))
-                    return usage_error("--fov: '%s' is not in (0, 180)", v);
-                c->ropt.camera.fov = x;
-            } else if (!strcmp(a, "--exposure")) {
-                if (parse_real(v, &c->exposure) || fabs(c->exposure) > 1000)
-                    return usage_error("--exposure: '%s' is not a number of "
-                                       "stops", v);
-                c->have_exposure = 1;
-            } else if (!strcmp(a, "--aa")) {
-                if (parse_count(v, &n) || n < 1 || n > 16)
-                    return usage_error("--aa: '%s' is not in 1 .. 16", v);
-                c->ropt.aa = (int)n;
-            } else if (!strcmp(a, "--crease")) {
-                if (parse_real(v, &c->ropt.crease) || c->ropt.crease < 0 ||
-                    c->ropt.crease > 180)
-                    return usage_error("--crease: '%s' is not in 0 .. 180", v);
-            }
-        } else if (c->scene) {
-            return usage_error("one scene only ('%s' is the second)", a);
-        } else {
+        if (a[0] != '-' || !a[1]) {  /* "-" alone is a file name */
+            if (c->scene)
+                return usage_error("one scene only ('%s' is the second)", a);
             c->scene = a;
+            continue;
         }
+        const Option *o = NULL;
+        for (size_t k = 0; k < sizeof options / sizeof *options; k++)
+            if (!strcmp(a, options[k].name)) o = &options[k];
+        if (!o) return usage_error("unknown option '%s'", a);
+        if (o->takes_value && i + 1 >= argc)
+            return usage_error("%s needs a value", a);
+        int rc = o->set(c, o->takes_value ? argv[++i] : NULL);
+        if (rc) return rc;
     }
     if (!c->scene) return usage_error("%s", "no scene given");
     if (c->opt.preview_every && !c->image)
@@ -348,7 +458,7 @@ int main(int argc, char **argv)
     c.ropt.camera.width = c.ropt.camera.height = 512;
     c.ropt.camera.fov = 40;
     int rc = parse_args(&c, argc, argv);
-    if (rc) return rc;
+    if (rc) return rc < 0 ? 0 : rc;
 
     qr_Error err;
     qr_Scene *scene = NULL;

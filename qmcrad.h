@@ -1,10 +1,10 @@
 /* qmcrad.h - quasi-Monte Carlo radiosity after A. Keller (1996), in C11.
 
-   Usage:
+   Usage (link with -lm -lpthread):
 
        qr_Error err;
-       qr_Scene *scene;
-       qr_Solution *sol;
+       qr_Scene *scene = NULL;
+       qr_Solution *sol = NULL;
        qr_Options opt = qr_options_default();
        opt.paths = 1000000;
        if (qr_scene_load(&scene, "scenes/cornell.obj", &err) != QR_OK ||
@@ -12,13 +12,15 @@
            fprintf(stderr, "%s\n", err.message);
        else
            printf("L of element 0: %g\n", sol->elements[0].L[0]);
-       qr_solution_free(sol);    (both accept NULL)
+       qr_solution_free(sol);    (both take NULL; on failure *out is NULL)
        qr_scene_free(scene);
 
    The library never prints and never exits: every call that can fail returns
    QR_OK (0) or a negative QR_E... code and leaves "file:line: what is wrong"
    in the caller's qr_Error. The caller owns what it passes in; every object
-   returned has exactly one matching _free. */
+   returned has exactly one matching _free, which takes NULL. Calls on
+   different objects may run on different threads at once; numbers are read
+   and written in the "C" locale whatever the host's (setlocale). */
 #ifndef QMCRAD_H
 #define QMCRAD_H
 
@@ -27,7 +29,17 @@
 
 #define QR_VERSION "0.1.0"
 
-/* Limits. Counts read from files are checked against these. */
+/* What the library exports. Built as libqmcrad.a (make lib) with hidden
+   visibility for everything else, these are its only global names. */
+#if defined(__GNUC__) && !defined(QR_NO_VISIBILITY)
+#define QR_API __attribute__((visibility("default")))
+#else
+#define QR_API
+#endif
+
+/* Limits; each may be overridden (-DQR_MAX_...=...) where qr_internal.h's
+   static assertions allow it. Counts read from files are checked against
+   these. */
 #ifndef QR_MAX_VERTICES
 #define QR_MAX_VERTICES 100000000
 #endif
@@ -49,12 +61,13 @@
 #define QR_MAX_IMAGE 16384   /* pixels per side */
 #endif
 /* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
-   reflections needs 2j + 4 of them (ALGORITHM.md section 3). */
+   reflections needs 2j + 4 of them (docs/ALGORITHM.md section 3), so path 0
+   has at most QR_MAX_DIMS / 2 - 3 reflections. */
 #ifndef QR_MAX_DIMS
 #define QR_MAX_DIMS 4096
 #endif
 /* Paths per solution. Below 2^36 every Halton value is exact (halton.c) and
-   the drand48 blocks of the random walk do not wrap (qmcrad.c). */
+   the drand48 blocks of the random walk do not wrap (walk.c). */
 #define QR_MAX_PATHS ((uint64_t)1 << 36)
 
 #ifdef __cplusplus
@@ -82,7 +95,7 @@ typedef struct qr_Material {
     char name[128];
     double kd[3];        /* diffuse reflectance rho, each in [0,1] (MTL Kd) */
     double ke[3];        /* emitted radiance Le, each >= 0 (MTL Ke) */
-    double ks[3];        /* kept for later use, not used by the walk */
+    double ks[3];        /* MTL Ks, Ns, Ni, d, Tr: read and kept, not used */
     double ns, ni, d, tr;
     char map_kd[256];    /* texture file named by map_Kd, "" if none */
 } qr_Material;
@@ -92,32 +105,52 @@ typedef struct qr_Triangle {
     int32_t material;
 } qr_Triangle;
 
+/* A scene as the loader or qr_scene_new makes it. qr_solve also takes one
+   filled by hand, and checks it: every index in range, every value within
+   the loader's rules. */
 typedef struct qr_Scene {
-    char name[256];              /* the file it was read from */
+    char name[256];              /* the file it was read from, for messages */
     size_t nvertices;
     double (*vertices)[3];
     size_t ntriangles;           /* in file order, polygons fanned */
     qr_Triangle *triangles;
     size_t nmaterials;
     qr_Material *materials;
-    size_t ndegenerate;          /* triangles of zero area */
+    size_t ndegenerate;          /* triangles of zero area (informative) */
     char *warnings;              /* "file:line: ...\n" lines, or NULL */
 } qr_Scene;
 
 /* How the loader reads files named inside a scene (mtllib, and map_* to see
-   whether they exist). Returns 0 and a malloc'ed buffer the caller frees, or
-   an errno value; with data == NULL it only says whether the file exists. */
+   whether they exist). Returns 0 and a buffer of *len bytes that the loader
+   frees with QR_FREE (free, unless the library was built with its own
+   QR_FREE), or an errno value; with data == NULL it only says whether the
+   file exists. qr_read_file is the one qr_scene_load uses. */
 typedef int (*qr_ReadFn)(void *ud, const char *path, char **data, size_t *len);
 
-int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err);
-int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
-                   size_t len, qr_ReadFn read, void *ud, qr_Error *err);
-int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
-                 size_t nvertices, const qr_Triangle *triangles,
-                 size_t ntriangles, const qr_Material *materials,
-                 size_t nmaterials, qr_Error *err);
-void qr_scene_free(qr_Scene *scene);
-int qr_read_file(void *ud, const char *path, char **data, size_t *len);
+/* Reads the OBJ file at path (and the MTL files it names, from its folder).
+   QR_OK and *out; or QR_EIO (unreadable), QR_EINPUT (a malformed file,
+   "file:line: what is wrong") or QR_ENOMEM, with *out NULL. Warnings go to
+   (*out)->warnings. Free with qr_scene_free. */
+QR_API int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err);
+/* The same from the len bytes at obj. name is the file the bytes came
+   from: it names the scene in messages, and mtllib files are read through
+   read(ud, ...) from name's folder (the part up to its last '/'). read may
+   be NULL if the scene names no file. */
+QR_API int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
+                          size_t len, qr_ReadFn read, void *ud, qr_Error *err);
+/* A scene from arrays, which are copied (the caller keeps its own): the
+   vertices, triangles (0-based vertex and material indices) and materials.
+   The loader's rules apply (README, "Scenes"): QR_OK and *out, or QR_EINPUT
+   ("name: triangle 5: vertex index 9 out of range (8 vertices)") or
+   QR_ENOMEM with *out NULL. Free with qr_scene_free. */
+QR_API int qr_scene_new(qr_Scene **out, const char *name,
+                        const double (*vertices)[3], size_t nvertices,
+                        const qr_Triangle *triangles, size_t ntriangles,
+                        const qr_Material *materials, size_t nmaterials,
+                        qr_Error *err);
+QR_API void qr_scene_free(qr_Scene *scene);
+/* Reads a whole file for qr_ReadFn's contract; ud is unused. */
+QR_API int qr_read_file(void *ud, const char *path, char **data, size_t *len);
 
 /* ---- Solving ----------------------------------------------------------- */
 
@@ -129,8 +162,9 @@ typedef enum qr_Sequence {
 } qr_Sequence;
 
 /* "halton", "random", "halton-scrambled", "halton-faure"; NULL if unknown. */
-const char *qr_sequence_name(qr_Sequence seq);
-int qr_sequence_parse(const char *name, qr_Sequence *seq);
+QR_API const char *qr_sequence_name(qr_Sequence seq);
+/* The sequence of that name to *seq: 0, or -1 (unknown; *seq unchanged). */
+QR_API int qr_sequence_parse(const char *name, qr_Sequence *seq);
 
 typedef struct qr_Solution qr_Solution;
 
@@ -189,15 +223,23 @@ struct qr_Solution {
     double trace_seconds;    /* the walk alone */
 };
 
-qr_Options qr_options_default(void);
-int qr_solve(qr_Solution **out, const qr_Scene *scene, const qr_Options *opt,
-             qr_Error *err);
-void qr_solution_free(qr_Solution *sol);
+/* N = 10^6, halton, one element per triangle, all paths, all CPUs. */
+QR_API qr_Options qr_options_default(void);
+/* The quasi-random walk on scene, which must outlive the call only. The
+   scene is checked first with the loader's rules (a hand-filled qr_Scene
+   too), then the options. QR_OK and *out; QR_EINPUT (a bad scene or bad
+   options), QR_ENOMEM, or QR_ESTOPPED (a callback asked to stop), with a
+   message and *out NULL. Free with qr_solution_free. */
+QR_API int qr_solve(qr_Solution **out, const qr_Scene *scene,
+                    const qr_Options *opt, qr_Error *err);
+QR_API void qr_solution_free(qr_Solution *sol);
 
-/* Writes the element table (README, "Element table"). A regular file is
-   written to a temporary file beside it and renamed into place; "-" is
-   standard output. */
-int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err);
+/* Writes the element table (README, "The element table"). A regular file
+   is written to a temporary file beside it and renamed into place; "-" is
+   standard output. QR_OK, or QR_EIO with the message (the file is then
+   left as it was). */
+QR_API int qr_solution_save(const qr_Solution *sol, const char *path,
+                            qr_Error *err);
 
 /* ---- Images ------------------------------------------------------------ */
 
@@ -219,43 +261,52 @@ typedef struct qr_RenderOptions {
     double crease;           /* degrees: normals further apart are not averaged */
 } qr_RenderOptions;
 
-qr_RenderOptions qr_render_options_default(void);
+/* Gouraud shading, crease 30 degrees, no supersampling, default camera. */
+QR_API qr_RenderOptions qr_render_options_default(void);
 /* Looks along +z at the centre of the elements' box, y up, from just far
    enough for the box's front to fill the view (README). */
-qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
-                            double fov);
-int qr_render(qr_Image **out, const qr_Solution *sol,
-              const qr_RenderOptions *opt, qr_Error *err);
-void qr_image_free(qr_Image *img);
+QR_API qr_Camera qr_camera_default(const qr_Solution *sol, int width,
+                                   int height, double fov);
+/* Draws sol's elements. QR_OK and *out; QR_EINPUT (a size beyond
+   QR_MAX_IMAGE, a degenerate camera) or QR_ENOMEM with *out NULL. Free
+   with qr_image_free. */
+QR_API int qr_render(qr_Image **out, const qr_Solution *sol,
+                     const qr_RenderOptions *opt, qr_Error *err);
+QR_API void qr_image_free(qr_Image *img);
 
 /* The exposure in stops that maps the log-average luminance of the image's
    covered pixels to 0.18; 0 for an empty image. */
-double qr_auto_exposure(const qr_Image *img);
+QR_API double qr_auto_exposure(const qr_Image *img);
 /* .ppm: 8-bit sRGB of radiance * 2^stops; .pfm: linear floats, unscaled.
-   Written to a temporary file and renamed, like the table. */
-int qr_image_save(const qr_Image *img, const char *path, double stops,
-                  qr_Error *err);
+   Written to a temporary file and renamed, like the table. QR_OK, or
+   QR_EIO / QR_ENOMEM with the message. */
+QR_API int qr_image_save(const qr_Image *img, const char *path, double stops,
+                         qr_Error *err);
 /* Reads either format back: PFM as stored, PPM as code / 255 (sRGB values,
-   not radiance). */
-int qr_image_load(qr_Image **out, const char *path, qr_Error *err);
-int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
-                   size_t len, qr_Error *err);
+   not radiance). QR_OK and *out; QR_EIO, QR_EINPUT (not such a file) or
+   QR_ENOMEM with *out NULL. Free with qr_image_free. */
+QR_API int qr_image_load(qr_Image **out, const char *path, qr_Error *err);
+/* The same from the len bytes at data; name is for messages. */
+QR_API int qr_image_parse(qr_Image **out, const char *name,
+                          const unsigned char *data, size_t len, qr_Error *err);
 
 /* ---- Building blocks, exposed for tests and reuse ---------------------- */
 
-/* The paper's scheduler (section 3.1): path i in [begin, end) of range r
-   gets ranges[r].reflections reflections. Returns the number of ranges
-   (at most max) and sets *untraced to the lowest index not traced. */
+/* The paper's scheduler ([Kel96] 3.1, docs/ALGORITHM.md section 4): path
+   i in [begin, end) of range r gets ranges[r].reflections reflections.
+   Returns the number of ranges written, or -1 if more than max would be
+   needed (rho_bar too close to 1); *untraced is the count of lowest paths
+   0 .. untraced-1 it never traces (docs/NUMERICS.md, "Departures"). */
 typedef struct qr_Range {
     uint64_t begin, end;
     int reflections;
 } qr_Range;
-int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
-                uint64_t *untraced);
+QR_API int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
+                       uint64_t *untraced);
 
-/* phi_b(i), the radical inverse of i in base b (ALGORITHM.md section 3),
-   correctly rounded to a double for 2 <= b < 65536 and i < 2^36. */
-double qr_radical_inverse(uint32_t b, uint64_t i);
+/* phi_b(i), the radical inverse of i in base b (docs/ALGORITHM.md section
+   3), correctly rounded to a double for 2 <= b < 65536 and i < 2^36. */
+QR_API double qr_radical_inverse(uint32_t b, uint64_t i);
 
 #ifdef __cplusplus
 }

@@ -95,6 +95,7 @@ static int check_materials(const qr_Scene *s, qr_Error *err)
 int qrS_validate(const qr_Scene *s, qr_Error *err)
 {
     char msg[200];
+    if (!s) return qrU_error(err, QR_EINPUT, "no scene (NULL)");
     const char *name = name_of(s);
     if (s->nvertices > QR_MAX_VERTICES || s->ntriangles > QR_MAX_TRIANGLES)
         return qrU_error(err, QR_EINPUT, "%s: %zu vertices and %zu triangles "
@@ -163,6 +164,7 @@ int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
     s->ntriangles = ntriangles;
     s->nmaterials = nmaterials;
     s->ndegenerate = qrS_degenerate(s);
+    *out = s;
     return QR_OK;
 }
 

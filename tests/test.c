@@ -6,6 +6,7 @@
    QR_TEST_QUICK=1 (the sanitizer build) shrinks the loop counts, never the
    tolerances. Run from the repository root: the CLI tests call ./qmcrad. */
 #include <errno.h>
+#include <locale.h>
 #include <math.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -86,6 +87,18 @@ static qr_Solution *solve(const qr_Scene *s, uint64_t n, qr_Sequence seq)
         return NULL;
     }
     return sol;
+}
+
+/* qr_solve with a FAIL line, not a crash, when it fails: the solution, or
+   NULL after counting the failure. */
+static qr_Solution *solved(const qr_Scene *s, const qr_Options *opt,
+                           const char *what)
+{
+    qr_Error err;
+    qr_Solution *sol;
+    int rc = qr_solve(&sol, s, opt, &err);
+    CHECK(rc == QR_OK, "%s: qr_solve: %s", what, rc == QR_OK ? "" : err.message);
+    return rc == QR_OK ? sol : NULL;
 }
 
 static uint64_t rng_state = 88172645463325252ull;
@@ -886,14 +899,15 @@ static void test_determinism(void)
     qr_Options opt = qr_options_default();
     qr_Solution *all, *p, *r;
     opt.paths = 30000;
-    qr_solve(&all, s, &opt, &err);
+    all = solved(s, &opt, "shards, all");
     opt.shard_begin = 0;
     opt.shard_end = 12345;
-    qr_solve(&p, s, &opt, &err);
+    p = solved(s, &opt, "shard 1");
     opt.shard_begin = 12345;
     opt.shard_end = 30000;
-    qr_solve(&r, s, &opt, &err);
+    r = solved(s, &opt, "shard 2");
     double worst = 0;
+    if (!all || !p || !r) goto out;
     for (size_t i = 0; i < all->nelements; i++)
         for (int c = 0; c < 3; c++) {
             double x = all->elements[i].phi[c],
@@ -902,6 +916,7 @@ static void test_determinism(void)
         }
     CHECK(worst < 1e-12, "shards differ from the whole by %g", worst);
     CHECK(all->rays == p->rays + r->rays, "shard rays add up");
+out:
     qr_solution_free(all);
     qr_solution_free(p);
     qr_solution_free(r);
@@ -1228,12 +1243,13 @@ static void test_subdivision(void)
     qr_Options opt = qr_options_default();
     qr_Solution *one, *three, *edge;
     opt.paths = 20000;
-    qr_solve(&one, s, &opt, &err);
+    one = solved(s, &opt, "subdiv 1");
     opt.subdiv = 3;
-    qr_solve(&three, s, &opt, &err);
+    three = solved(s, &opt, "subdiv 3");
     opt.subdiv = 1;
     opt.max_edge = 20;
-    qr_solve(&edge, s, &opt, &err);
+    edge = solved(s, &opt, "max-edge 20");
+    if (!one || !three || !edge) goto out;
     qr_Solution *sols[2] = {three, edge};
     for (int k = 0; k < 2; k++) {
         const qr_Solution *x = sols[k];
@@ -1286,6 +1302,7 @@ static void test_subdivision(void)
         bad += qrE_local((uint32_t)K, b1, b2) != i - first;
     }
     CHECK(bad == 0, "%d elements not found at their own centroid", bad);
+out:
     qr_solution_free(one);
     qr_solution_free(three);
     qr_solution_free(edge);
@@ -1296,8 +1313,8 @@ static void test_subdivision(void)
     opt = qr_options_default();
     opt.paths = quick ? 400000 : 2000000;
     opt.subdiv = 2;
-    qr_Solution *f;
-    if (qr_solve(&f, s, &opt, &err) == QR_OK) {
+    qr_Solution *f = solved(s, &opt, "furnace, subdiv 2");
+    if (f) {
         double worst = 0;
         for (size_t i = 0; i < f->nelements; i++)
             worst = fmax(worst, fabs(f->elements[i].L[0] / 2 - 1));
@@ -1351,11 +1368,18 @@ static void test_previews(void)
                    0, 1, NULL};
     qr_Solution *plain, *prog;
     opt.paths = 50000;
-    qr_solve(&plain, s, &opt, &err);
+    plain = solved(s, &opt, "previews, plain");
     opt.preview_every = 7000;
     opt.preview = keep_preview;
     opt.preview_ud = &pv;
-    qr_solve(&prog, s, &opt, &err);
+    prog = solved(s, &opt, "previews");
+    if (!plain || !prog) {
+        qr_solution_free(plain);
+        qr_solution_free(prog);
+        qr_image_free(pv.last);
+        qr_scene_free(s);
+        return;
+    }
     qr_Image *a = render(plain, &pv.cam), *b = render(prog, &pv.cam);
     size_t bytes = 64 * 64 * 3 * sizeof(float);
     CHECK(pv.calls == 8 && pv.last_remaining == 0, "%d previews", pv.calls);
@@ -1687,7 +1711,11 @@ static void test_study(void)
         qr_Solution *m;
         opt.sequence = QR_SEQ_HALTON_SCRAMBLED;
         opt.seed = 101 + (uint64_t)k;
-        qr_solve(&m, s, &opt, &err);
+        if (!(m = solved(s, &opt, "study master"))) {
+            if (k == 1) study_ref_free(&ref);
+            qr_scene_free(s);
+            return;
+        }
         if (k == 0) study_ref_init(&ref, m);
         study_ref_add(&ref, m, 0.5);
         qr_solution_free(m);
@@ -1708,7 +1736,7 @@ static void test_study(void)
             opt.paths = n[k];
             opt.sequence = seq;
             opt.seed = q < 3 ? 1 : (uint64_t)q - 2;
-            qr_solve(&sol, s, &opt, &err);
+            if (!(sol = solved(s, &opt, "study run"))) continue;
             study_norms(&ref, sol, norms);
             wrms[k] = norms[NORM_WRMS];
             rms[k] = norms[NORM_RMS];
@@ -2020,6 +2048,234 @@ static void test_numerics(void)
     }
 }
 
+/* ---- 16. Embedding: the library in another program ------------------------ */
+
+/* Runs cmd with its output (stdout and stderr) to out; the exit status. */
+static int run_cmd(const char *cmd, char *out, size_t len)
+{
+    char full[1024];
+    snprintf(full, sizeof full, "%s 2>&1", cmd);
+    FILE *p = popen(full, "r");
+    size_t n = p ? fread(out, 1, len - 1, p) : 0;
+    out[n] = 0;
+    int st = p ? pclose(p) : -1;
+    return st != -1 && WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+/* The caster from bvh.c + util.c alone; the example program from
+   libqmcrad.a; the library's exports; a C99 build refused. */
+static void test_linking(void)
+{
+    char out[4096];
+    int st = run_cmd("./tests/caster", out, sizeof out);
+    CHECK(st == 0 && strstr(out, "caster: 200000 rays, 0 wrong"),
+          "tests/caster (bvh.c + util.c alone): status %d: %s", st, out);
+    st = run_cmd("./examples/arrays", out, sizeof out);
+    const char *pct = strrchr(out, '(');
+    double err = 1;
+    CHECK(st == 0 && pct && sscanf(pct, "(exact %*f W, %lf%%)", &err) == 1 &&
+          fabs(err) < 0.2, "examples/arrays: status %d, error %g%%: %s", st,
+          err, out);
+    FILE *nm = popen("nm -g --defined-only libqmcrad.a 2>/dev/null", "r");
+    int names = 0, foreign = 0;
+    char line[512], first[256] = "";
+    while (nm && fgets(line, sizeof line, nm)) {
+        char addr[64], type[8], name[256];
+        if (sscanf(line, "%63s %7s %255s", addr, type, name) != 3) continue;
+        names++;
+        if (strncmp(name, "qr_", 3) != 0 && !foreign++)
+            snprintf(first, sizeof first, "%s", name);
+    }
+    if (nm && pclose(nm) == 0 && names > 0)
+        CHECK(foreign == 0 && names >= 20, "libqmcrad.a exports %d names, %d "
+              "not public (first: %s)", names, foreign, first);
+    else
+        printf("linking: no nm here; the exports of libqmcrad.a not checked\n");
+    st = run_cmd("cc -std=c99 -fsyntax-only -I. util.c", out, sizeof out);
+    CHECK(st != 0 && strstr(out, "needs a C11 compiler"),
+          "a C99 build of the library is not refused: %s", out);
+}
+
+/* Two triangles of the unit square and one facing it, as arrays. */
+static const double sq_v[6][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0},
+                                  {0, 0, 1}, {1, 1, 1}, {1, 0, 1}};
+
+static void material(qr_Material *m, const char *name, double kd, double ke)
+{
+    memset(m, 0, sizeof *m);
+    snprintf(m->name, sizeof m->name, "%s", name);
+    for (int c = 0; c < 3; c++) {
+        m->kd[c] = kd;
+        m->ke[c] = ke;
+    }
+}
+
+/* qr_scene_new and qr_solve refuse what the loader refuses, in its words. */
+static void bad_arrays(const qr_Triangle *t, const qr_Material *m,
+                       const double (*v)[3], const char *want)
+{
+    qr_Scene *s = (qr_Scene *)1;
+    qr_Error err;
+    int rc = qr_scene_new(&s, "arrays", v, 6, t, 2, m, 2, &err);
+    CHECK(rc == QR_EINPUT && !s && strstr(err.message, want),
+          "qr_scene_new: want '%s', got %d '%s'", want, rc, err.message);
+    /* The same arrays filled into a qr_Scene by hand, straight to qr_solve. */
+    qr_Scene hand = {.name = "hand", .nvertices = 6,
+                     .vertices = (double(*)[3])v, .ntriangles = 2,
+                     .triangles = (qr_Triangle *)t, .nmaterials = 2,
+                     .materials = (qr_Material *)m};
+    qr_Solution *sol = (qr_Solution *)1;
+    qr_Options opt = qr_options_default();
+    opt.paths = 100;
+    rc = qr_solve(&sol, &hand, &opt, &err);
+    CHECK(rc == QR_EINPUT && !sol && strstr(err.message, want),
+          "qr_solve of a hand-made scene: want '%s', got %d '%s'", want, rc,
+          err.message);
+}
+
+static void test_scene_arrays(void)
+{
+    qr_Triangle t[2] = {{{0, 1, 2}, 0}, {{3, 4, 5}, 1}};
+    qr_Material m[2];
+    material(&m[0], "lamp", 0.5, 1);
+    material(&m[1], "wall", 0.5, 0);
+    double v[6][3];
+    memcpy(v, sq_v, sizeof v);
+    qr_Scene *s;
+    qr_Error err;
+    int rc = qr_scene_new(&s, "arrays", (const double(*)[3])v, 6, t, 2, m, 2,
+                          &err);
+    CHECK(rc == QR_OK && s && s->nvertices == 6 && s->ntriangles == 2 &&
+          s->nmaterials == 2 && s->ndegenerate == 0 &&
+          !strcmp(s->name, "arrays"), "qr_scene_new: %d %s", rc,
+          rc ? err.message : "");
+    if (rc != QR_OK) return;
+    v[0][0] = 7;  /* copied: the scene keeps its own */
+    t[0].v[0] = 5;
+    CHECK(s->vertices[0][0] == 0 && s->triangles[0].v[0] == 0,
+          "qr_scene_new copies the arrays");
+    v[0][0] = 0;
+    t[0].v[0] = 0;
+
+    /* The same scene from OBJ text solves to the same bits. */
+    const char *obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 0 1\n"
+                      "v 1 1 1\nv 1 0 1\nusemtl lamp\nf 1 2 3\nusemtl wall\n"
+                      "f 4 5 6\n";
+    const char *mtl = "newmtl lamp\nKd 0.5\nKe 1\nnewmtl wall\nKd 0.5\n";
+    qr_Scene *o;
+    qr_Options opt = qr_options_default();
+    opt.paths = 20000;
+    if (qr_scene_parse(&o, "arrays", obj, strlen(obj), mem_read, (void *)mtl,
+                       &err) == QR_OK) {
+        qr_Solution *a = solved(s, &opt, "scene from arrays");
+        qr_Solution *b = solved(o, &opt, "scene from OBJ");
+        CHECK(a && b && a->nelements == 2 && b->nelements == 2 &&
+              !memcmp(a->elements[1].phi, b->elements[1].phi,
+                      sizeof a->elements[1].phi) && a->rays == b->rays,
+              "arrays and OBJ solve differently");
+        qr_solution_free(a);
+        qr_solution_free(b);
+        qr_scene_free(o);
+    } else {
+        CHECK(0, "the OBJ twin: %s", err.message);
+    }
+    qr_scene_free(s);
+
+    /* Every rule, in the loader's words. */
+    qr_Triangle bt[2] = {{{0, 1, 7}, 0}, {{3, 4, 5}, 1}};
+    bad_arrays(bt, m, sq_v, "triangle 0: vertex index 7 out of range (6 vertices)");
+    bt[0].v[2] = -1;
+    bad_arrays(bt, m, sq_v, "triangle 0: vertex index -1 out of range");
+    bt[0].v[2] = 2;
+    bt[1].material = 2;
+    bad_arrays(bt, m, sq_v, "triangle 1: material index 2 out of range (2 materials)");
+    bt[1].material = 1;
+    m[1].kd[1] = 1.5;
+    bad_arrays(bt, m, sq_v, "material 1 'wall': Kd 1.5 is outside [0,1] (a reflectance)");
+    m[1].kd[1] = NAN;
+    bad_arrays(bt, m, sq_v, "Kd nan is outside [0,1]");
+    m[1].kd[1] = 0.5;
+    m[0].ke[2] = -1;
+    bad_arrays(bt, m, sq_v, "material 0 'lamp': Ke -1 is negative (an emitted radiance)");
+    m[0].ke[2] = INFINITY;
+    bad_arrays(bt, m, sq_v, "Ke inf is not finite");
+    m[0].ke[2] = 1;
+    v[4][1] = NAN;
+    bad_arrays(bt, m, (const double(*)[3])v, "vertex 4: coordinate nan is not finite");
+    v[4][1] = -2e18;
+    bad_arrays(bt, m, (const double(*)[3])v, "vertex 4: coordinate -2e+18 is too large (limit 1e+18)");
+    /* The loader says the same of the same value. */
+    bad_input("mtllib bad.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n",
+              "newmtl m\nKd 0.5 1.5 0.5\nKe 1 1 1\n",
+              "bad.mtl:2: Kd 1.5 is outside [0,1] (a reflectance)");
+    CHECK(qr_solve(&(qr_Solution *){NULL}, NULL, &opt, &err) == QR_EINPUT,
+          "qr_solve of no scene");
+}
+
+/* A host in a German locale: numbers are still read and written with a
+   point. The locale comes from the system or from tests/locale, where make
+   test builds one with localedef. */
+static void test_locale(void)
+{
+    setenv("LOCPATH", "tests/locale", 1);
+    const char *got = setlocale(LC_ALL, "de_DE.UTF-8");
+    if (!got) {
+        unsetenv("LOCPATH");
+        got = setlocale(LC_ALL, "de_DE.UTF-8");
+    }
+    if (!got) {
+        printf("locale: no de_DE.UTF-8 locale here (localedef missing?); "
+               "the locale test did not run\n");
+        return;
+    }
+    char buf[32];
+    snprintf(buf, sizeof buf, "%.1f", 0.5);
+    CHECK(!strcmp(buf, "0,5"), "the German locale prints 0.5 as '%s'", buf);
+    qr_Scene *s = NULL;
+    qr_Error err;
+    const char *obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0.5 0.25 1.5\n"
+                      "v 1 1 1\nv 1 0 1\nusemtl lamp\nf 1 2 3\nusemtl wall\n"
+                      "f 4 5 6\n";
+    const char *mtl = "newmtl lamp\nKd 0.5\nKe 1.25\nnewmtl wall\nKd 0.75 0.5 0.25\n";
+    int rc = qr_scene_parse(&s, "locale.obj", obj, strlen(obj), mem_read,
+                            (void *)mtl, &err);
+    CHECK(rc == QR_OK && s->vertices[3][0] == 0.5 && s->vertices[3][2] == 1.5 &&
+          s->materials[1].kd[0] == 0.75 && s->materials[0].ke[1] == 1.25,
+          "parsed in a German locale: %s", rc ? err.message : "wrong values");
+    qr_Options opt = qr_options_default();
+    opt.paths = 5000;
+    qr_Solution *sol = rc == QR_OK ? solved(s, &opt, "locale") : NULL;
+    char de[300], c[300];
+    snprintf(de, sizeof de, "%s/de.elements", tmpdir);
+    snprintf(c, sizeof c, "%s/c.elements", tmpdir);
+    qr_Image *img = NULL, *back = NULL;
+    char pfm[300];
+    snprintf(pfm, sizeof pfm, "%s/de.pfm", tmpdir);
+    if (sol) {
+        qr_RenderOptions ro = qr_render_options_default();
+        ro.camera = qr_camera_default(sol, 8, 8, 40);
+        rc = qr_solution_save(sol, de, &err) || qr_render(&img, sol, &ro, &err) ||
+             qr_image_save(img, pfm, 0, &err) || qr_image_load(&back, pfm, &err);
+        CHECK(rc == QR_OK, "writing in a German locale: %s", err.message);
+    }
+    setlocale(LC_ALL, "C");
+    if (sol && qr_solution_save(sol, c, &err) == QR_OK) {
+        char *a = read_rows(de), *b = read_rows(c);
+        CHECK(a && b && !strcmp(a, b) && strstr(b, "# rho_bar: 0.5\n") &&
+              !strchr(strstr(b, "# paths"), ','),
+              "the table written in a German locale differs from the C one");
+        free(a);
+        free(b);
+    }
+    CHECK(!sol || (back && !memcmp(back->rgb, img->rgb, 8 * 8 * 3 * sizeof(float))),
+          "a PFM written and read in a German locale");
+    qr_image_free(img);
+    qr_image_free(back);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+    unsetenv("LOCPATH");
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -2050,6 +2306,9 @@ int main(void)
         {"interrupts", test_interrupts},
         {"hostile", test_hostile},
         {"numerics", test_numerics},
+        {"linking", test_linking},
+        {"scene_arrays", test_scene_arrays},
+        {"locale", test_locale},
     };
     int timing = getenv("QR_TEST_TIMES") != NULL;
     for (size_t k = 0; k < sizeof tests / sizeof tests[0]; k++) {
