@@ -21,7 +21,7 @@
    corners by the same formula in both triangles that share the edge, so the
    two results are exact negatives and a ray through the seam hits at least
    one of them. Every hit at t > 0 counts: the walk starts its rays strictly
-   inside a triangle (qmcrad.c, ray_origin), so a coplanar neighbour is never
+   inside a triangle (walk.c, ray_origin), so a coplanar neighbour is never
    met near t = 0, and a wall meeting the floor at a corner is met at t > 0.
 
    Box tests must never miss a box the exact test would enter. Boxes are

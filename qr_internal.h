@@ -8,12 +8,18 @@
    qrP_ ppm.c, qrR_ raster.c, qrE_ elements.c, qrW_ walk.c (macros QRH_,
    QRB_, ...). A name used in one file only is static and has no prefix.
 
+   Citations. "ALGORITHM.md section N" is a section of docs/ALGORITHM.md,
+   the method in the project's words; "[Kel96] 3.1" is a section of the
+   paper, and "(3.3)" one of its equations (ALGORITHM.md keeps the paper's
+   numbers). Every bracketed key resolves in the reference block at the top
+   of qmcrad.c.
+
    The files and the one way they depend on each other (each uses only
    files below it; qmcrad.h's types are everyone's):
 
        main.c                  the command line (public API only)
        qmcrad.c  table.c       qr_solve and its threads; the element table
-       walk.c                  section 2's quantities, the scheduler, a path
+       walk.c                  the scene's quantities, the scheduler, a path
        elements.c              the element grid of a subdivided triangle
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer
        scene.c  ppm.c          scenes from arrays, their checks; image files
@@ -333,7 +339,7 @@ static inline size_t qrE_local(uint32_t K, double b1, double b2)
 void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
                  double p[3][3]);
 
-/* ---- walk.c: section 2's quantities, the scheduler, one path ----------------- */
+/* ---- walk.c: the scene's quantities, the scheduler, one path --------------- */
 
 /* The inverse of a distribution function: for v in [0, 1), the least k
    with cdf[k] > v, or n - 1 if there is none; cdf rising (ties allowed).

@@ -1,7 +1,8 @@
 /* walk.c - the quasi-random walk of [Kel96] 3.1, one path at a time:
    the scene quantities of ALGORITHM.md section 2 (areas, rho_bar, the
-   emitters' distribution p_k), the paper's scheduler (section 4), and the
-   path itself (sections 3 and 4): v_0 chooses the emitter, (u, v_1) the
+   emitters' distribution p_k), the paper's scheduler (ALGORITHM.md section
+   4), and the path itself (ALGORITHM.md sections 3 and 4): v_0 chooses the
+   emitter, (u, v_1) the
    start point, (v_2, v_3) the first direction; the particle starts with
    w = P_k / (p_k N), deposits w on every element it hits and is attenuated
    by rho / rho_bar at each reflection (3.3) instead of being killed.
@@ -20,7 +21,7 @@
 
 _Static_assert(sizeof(qrW_Face) == 32, "a face is one aligned 32-byte record");
 
-/* ---- Scene quantities (section 2) ---------------------------------------- */
+/* ---- Scene quantities (ALGORITHM.md section 2) --------------------------- */
 
 static double mean3(const double v[3])
 {
@@ -226,9 +227,9 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
     return rc;
 }
 
-/* ---- The scheduler (section 4) ------------------------------------------- */
+/* ---- The scheduler (ALGORITHM.md section 4) ------------------------------ */
 
-/* [Kel96] section 3.1, line by line; start is a double as in the paper. */
+/* [Kel96] 3.1, line by line; start is a double as in the paper. */
 int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
                 uint64_t *untraced)
 {
@@ -251,7 +252,7 @@ int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
     return j;
 }
 
-/* ---- One path (sections 3 and 4) ----------------------------------------- */
+/* ---- One path (ALGORITHM.md sections 3 and 4) ---------------------------- */
 
 /* cos(2 pi v) and sin(2 pi v) for v in [0, 1], without libm: w = 4 v is
    the angle in quarter turns, exact; q = round(w) the quarter, f = w - q
@@ -407,7 +408,7 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
     memcpy(power, w->w0[k], sizeof power);
 
     /* (v_2, v_3): first direction, about the emitter's front normal (its
-       frame made once, in walk_init). */
+       frame made once, in walk_emitters). */
     double local[3];
     cosine_local(v[2], v[3], local);
     from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);

@@ -1,5 +1,5 @@
-/* converge.c - `make experiments`: the paper's experiment 2 (section 4 of
-   [Kel96], ALGORITHM.md section 7). The coloured Cornell box is solved at N
+/* converge.c - `make experiments`: the paper's experiment 2 ([Kel96] 4,
+   ALGORITHM.md section 7). The coloured Cornell box is solved at N
    from 10^4 to 10^6 by each deterministic sequence and by the random walk
    with 20 seeds, and compared with a master solution by five error norms
    (study.h). Writes errors.csv, one log-log SVG plot per norm (the random

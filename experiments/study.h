@@ -1,4 +1,4 @@
-/* study.h - the convergence study of the paper's section 4 (experiment 2):
+/* study.h - the convergence study of [Kel96] 4 (experiment 2):
    runs of the walk at several N against a master solution, measured by the
    paper's five error norms. Shared by experiments/converge.c (make
    experiments) and the reduced study in tests/test.c. */
