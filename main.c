@@ -229,13 +229,22 @@ static int set_seed(Cli *c, const char *v)
     return 0;
 }
 
-static int set_subdiv(Cli *c, const char *v)
+/* A whole number in 1 .. max to *dst, or the usage error of option. */
+static int set_small(const char *option, const char *v, int max, int *dst)
 {
     uint64_t n;
-    if (parse_count(v, &n) || n < 1 || n > 4096)
-        return usage_error("--subdiv: '%s' is not in 1 .. 4096", v);
-    c->opt.subdiv = (int)n;
+    if (parse_count(v, &n) || n < 1 || n > (uint64_t)max) {
+        fprintf(stderr, "qmcrad: %s: '%s' is not in 1 .. %d\n"
+                        "Try 'qmcrad --help'.\n", option, v, max);
+        return 2;
+    }
+    *dst = (int)n;
     return 0;
+}
+
+static int set_subdiv(Cli *c, const char *v)
+{
+    return set_small("--subdiv", v, 4096, &c->opt.subdiv);
 }
 
 static int set_max_edge(Cli *c, const char *v)
@@ -247,11 +256,7 @@ static int set_max_edge(Cli *c, const char *v)
 
 static int set_threads(Cli *c, const char *v)
 {
-    uint64_t n;
-    if (parse_count(v, &n) || n < 1 || n > 64)
-        return usage_error("-j: '%s' is not in 1 .. 64", v);
-    c->opt.threads = (int)n;
-    return 0;
+    return set_small("-j", v, 64, &c->opt.threads);
 }
 
 static int set_preview(Cli *c, const char *v)
@@ -315,11 +320,7 @@ static int set_exposure(Cli *c, const char *v)
 
 static int set_aa(Cli *c, const char *v)
 {
-    uint64_t n;
-    if (parse_count(v, &n) || n < 1 || n > 16)
-        return usage_error("--aa: '%s' is not in 1 .. 16", v);
-    c->ropt.aa = (int)n;
-    return 0;
+    return set_small("--aa", v, 16, &c->ropt.aa);
 }
 
 static int set_crease(Cli *c, const char *v)
@@ -441,7 +442,7 @@ static void print_summary(const Cli *c, const qr_Scene *scene,
                 (unsigned long long)sol->untraced - 1);
 }
 
-int main(int argc, char **argv)
+static void catch_signals(void)
 {
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -450,7 +451,55 @@ int main(int argc, char **argv)
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
     block_signals(0);  /* a signal pending since before the start counts too */
+}
 
+/* Solves the loaded scene with progress (and previews); 0 or 1. */
+static int solve(Cli *c, const qr_Scene *scene, qr_Solution **sol)
+{
+    qr_Error err;
+    c->start = c->last = now();
+    c->tty = isatty(2);
+    c->opt.progress = on_progress;  /* also when quiet: it answers interrupts */
+    c->opt.progress_ud = c;
+    if (c->opt.preview_every) {
+        c->opt.preview = on_preview;
+        c->opt.preview_ud = c;
+    }
+    int rc = qr_solve(sol, scene, &c->opt, &err);
+    if (c->tty && !c->quiet && now() - c->start >= 0.25)
+        fprintf(stderr, "\r%60s\r", "");
+    if (rc == QR_ESTOPPED && interrupted)
+        fprintf(stderr, "qmcrad: interrupted by signal %d: %s; no table or "
+                        "picture written%s\n", (int)interrupted, err.message,
+                c->opt.preview_every ? " (the last preview stays)" : "");
+    else if (rc != QR_OK)
+        fprintf(stderr, "%s\n", err.message);
+    return rc == QR_OK ? 0 : 1;
+}
+
+/* The table, then the picture, each with the signals blocked; 0 or 1. */
+static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
+{
+    qr_Error err;
+    block_signals(1);
+    int rc = c->elements ? qr_solution_save(sol, c->elements, &err) : QR_OK;
+    block_signals(0);
+    if (rc != QR_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        return 1;
+    }
+    if (c->image && render_and_save(c, sol, stops) != QR_OK) return 1;
+    if (interrupted) {
+        fprintf(stderr, "qmcrad: interrupted by signal %d after the outputs "
+                        "were written complete\n", (int)interrupted);
+        return 1;
+    }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    catch_signals();
     Cli c;
     memset(&c, 0, sizeof c);
     c.opt = qr_options_default();
@@ -463,56 +512,20 @@ int main(int argc, char **argv)
     qr_Error err;
     qr_Scene *scene = NULL;
     qr_Solution *sol = NULL;
-    int status = 1;
-    double t0 = now();
+    double t0 = now(), stops = 0;
     if (qr_scene_load(&scene, c.scene, &err) != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         return 1;
     }
     if (!c.quiet) print_warnings(scene->warnings);
-    c.start = c.last = now();
-    c.tty = isatty(2);
-    c.opt.progress = on_progress;  /* also when quiet: it answers interrupts */
-    c.opt.progress_ud = &c;
-    if (c.opt.preview_every) {
-        c.opt.preview = on_preview;
-        c.opt.preview_ud = &c;
-    }
-    rc = qr_solve(&sol, scene, &c.opt, &err);
-    if (c.tty && !c.quiet && now() - c.start >= 0.25)
-        fprintf(stderr, "\r%60s\r", "");
-    if (rc == QR_ESTOPPED && interrupted) {
-        fprintf(stderr, "qmcrad: interrupted by signal %d: %s; no table or "
-                        "picture written%s\n", (int)interrupted, err.message,
-                c.opt.preview_every ? " (the last preview stays)" : "");
-        goto done;
-    }
-    if (rc != QR_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        goto done;
-    }
-    block_signals(1);
-    rc = c.elements ? qr_solution_save(sol, c.elements, &err) : QR_OK;
-    block_signals(0);
-    if (rc != QR_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        goto done;
-    }
-    double stops = 0;
-    if (c.image && render_and_save(&c, sol, &stops) != QR_OK) goto done;
-    if (interrupted) {
-        fprintf(stderr, "qmcrad: interrupted by signal %d after the outputs "
-                        "were written complete\n", (int)interrupted);
-        goto done;
-    }
-    if (!c.quiet) {
+    int status = solve(&c, scene, &sol);
+    if (status == 0) status = write_outputs(&c, sol, &stops);
+    if (status == 0 && !c.quiet) {
         print_summary(&c, scene, sol, now() - t0);
         if (c.image)
             fprintf(stderr, "qmcrad: wrote %s (%dx%d, exposure %+.2f stops)\n",
                     c.image, c.ropt.camera.width, c.ropt.camera.height, stops);
     }
-    status = 0;
-done:
     qr_solution_free(sol);
     qr_scene_free(scene);
     return status;

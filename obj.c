@@ -11,7 +11,10 @@
 
    Every error names "file:line:" and stops the load; the scene is then
    freed and *out left NULL. Warnings (unknown statements, missing textures,
-   zero-area triangles) are collected in scene->warnings. */
+   zero-area triangles) are collected in scene->warnings. What a valid
+   value is (a coordinate, Kd, Ke) is scene.c's rule, shared with scenes
+   built from arrays; numbers are read in the "C" locale, so a host that
+   set a German one still reads "0.5". */
 #include <ctype.h>
 #include <errno.h>
 #include <math.h>

@@ -316,12 +316,9 @@ int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
    all at most max_edge (a double: it may exceed every limit). */
 double qrE_cuts(const qr_Scene *s, const qr_Triangle *t, int subdiv,
                 double max_edge);
-/* The element of a triangle cut K x K that holds barycentric (b1, b2):
-   row j of the grid in units of 1/K of (b1, b2) holds the upward cells
-   (i,j),(i+1,j),(i,j+1) at 2i and the downward cells (i+1,j),(i+1,j+1),
-   (i,j+1) at 2i+1, after the j(2K-j) cells of the rows below. Inline
-   here: the walk calls it at every hit, and a call would make it spill
-   its doubles around it. */
+/* The element of a triangle cut K x K that holds barycentric (b1, b2), in
+   the grid's order (elements.c). Inline here: the walk calls it at every
+   hit, and a call would make it spill its doubles around it. */
 static inline size_t qrE_local(uint32_t K, double b1, double b2)
 {
     if (K == 1) return 0;

@@ -329,6 +329,22 @@ qr_RenderOptions qr_render_options_default(void)
     return o;
 }
 
+/* Each pixel of img the mean of its aa x aa samples in the frame r. */
+static void box_filter(const qrR_Raster *r, int aa, qr_Image *img)
+{
+    for (int y = 0; y < img->height; y++)
+        for (int x = 0; x < img->width; x++)
+            for (int c = 0; c < 3; c++) {
+                double s = 0;
+                for (int j = 0; j < aa; j++)
+                    for (int i = 0; i < aa; i++)
+                        s += r->rgb[3 * ((size_t)(y * aa + j) * (size_t)r->width +
+                                         (size_t)(x * aa + i)) + (size_t)c];
+                img->rgb[3 * ((size_t)y * (size_t)img->width + (size_t)x) +
+                         (size_t)c] = (float)(s / (aa * aa));
+            }
+}
+
 int qr_render(qr_Image **out, const qr_Solution *sol,
               const qr_RenderOptions *opt, qr_Error *err)
 {
@@ -382,17 +398,7 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
         QR_FREE(img);
         return qrU_error(err, QR_ENOMEM, "out of memory");
     }
-    for (int y = 0; y < cam.height; y++)
-        for (int x = 0; x < cam.width; x++)
-            for (int c = 0; c < 3; c++) {
-                double s = 0;
-                for (int j = 0; j < aa; j++)
-                    for (int i = 0; i < aa; i++)
-                        s += r.rgb[3 * ((size_t)(y * aa + j) * (size_t)big.width +
-                                        (size_t)(x * aa + i)) + (size_t)c];
-                img->rgb[3 * ((size_t)y * (size_t)cam.width + (size_t)x) +
-                         (size_t)c] = (float)(s / (aa * aa));
-            }
+    box_filter(&r, aa, img);
     qrR_free(&r);
     *out = img;
     return QR_OK;

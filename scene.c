@@ -1,4 +1,6 @@
-/* scene.c - what a valid scene is, and scenes built from arrays.
+/* scene.c - what a valid scene is, and scenes built from arrays: the
+   triangles, reflectances rho_k and emitted radiances Le_k of ALGORITHM.md
+   section 2.
 
    The rules (README, "Scenes"): at most QR_MAX_VERTICES vertices and
    QR_MAX_TRIANGLES triangles, every coordinate finite and within
