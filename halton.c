@@ -357,6 +357,26 @@ void qrH_values(const qrH_Vector *h, double *v)
     for (int d = 0; d < h->ndims; d++) v[d] = qrH_value(h, d);
 }
 
+/* ---- Names ---------------------------------------------------------------- */
+
+static const char *const sequence_names[] = {"halton", "random",
+                                             "halton-scrambled", "halton-faure"};
+
+const char *qr_sequence_name(qr_Sequence s)
+{
+    return (unsigned)s < 4 ? sequence_names[s] : NULL;
+}
+
+int qr_sequence_parse(const char *name, qr_Sequence *seq)
+{
+    for (int k = 0; k < 4; k++)
+        if (!strcmp(name, sequence_names[k])) {
+            *seq = (qr_Sequence)k;
+            return 0;
+        }
+    return -1;
+}
+
 /* ---- drand48 -------------------------------------------------------------- */
 
 /* The stream of the random walk and of halton-scrambled's permutations:

@@ -271,24 +271,6 @@ qr_Options qr_options_default(void)
     return o;
 }
 
-static const char *const sequence_names[] = {"halton", "random",
-                                             "halton-scrambled", "halton-faure"};
-
-const char *qr_sequence_name(qr_Sequence s)
-{
-    return (unsigned)s < 4 ? sequence_names[s] : NULL;
-}
-
-int qr_sequence_parse(const char *name, qr_Sequence *seq)
-{
-    for (int k = 0; k < 4; k++)
-        if (!strcmp(name, sequence_names[k])) {
-            *seq = (qr_Sequence)k;
-            return 0;
-        }
-    return -1;
-}
-
 int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
              qr_Error *err)
 {
