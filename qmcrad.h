@@ -12,7 +12,7 @@
            fprintf(stderr, "%s\n", err.message);
        else
            printf("L of element 0: %g\n", sol->elements[0].L[0]);
-       qr_solution_free(sol);    (both take NULL; on failure *out is NULL)
+       qr_solution_free(sol);    // both take NULL, which a failure leaves
        qr_scene_free(scene);
 
    The library never prints and never exits: every call that can fail returns

@@ -2091,6 +2091,31 @@ static void test_linking(void)
               "not public (first: %s)", names, foreign, first);
     else
         printf("linking: no nm here; the exports of libqmcrad.a not checked\n");
+    /* The header's usage example, compiled as written. */
+    char *hdr;
+    size_t len;
+    if (qr_read_file(NULL, "qmcrad.h", &hdr, &len) == 0) {
+        hdr = realloc(hdr, len + 1);
+        hdr[len] = 0;
+        char *a = strstr(hdr, "Usage (link with -lm -lpthread):\n"),
+             *b = a ? strstr(a, "\n\n   The library never prints") : NULL;
+        char path[300];
+        snprintf(path, sizeof path, "%s/usage.c", tmpdir);
+        FILE *f = a && b ? fopen(path, "w") : NULL;
+        if (f) {
+            a = strchr(a, '\n') + 1;
+            fprintf(f, "#include <stdio.h>\n#include \"qmcrad.h\"\n"
+                       "int main(void)\n{\n%.*s\n    return 0;\n}\n",
+                    (int)(b - a), a);
+            fclose(f);
+        }
+        char cmd[700];
+        snprintf(cmd, sizeof cmd, "cc -std=c11 -Wall -Wextra -Werror "
+                 "-fsyntax-only -I. %s", path);
+        st = f ? run_cmd(cmd, out, sizeof out) : -1;
+        CHECK(st == 0, "the usage example of qmcrad.h does not compile: %s", out);
+        free(hdr);
+    }
     st = run_cmd("cc -std=c99 -fsyntax-only -I. util.c", out, sizeof out);
     CHECK(st != 0 && strstr(out, "needs a C11 compiler"),
           "a C99 build of the library is not refused: %s", out);
