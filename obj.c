@@ -15,7 +15,10 @@
    value is (a coordinate, Kd, Ke) is scene.c's rule, shared with scenes
    built from arrays; numbers are read in the "C" locale, so a host that
    set a German one still reads "0.5". */
-#include <ctype.h>
+/* realpath: POSIX.1-2008 with the X/Open extensions. */
+#ifndef _XOPEN_SOURCE
+#define _XOPEN_SOURCE 700
+#endif
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
@@ -26,17 +29,21 @@
 
 #define MAX_TOKENS_PER_LINE 64  /* for statements other than f */
 
+/* Warnings come one per kind and file, then a count (warn_kind). */
+enum { W_UNKNOWN, W_TEXTURE, W_REDEFINED, W_KINDS };
+
 typedef struct Parser {
     const char *file;            /* name for messages */
     int line;
     qr_Scene *scene;
     qr_Error *err;
-    size_t vcap, tcap, mcap, wlen, wcap;
+    size_t vcap, tcap, mcap, wlen, wcap, fcap;
     int material;                /* current usemtl, -1: the default */
     int default_material;        /* index of "(default)", -1 until used */
-    char unknown[8][16];         /* keywords warned about already */
-    int nunknown;
+    long wcount[W_KINDS];        /* warnings of each kind in this file */
     int oom;                     /* a warning could not be stored */
+    int32_t *mhash;              /* material index + 1 by name, 0: free */
+    size_t mhcap;                /* a power of two, at least 2 nmaterials */
 } Parser;
 
 /* ---- Small helpers ------------------------------------------------------ */
@@ -51,7 +58,7 @@ static void printable(char *s)
 
 static int fail(Parser *p, int code, const char *fmt, ...)
 {
-    char msg[400];
+    char msg[600];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
@@ -65,15 +72,13 @@ static int nomem(Parser *p)
     return fail(p, QR_ENOMEM, "out of memory");
 }
 
-static void warn(Parser *p, const char *fmt, ...)
+static void vwarn(Parser *p, const char *fmt, va_list ap)
 {
-    char msg[600];
+    char msg[5200];
     int n = p->line > 0 ? snprintf(msg, sizeof msg, "%s:%d: ", p->file, p->line)
                         : snprintf(msg, sizeof msg, "%s: ", p->file);
-    va_list ap;
-    va_start(ap, fmt);
+    if (n < 0 || (size_t)n >= sizeof msg) n = 0;
     vsnprintf(msg + n, sizeof msg - (size_t)n, fmt, ap);
-    va_end(ap);
     printable(msg);
     size_t len = strlen(msg);
     qr_Scene *s = p->scene;
@@ -93,6 +98,26 @@ static void warn(Parser *p, const char *fmt, ...)
     s->warnings[p->wlen] = 0;
 }
 
+static void warn(Parser *p, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vwarn(p, fmt, ap);
+    va_end(ap);
+}
+
+/* The first warning of its kind in a file is given; the others are
+   counted, and each_line gives the count when the file ends, so that a
+   file of 10^6 unknown statements makes two lines, not 10^6. */
+static void warn_kind(Parser *p, int kind, const char *fmt, ...)
+{
+    if (p->wcount[kind]++ > 0) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vwarn(p, fmt, ap);
+    va_end(ap);
+}
+
 /* Grows *a to hold n + 1 items of size sz; doubling keeps pushes O(1). */
 static int grow(void **a, size_t *cap, size_t n, size_t sz)
 {
@@ -106,16 +131,60 @@ static int grow(void **a, size_t *cap, size_t n, size_t sz)
     return 0;
 }
 
+/* "a.obj" under "dir/": one string from QR_MALLOC, or NULL. */
+static char *join(const char *dir, const char *name)
+{
+    size_t a = strlen(dir), b = strlen(name);
+    char *s = QR_MALLOC(a + b + 1);
+    if (s) {
+        memcpy(s, dir, a);
+        memcpy(s + a, name, b + 1);
+    }
+    return s;
+}
+
+/* Notes a file the scene was read from (scene->files); 1 if it was there
+   already, 0 if added, -1 out of memory. */
+static int note_file(Parser *p, const char *path)
+{
+    qr_Scene *s = p->scene;
+    for (size_t k = 0; k < s->nfiles; k++)
+        if (!strcmp(s->files[k], path)) return 1;
+    char *copy = join("", path);
+    if (!copy || grow((void **)&s->files, &p->fcap, s->nfiles, sizeof *s->files)) {
+        QR_FREE(copy);
+        return -1;
+    }
+    s->files[s->nfiles++] = copy;
+    return 0;
+}
+
+/* What a qr_ReadFn's answer means, for a message. */
+static const char *read_error(int e)
+{
+    return e == QR_READ_NOTREG ? "not a regular file"
+         : e == QR_READ_OUTSIDE ? "outside the scene's folder"
+         : e == QR_READ_LONGLINE ? "a line longer than the limit"
+         : strerror(e);
+}
+
+/* C's white space within a line: ' ', '\t', '\v', '\f' (the line ends
+   are gone by now), whatever the locale's isspace says. */
+static int blank(char c)
+{
+    return c == ' ' || c == '\t' || c == '\v' || c == '\f';
+}
+
 /* Splits a line into whitespace-separated tokens in place. */
 static int tokenize(char *s, char **tok, int max)
 {
     int n = 0;
     for (;;) {
-        while (*s == ' ' || *s == '\t' || *s == '\v' || *s == '\f') s++;
+        while (blank(*s)) s++;
         if (!*s) return n;
         if (n == max) return n + 1;  /* too many: the caller complains */
         tok[n++] = s;
-        while (*s && *s != ' ' && *s != '\t' && *s != '\v' && *s != '\f') s++;
+        while (*s && !blank(*s)) s++;
         if (*s) *s++ = 0;
     }
 }
@@ -149,18 +218,38 @@ static int parse_numbers(Parser *p, char **tok, int ntok, double *x,
     return QR_OK;
 }
 
-/* Calls fn on every line of buf, NUL-terminated, with CR and comments cut. */
+/* After a file: the count of the warnings of each kind given once. */
+static void warn_counts(Parser *p)
+{
+    static const char *const what[W_KINDS] = {
+        "unknown statements", "textures not found", "materials defined again"};
+    int line = p->line;
+    p->line = 0;
+    for (int k = 0; k < W_KINDS; k++)
+        if (p->wcount[k] > 1)
+            warn(p, "%ld more %s (each warned about once a file)",
+                 p->wcount[k] - 1, what[k]);
+    p->line = line;
+}
+
+/* Calls fn on every line of buf, NUL-terminated, with comments cut. A
+   line ends at "\n", "\r\n" or a lone "\r"; a UTF-8 byte-order mark at
+   the start is skipped. */
 static int each_line(Parser *p, const char *buf, size_t len,
                      int (*fn)(Parser *, char *, void *), void *ud)
 {
     size_t cap = 256;
     char *line = QR_MALLOC(cap);
     int rc = QR_OK;
+    long outer[W_KINDS];
     if (!line) return nomem(p);
+    memcpy(outer, p->wcount, sizeof outer);
+    memset(p->wcount, 0, sizeof p->wcount);
     p->line = 0;
-    for (size_t i = 0; i < len && rc == QR_OK;) {
+    size_t i = len >= 3 && !memcmp(buf, "\xEF\xBB\xBF", 3) ? 3 : 0;
+    while (i < len && rc == QR_OK) {
         size_t j = i;
-        while (j < len && buf[j] != '\n') j++;
+        while (j < len && buf[j] != '\n' && buf[j] != '\r') j++;
         size_t n = j - i;
         p->line++;
         if (n > QR_MAX_LINE) {
@@ -177,24 +266,22 @@ static int each_line(Parser *p, const char *buf, size_t len,
         memcpy(line, buf + i, n);
         line[n] = 0;
         for (size_t k = 0; k < n; k++)
-            if (line[k] == '#' || line[k] == '\r' || line[k] == 0) {
+            if (line[k] == '#' || line[k] == 0) {
                 line[k] = 0;
                 break;
             }
         rc = fn(p, line, ud);
-        i = j + 1;
+        i = j + (j + 1 < len && buf[j] == '\r' && buf[j + 1] == '\n' ? 2 : 1);
     }
     QR_FREE(line);
+    if (rc == QR_OK) warn_counts(p);
+    memcpy(p->wcount, outer, sizeof outer);
     return rc;
 }
 
 static void warn_unknown(Parser *p, const char *kw)
 {
-    for (int k = 0; k < p->nunknown; k++)
-        if (!strncmp(p->unknown[k], kw, sizeof p->unknown[k] - 1)) return;
-    if (p->nunknown < 8)
-        snprintf(p->unknown[p->nunknown++], sizeof p->unknown[0], "%s", kw);
-    warn(p, "unknown statement '%.40s' ignored", kw);
+    warn_kind(p, W_UNKNOWN, "unknown statement '%.40s' ignored", kw);
 }
 
 /* ---- MTL ----------------------------------------------------------------- */
@@ -206,22 +293,70 @@ typedef struct MtlState {
     int current;         /* material being defined, -1 before newmtl */
 } MtlState;
 
-static int find_material(const qr_Scene *s, const char *name)
+/* Material names by open addressing on their FNV-1a hash, so that a
+   usemtl costs O(1) whatever the count of materials. */
+static size_t name_hash(const char *s)
 {
-    for (size_t k = 0; k < s->nmaterials; k++)
-        if (!strcmp(s->materials[k].name, name)) return (int)k;
-    return -1;
+    uint64_t h = 14695981039346656037ull;
+    for (; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ull;
+    return (size_t)(h ^ (h >> 29));
+}
+
+/* The slot of name: where it is, or the free one where it would go. */
+static size_t material_slot(const Parser *p, const char *name)
+{
+    size_t k = name_hash(name) & (p->mhcap - 1);
+    while (p->mhash[k] &&
+           strcmp(p->scene->materials[p->mhash[k] - 1].name, name))
+        k = (k + 1) & (p->mhcap - 1);
+    return k;
+}
+
+static int find_material(const Parser *p, const char *name)
+{
+    return p->mhcap ? p->mhash[material_slot(p, name)] - 1 : -1;
+}
+
+/* Rebuilds the table at twice the material count or more. */
+static int rehash(Parser *p)
+{
+    size_t cap = 64;
+    while (cap < 2 * (p->scene->nmaterials + 1)) cap *= 2;
+    if (cap <= p->mhcap) return 0;
+    int32_t *h = qrU_calloc(cap, sizeof *h);
+    if (!h) return -1;
+    QR_FREE(p->mhash);
+    p->mhash = h;
+    p->mhcap = cap;
+    for (size_t m = 0; m < p->scene->nmaterials; m++)
+        p->mhash[material_slot(p, p->scene->materials[m].name)] = (int32_t)m + 1;
+    return 0;
 }
 
 static int add_material(Parser *p, const char *name, int *index)
 {
     qr_Scene *s = p->scene;
-    if (grow((void **)&s->materials, &p->mcap, s->nmaterials,
-             sizeof *s->materials))
+    if (s->nmaterials >= INT32_MAX - 1 ||
+        grow((void **)&s->materials, &p->mcap, s->nmaterials,
+             sizeof *s->materials) || rehash(p))
         return nomem(p);
     qrS_material_init(&s->materials[s->nmaterials], name);
     *index = (int)s->nmaterials++;
+    p->mhash[material_slot(p, name)] = (int32_t)*index + 1;
     return QR_OK;
+}
+
+/* A name that leaves the scene's folder: absolute, or with a ".." part. */
+static int outside(const char *name)
+{
+    if (name[0] == '/' || name[0] == '\\') return 1;
+    for (const char *s = name; *s;) {
+        size_t n = strcspn(s, "/\\");
+        if (n == 2 && s[0] == '.' && s[1] == '.') return 1;
+        s += n;
+        if (*s) s++;
+    }
+    return 0;
 }
 
 static int mtl_line(Parser *p, char *line, void *ud)
@@ -237,10 +372,10 @@ static int mtl_line(Parser *p, char *line, void *ud)
         if (n != 2) return fail(p, QR_EINPUT, "newmtl takes one name");
         if (strlen(tok[1]) >= sizeof p->scene->materials[0].name)
             return fail(p, QR_EINPUT, "material name too long");
-        int k = find_material(p->scene, tok[1]);
+        int k = find_material(p, tok[1]);
         if (k >= 0) {
-            warn(p, "material '%s' defined again; this definition is used",
-                 tok[1]);
+            warn_kind(p, W_REDEFINED, "material '%.40s' defined again; this "
+                      "definition is used", tok[1]);
             qrS_material_init(&p->scene->materials[k], tok[1]);
             st->current = k;
             return QR_OK;
@@ -277,10 +412,20 @@ static int mtl_line(Parser *p, char *line, void *ud)
                !strcmp(kw, "refl")) {
         if (n < 2) return fail(p, QR_EINPUT, "'%s' names no file", kw);
         const char *file = tok[n - 1];  /* options such as -bm 1 come first */
-        char path[1024];
-        snprintf(path, sizeof path, "%s%s", st->dir, file);
-        if (!st->read || st->read(st->ud, path, NULL, NULL) != 0)
-            warn(p, "texture '%.200s' not found; ignored", file);
+        char *path = join(st->dir, file);
+        if (!path || note_file(p, path) < 0) {
+            QR_FREE(path);
+            return nomem(p);
+        }
+        int e = outside(file) ? QR_READ_OUTSIDE
+              : st->read ? st->read(st->ud, path, NULL, NULL) : ENOENT;
+        QR_FREE(path);
+        if (e == ENOMEM) return nomem(p);
+        if (e) {
+            warn_kind(p, W_TEXTURE, "texture '%.200s': %s; ignored", file,
+                      read_error(e));
+            return QR_OK;
+        }
         if (!strcmp(kw, "map_Kd"))
             snprintf(m->map_kd, sizeof m->map_kd, "%s", file);
     } else {
@@ -289,33 +434,36 @@ static int mtl_line(Parser *p, char *line, void *ud)
     return QR_OK;
 }
 
-/* A name that leaves the scene's folder: absolute, or with a ".." part. */
-static int outside(const char *name)
-{
-    if (name[0] == '/' || name[0] == '\\') return 1;
-    for (const char *s = name; *s;) {
-        size_t n = strcspn(s, "/\\");
-        if (n == 2 && s[0] == '.' && s[1] == '.') return 1;
-        s += n;
-        if (*s) s++;
-    }
-    return 0;
-}
-
+/* Reads and parses the MTL file name (relative to dir), once: a second
+   mtllib of the same file reads nothing. */
 static int load_mtl(Parser *p, const char *dir, const char *name,
                     qr_ReadFn read, void *ud)
 {
-    char path[1024];
     char *data = NULL;
     size_t len = 0;
-    if (outside(name))
-        return fail(p, QR_EINPUT, "material library '%.200s' is outside the "
-                    "scene's folder", name);
-    snprintf(path, sizeof path, "%s%s", dir, name);
-    int e = read ? read(ud, path, &data, &len) : ENOENT;
-    if (e == ENOMEM) return nomem(p);
-    if (e) return fail(p, QR_EIO, "cannot read material library '%s': %s",
-                       path, strerror(e));
+    int e = outside(name) ? QR_READ_OUTSIDE : 0;
+    if (e) return fail(p, QR_EINPUT, "material library '%.200s' is outside the "
+                       "scene's folder", name);
+    char *path = join(dir, name);
+    int seen = path ? note_file(p, path) : -1;
+    if (seen != 0) {
+        QR_FREE(path);
+        return seen < 0 ? nomem(p) : QR_OK;
+    }
+    e = read ? read(ud, path, &data, &len) : ENOENT;
+    if (e == ENOMEM) {
+        QR_FREE(path);
+        return nomem(p);
+    }
+    if (e) {
+        int rc = e == QR_READ_OUTSIDE
+            ? fail(p, QR_EINPUT, "material library '%.200s' is outside the "
+                   "scene's folder", name)
+            : fail(p, QR_EIO, "cannot read material library '%s': %s", path,
+                   read_error(e));
+        QR_FREE(path);
+        return rc;
+    }
     const char *obj_file = p->file;
     int obj_line_no = p->line;
     MtlState st = {dir, read, ud, -1};
@@ -324,6 +472,7 @@ static int load_mtl(Parser *p, const char *dir, const char *name,
     p->file = obj_file;
     p->line = obj_line_no;
     QR_FREE(data);
+    QR_FREE(path);
     return rc;
 }
 
@@ -345,9 +494,14 @@ static int parse_corner(Parser *p, const char *s, int32_t *v)
     long long i = strtoll(s, &end, 10);
     if (end == s || (*end && *end != '/'))
         return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
-    for (const char *c = end; *c; c++)
-        if (!isdigit((unsigned char)*c) && *c != '/' && *c != '-')
+    int slashes = 0;
+    for (const char *c = end; *c; c++) {
+        slashes += *c == '/';
+        if ((*c < '0' || *c > '9') && *c != '/' && *c != '-')
             return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
+    }
+    if (slashes > 2)  /* v/vt/vn at most */
+        return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
     long long nv = (long long)p->scene->nvertices;
     if (i == 0)
         return fail(p, QR_EINPUT, "vertex index 0 (OBJ indices start at 1)");
@@ -366,10 +520,10 @@ static int obj_face(Parser *p, char *line, ObjState *st)
     size_t n = 0;
     char *c = line;
     for (;;) {
-        while (*c == ' ' || *c == '\t' || *c == '\v' || *c == '\f') c++;
+        while (blank(*c)) c++;
         if (!*c) break;
         char *tok = c;
-        while (*c && *c != ' ' && *c != '\t' && *c != '\v' && *c != '\f') c++;
+        while (*c && !blank(*c)) c++;
         if (*c) *c++ = 0;
         if (grow((void **)&st->face, &st->fcap, n, sizeof *st->face))
             return nomem(p);
@@ -407,9 +561,9 @@ static int obj_line(Parser *p, char *line, void *ud)
 {
     ObjState *st = ud;
     qr_Scene *s = p->scene;
-    while (*line == ' ' || *line == '\t') line++;
+    while (blank(*line)) line++;
     /* Faces can be long (10^5 corners): parse them without a token cap. */
-    if (line[0] == 'f' && (line[1] == ' ' || line[1] == '\t'))
+    if (line[0] == 'f' && blank(line[1]))
         return obj_face(p, line + 2, st);
     char *tok[MAX_TOKENS_PER_LINE];
     int n = tokenize(line, tok, MAX_TOKENS_PER_LINE);
@@ -439,7 +593,7 @@ static int obj_line(Parser *p, char *line, void *ud)
         return fail(p, QR_EINPUT, "face with 0 vertices (3 or more needed)");
     } else if (!strcmp(kw, "usemtl")) {
         if (n != 2) return fail(p, QR_EINPUT, "usemtl takes one name");
-        p->material = find_material(s, tok[1]);
+        p->material = find_material(p, tok[1]);
         if (p->material < 0)
             return fail(p, QR_EINPUT, "unknown material '%.100s'", tok[1]);
     } else if (!strcmp(kw, "mtllib")) {
@@ -473,11 +627,16 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     if (!s) return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     snprintf(s->name, sizeof s->name, "%s", name);
 
-    /* mtllib names are relative to the OBJ's folder. */
-    char dir[1024] = "";
+    /* mtllib names are relative to the OBJ's folder: name up to its last
+       '/', that included. */
     const char *slash = strrchr(name, '/');
-    if (slash && (size_t)(slash - name) + 2 < sizeof dir)
-        snprintf(dir, sizeof dir, "%.*s/", (int)(slash - name), name);
+    char *dir = join("", name);
+    if (dir) dir[slash ? (size_t)(slash - name) + 1 : 0] = 0;
+    if (!dir || note_file(&p, name) < 0) {
+        QR_FREE(dir);
+        qr_scene_free(s);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
+    }
 
     /* Numbers are read in the "C" locale, whatever the host's. */
     ObjState st = {dir, read, ud, NULL, 0};
@@ -486,6 +645,8 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     int rc = each_line(&p, obj, len, obj_line, &st);
     qrU_locale_end(&loc);
     QR_FREE(st.face);
+    QR_FREE(dir);
+    QR_FREE(p.mhash);
     if (rc) {
         qr_scene_free(s);
         return rc;
@@ -504,15 +665,44 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     return QR_OK;
 }
 
+/* qr_scene_load's reader: only regular files, only inside the scene's
+   folder after every link is followed (root, resolved), lines bounded. */
+static int read_inside(void *ud, const char *path, char **data, size_t *len)
+{
+    const char *root = ud;
+    char *real = realpath(path, NULL);
+    if (!real) return errno ? errno : ENOENT;
+    size_t n = strlen(root);
+    int inside = !strncmp(real, root, n) && (real[n] == '/' || !strcmp(root, "/"));
+    free(real);  /* realpath's own malloc */
+    if (!inside) return QR_READ_OUTSIDE;
+    return qrU_read(path, 1, QR_MAX_LINE, data, len);
+}
+
 int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
 {
     char *data;
     size_t len;
     *out = NULL;
-    int e = qr_read_file(NULL, path, &data, &len);
+    int e = qrU_read(path, 0, QR_MAX_LINE, &data, &len);
     if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    if (e == QR_READ_LONGLINE)
+        return qrU_error(err, QR_EINPUT, "%s: a line longer than %d bytes (the "
+                         "limit): not an OBJ file?", path, QR_MAX_LINE);
     if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
-    int rc = qr_scene_parse(out, path, data, len, qr_read_file, NULL, err);
+    /* The folder the scene may read from, every link resolved. */
+    const char *slash = strrchr(path, '/');
+    char *dir = join("", slash ? path : ".");
+    if (dir && slash) dir[slash == path ? 1 : (size_t)(slash - path)] = 0;
+    char *root = dir ? realpath(dir, NULL) : NULL;
+    QR_FREE(dir);
+    if (!root) {
+        QR_FREE(data);
+        return qrU_error(err, errno == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot "
+                         "resolve its folder: %s", path, strerror(errno));
+    }
+    int rc = qr_scene_parse(out, path, data, len, read_inside, root, err);
+    free(root);
     QR_FREE(data);
     return rc;
 }

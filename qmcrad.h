@@ -86,7 +86,7 @@ enum {
 
 typedef struct qr_Error {
     int code;
-    char message[512];
+    char message[5120];  /* room for a path of PATH_MAX bytes, and more */
 } qr_Error;
 
 /* ---- Scenes ------------------------------------------------------------ */
@@ -118,13 +118,22 @@ typedef struct qr_Scene {
     qr_Material *materials;
     size_t ndegenerate;          /* triangles of zero area (informative) */
     char *warnings;              /* "file:line: ...\n" lines, or NULL */
+    size_t nfiles;               /* the files it was read from: the OBJ, */
+    char **files;                /* its MTLs and the textures they name */
 } qr_Scene;
 
 /* How the loader reads files named inside a scene (mtllib, and map_* to see
    whether they exist). Returns 0 and a buffer of *len bytes that the loader
    frees with QR_FREE (free, unless the library was built with its own
-   QR_FREE), or an errno value; with data == NULL it only says whether the
-   file exists. qr_read_file is the one qr_scene_load uses. */
+   QR_FREE); or an errno value, or one of the QR_READ_ codes below; with
+   data == NULL it only says whether the file can be read. qr_read_file is
+   a plain one; qr_scene_load's also refuses what is not a regular file and
+   what resolves outside the scene's folder. */
+enum {
+    QR_READ_NOTREG = -1001,   /* not a regular file (a FIFO, a device) */
+    QR_READ_OUTSIDE = -1002,  /* resolves outside the scene's folder */
+    QR_READ_LONGLINE = -1003  /* a line longer than QR_MAX_LINE */
+};
 typedef int (*qr_ReadFn)(void *ud, const char *path, char **data, size_t *len);
 
 /* Reads the OBJ file at path (and the MTL files it names, from its folder).
@@ -149,7 +158,8 @@ QR_API int qr_scene_new(qr_Scene **out, const char *name,
                         const qr_Material *materials, size_t nmaterials,
                         qr_Error *err);
 QR_API void qr_scene_free(qr_Scene *scene);
-/* Reads a whole file for qr_ReadFn's contract; ud is unused. */
+/* Reads a whole file for qr_ReadFn's contract, stopping with
+   QR_READ_LONGLINE once a line is longer than QR_MAX_LINE; ud is unused. */
 QR_API int qr_read_file(void *ud, const char *path, char **data, size_t *len);
 
 /* ---- Solving ----------------------------------------------------------- */

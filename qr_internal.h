@@ -120,19 +120,29 @@ typedef struct qrU_Locale {
 void qrU_locale_begin(qrU_Locale *l);
 void qrU_locale_end(qrU_Locale *l);
 
-/* Atomic output: write to a temporary file beside path, rename it into
-   place on success. "-" and anything that is not a regular file are
-   written directly. */
+/* Reads the whole file at path into a buffer from QR_MALLOC: 0, *data and
+   *len; else an errno value (EISDIR for a folder), QR_READ_NOTREG when
+   regular_only and path is not a regular file (opened without blocking),
+   or, with max_line > 0, QR_READ_LONGLINE as soon as a line is longer, so
+   that /dev/zero stops after max_line bytes. data NULL: only whether it
+   opens. */
+int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
+             size_t *len);
+
+/* Atomic output (util.c): a regular file is written to a temporary file
+   beside it and renamed into place on success; "-", a symlink, a device or
+   a pipe is written through, in place. Numbers are written in the "C"
+   locale between open and close. */
 typedef struct qrU_Out {
     FILE *f;
-    char path[1024], tmp[1100];
-    int direct;
-    qrU_Locale locale;  /* numbers are written in the "C" locale */
+    char *path;         /* as given, for messages */
+    char *tmp;          /* the temporary file; NULL if written in place */
+    qrU_Locale locale;
 } qrU_Out;
-/* QR_OK or QR_EIO with the message; on success o->f is open. */
+/* QR_OK and o->f open, or QR_EIO / QR_ENOMEM with the message. */
 int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err);
 /* Closes and commits; QR_EIO if any write, the close or the rename failed
-   (the temporary file is then removed). */
+   (the temporary file is then removed, the target left as it was). */
 int qrU_out_close(qrU_Out *o, qr_Error *err);
 
 /* ---- halton.c: the walk's sequences -------------------------------------- */

@@ -177,5 +177,7 @@ void qr_scene_free(qr_Scene *scene)
     QR_FREE(scene->triangles);
     QR_FREE(scene->materials);
     QR_FREE(scene->warnings);
+    for (size_t k = 0; k < scene->nfiles; k++) QR_FREE(scene->files[k]);
+    QR_FREE(scene->files);
     QR_FREE(scene);
 }

@@ -6,14 +6,19 @@
    caster (tests/caster.c links just those two).
 
    Atomic output. A regular file is written to a temporary file beside it
-   (path.tmp.PID) and renamed into place when complete, so a reader never
-   sees half a file; "-" is standard output, and a path that is not a
-   regular file (a device, a pipe) is written in place, never replaced. */
+   and renamed into place when complete, so a reader never sees half a
+   file. The temporary file is created exclusively (O_CREAT | O_EXCL |
+   O_NOFOLLOW) under a name of 64 random bits, so nothing planted there is
+   followed or truncated, and with the replaced file's permission bits. "-"
+   is standard output; a symlink, a device or a pipe is written through,
+   in place, and never replaced: /dev/stdout stays a link, whatever it
+   points to, and a link to a regular file stays a link to it. */
 /* clock_gettime, uselocale, newlocale: POSIX, not C11. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
 #include <errno.h>
+#include <fcntl.h>
 #include <locale.h>
 #include <math.h>
 #include <stdarg.h>
@@ -32,6 +37,10 @@ int qrU_error(qr_Error *err, int code, const char *fmt, ...)
         va_start(ap, fmt);
         vsnprintf(err->message, sizeof err->message, fmt, ap);
         va_end(ap);
+        /* One clean line whatever a path or a file held: every byte that
+           is not printable ASCII (newlines, escapes, UTF-8) becomes '?'. */
+        for (char *c = err->message; *c; c++)
+            if ((unsigned char)*c < 0x20 || (unsigned char)*c > 0x7e) *c = '?';
         err->code = code;
     }
     return code;
@@ -114,34 +123,54 @@ void qrU_locale_end(qrU_Locale *l)
 
 /* ---- Files --------------------------------------------------------------- */
 
-int qr_read_file(void *ud, const char *path, char **data, size_t *len)
+/* Grows buf to hold at least need bytes; 0 or ENOMEM. */
+static int reserve(char **buf, size_t *cap, size_t need)
 {
-    (void)ud;
-    FILE *f = fopen(path, "rb");
-    if (!f) return errno ? errno : ENOENT;
+    if (need <= *cap) return 0;
+    size_t c = *cap * 2 > need ? *cap * 2 : need;
+    char *b = c > *cap ? QR_REALLOC(*buf, c) : NULL;
+    if (!b) return ENOMEM;
+    *buf = b;
+    *cap = c;
+    return 0;
+}
+
+int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
+             size_t *len)
+{
+    /* O_NONBLOCK: opening a FIFO without a writer must not wait; it is
+       refused below, or read blocking as an ordinary stream. */
+    int fd = open(path, O_RDONLY | O_CLOEXEC | (regular_only ? O_NONBLOCK : 0));
+    struct stat st;
+    if (fd < 0) return errno ? errno : ENOENT;
+    if (fstat(fd, &st) != 0 || S_ISDIR(st.st_mode) ||
+        (regular_only && !S_ISREG(st.st_mode))) {
+        int e = S_ISDIR(st.st_mode) ? EISDIR : QR_READ_NOTREG;
+        close(fd);
+        return e;
+    }
     if (!data) {  /* only asked whether it exists */
-        fclose(f);
+        close(fd);
         return 0;
     }
-    size_t cap = 1 << 16, n = 0;
+    size_t cap = 1 << 16, n = 0, line = 0;  /* bytes of the line being read */
     char *buf = QR_MALLOC(cap);
-    int e = 0;
-    while (buf) {
-        if (n == cap) {
-            char *b = cap < SIZE_MAX / 2 ? QR_REALLOC(buf, cap * 2) : NULL;
-            if (!b) { QR_FREE(buf); buf = NULL; break; }
-            buf = b;
-            cap *= 2;
-        }
-        size_t got = fread(buf + n, 1, cap - n, f);
-        n += got;
-        if (got == 0) {
-            if (ferror(f)) e = errno ? errno : EIO;
-            break;
-        }
+    int e = buf ? 0 : ENOMEM;
+    while (!e) {
+        if ((e = reserve(&buf, &cap, n + (1 << 16)))) break;
+        ssize_t got = read(fd, buf + n, cap - n);
+        if (got < 0 && errno == EINTR) continue;
+        if (got < 0) e = errno ? errno : EIO;
+        if (got <= 0) break;
+        /* The line now being read: what follows the chunk's last line end
+           (found from the chunk's end, so usually in a few bytes). */
+        size_t i = n + (size_t)got;
+        while (i > n && buf[i - 1] != '\n' && buf[i - 1] != '\r') i--;
+        line = i > n ? n + (size_t)got - i : line + (size_t)got;
+        n += (size_t)got;
+        if (max_line && line > max_line) e = QR_READ_LONGLINE;
     }
-    fclose(f);
-    if (!buf) return ENOMEM;
+    close(fd);
     if (e) {
         QR_FREE(buf);
         return e;
@@ -151,27 +180,107 @@ int qr_read_file(void *ud, const char *path, char **data, size_t *len)
     return 0;
 }
 
+int qr_read_file(void *ud, const char *path, char **data, size_t *len)
+{
+    (void)ud;
+    return qrU_read(path, 0, QR_MAX_LINE, data, len);
+}
+
+/* A string copy from QR_MALLOC, or NULL. */
+static char *dup_string(const char *s, size_t extra)
+{
+    size_t n = strlen(s);
+    char *d = QR_MALLOC(n + extra + 1);
+    if (d) memcpy(d, s, n + 1);
+    return d;
+}
+
+/* 64 bits nobody can guess from outside: /dev/urandom, or where it cannot
+   be read the clock, the process and a counter through splitmix64. */
+static uint64_t unpredictable(void)
+{
+    static _Atomic unsigned long counter;  /* only makes names differ */
+    uint64_t x = 0;
+    int fd = open("/dev/urandom", O_RDONLY | O_CLOEXEC);
+    if (fd >= 0) {
+        ssize_t n = read(fd, &x, sizeof x);
+        close(fd);
+        if (n == (ssize_t)sizeof x) return x;
+    }
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    x = (uint64_t)ts.tv_nsec ^ ((uint64_t)ts.tv_sec << 30) ^
+        ((uint64_t)getpid() << 48) ^ (uint64_t)++counter;
+    x += 0x9E3779B97F4A7C15ull;
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+    return x ^ (x >> 31);
+}
+
+/* Creates path.tmp.<16 hex digits> exclusively, never through a link, with
+   the mode of the file it will replace (or 0666 less the umask). */
+static int open_temporary(qrU_Out *o, const struct stat *old)
+{
+    size_t n = strlen(o->path);
+    if (!(o->tmp = dup_string(o->path, 21))) return ENOMEM;
+    for (int tries = 0; tries < 100; tries++) {
+        snprintf(o->tmp + n, 22, ".tmp.%016llx",
+                 (unsigned long long)unpredictable());
+        int fd = open(o->tmp, O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW |
+                      O_CLOEXEC, 0666);
+        if (fd < 0 && errno == EEXIST) continue;
+        if (fd < 0) break;
+        if (old && fchmod(fd, old->st_mode & 07777) != 0) {
+            int e = errno;
+            close(fd);
+            unlink(o->tmp);
+            return e;
+        }
+        if (!(o->f = fdopen(fd, "wb"))) {
+            int e = errno;
+            close(fd);
+            unlink(o->tmp);
+            return e;
+        }
+        return 0;
+    }
+    int e = errno ? errno : EEXIST;
+    QR_FREE(o->tmp);
+    o->tmp = NULL;
+    return e;
+}
+
 int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err)
 {
-    struct stat st;
+    struct stat st, target;
+    int e = 0;
     memset(o, 0, sizeof *o);
-    if (strlen(path) >= sizeof o->path)
-        return qrU_error(err, QR_EIO, "%s: path too long", path);
-    strcpy(o->path, path);
+    if (!(o->path = dup_string(path, 0)))
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    int exists = strcmp(path, "-") != 0 && lstat(path, &st) == 0;
     if (!strcmp(path, "-")) {
         o->f = stdout;
-        o->direct = 1;
-    } else if (stat(path, &st) == 0 && !S_ISREG(st.st_mode)) {
-        /* A device or a pipe: written in place, never replaced. */
-        o->direct = 1;
-        o->f = fopen(path, "wb");
+    } else if (exists && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
+        /* A link, a device, a pipe: written through, in place, never
+           replaced (README, "Pictures"). */
+        if (stat(path, &target) != 0) {
+            e = errno;
+        } else {
+            int fd = open(path, O_WRONLY | O_TRUNC | O_CLOEXEC);
+            o->f = fd < 0 ? NULL : fdopen(fd, "wb");
+            e = errno;
+            if (fd >= 0 && !o->f) close(fd);
+        }
     } else {
-        snprintf(o->tmp, sizeof o->tmp, "%s.tmp.%ld", path, (long)getpid());
-        o->f = fopen(o->tmp, "wb");
+        e = open_temporary(o, exists ? &st : NULL);
     }
-    if (!o->f)
-        return qrU_error(err, QR_EIO, "%s: cannot write: %s", path,
-                         strerror(errno));
+    if (!o->f) {
+        qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot write: %s",
+                  path, strerror(e ? e : EIO));
+        QR_FREE(o->path);
+        o->path = NULL;
+        return err ? err->code : QR_EIO;
+    }
     qrU_locale_begin(&o->locale);
     return QR_OK;
 }
@@ -186,14 +295,16 @@ int qrU_out_close(qrU_Out *o, qr_Error *err)
         e = errno;
     }
     o->f = NULL;
-    if (!bad && !o->direct && rename(o->tmp, o->path) != 0) {
+    if (!bad && o->tmp && rename(o->tmp, o->path) != 0) {
         bad = 1;
         e = errno;
     }
-    if (bad) {
-        if (!o->direct) remove(o->tmp);
-        return qrU_error(err, QR_EIO, "%s: write failed: %s", o->path,
-                         strerror(e ? e : EIO));
-    }
-    return QR_OK;
+    if (bad && o->tmp) unlink(o->tmp);
+    int rc = bad ? qrU_error(err, QR_EIO, "%s: write failed: %s", o->path,
+                             strerror(e ? e : EIO))
+                 : QR_OK;
+    QR_FREE(o->path);
+    QR_FREE(o->tmp);
+    o->path = o->tmp = NULL;
+    return rc;
 }
