@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -75,14 +76,31 @@ typedef struct Cli {
     int tty;
 } Cli;
 
-/* SIGINT and SIGTERM set this; the walk stops at its next block of paths,
-   and outputs are written with both signals blocked, so that an interrupt
-   never leaves a partial file. */
+/* SIGINT and SIGTERM. During the walk they set interrupted, and the walk
+   stops at its next block of paths. In the other stages, where nothing is
+   being written (loading, building, rendering), they end the run at once
+   with a line saying which stage stopped; outputs are written with both
+   signals blocked, so that an interrupt never leaves a partial file. */
 static volatile sig_atomic_t interrupted;
+/* The stage a signal ends at once; NULL: it only sets interrupted (before
+   the load, so that a signal pending at the start stops the walk at its
+   first block, and during the walk). */
+static const char *volatile stage;
 
 static void on_signal(int sig)
 {
     interrupted = sig;
+    const char *s = stage;
+    if (!s) return;
+    /* Only async-signal-safe calls here: write and _exit. */
+    static const char head[] = "qmcrad: interrupted by signal ";
+    char digits[4] = {(char)('0' + sig / 10 % 10), (char)('0' + sig % 10), 0};
+    const char *d = sig >= 10 ? digits : digits + 1;
+    if (write(2, head, sizeof head - 1) < 0 || write(2, d, strlen(d)) < 0 ||
+        write(2, " while ", 7) < 0 || write(2, s, strlen(s)) < 0) _exit(1);
+    static const char tail[] = "; nothing more written\n";
+    if (write(2, tail, sizeof tail - 1) < 0) _exit(1);
+    _exit(1);
 }
 
 static void block_signals(int block)
@@ -105,6 +123,7 @@ static int on_progress(void *ud, uint64_t done, uint64_t total)
 {
     Cli *p = ud;
     double t = now();
+    stage = NULL;  /* the walk has begun: a signal stops it at a block */
     if (interrupted) return 1;
     /* On a terminal: a line redrawn 4 times a second; in a log: every 10 s. */
     if (p->quiet || t - p->last < (p->tty ? 0.25 : 10) || done == total) return 0;
@@ -164,6 +183,8 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
 {
     qr_Error err;
     qr_Image *img;
+    const char *was = stage;
+    if (was) stage = "rendering the picture";
     qr_RenderOptions ro = cli->ropt;
     qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
                                       ro.camera.fov);
@@ -172,12 +193,14 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     if (!cli->have_up) memcpy(ro.camera.up, def.up, sizeof def.up);
     if (qr_render(&img, sol, &ro, &err) != QR_OK) {
         fprintf(stderr, "qmcrad: %s\n", err.message);
+        stage = was;
         return QR_EINPUT;
     }
     *stops = cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
     block_signals(1);
     int rc = qr_image_save(img, cli->image, *stops, &err);
     block_signals(0);
+    stage = was;
     if (rc != QR_OK) fprintf(stderr, "%s\n", err.message);
     qr_image_free(img);
     return rc;
@@ -267,13 +290,30 @@ static int set_preview(Cli *c, const char *v)
     return 0;
 }
 
+/* Digits only, at most max: no sign, no overflow, no wrap. */
+static int parse_side(const char *s, const char *end, long max, int *v)
+{
+    long x = 0;
+    if (s == end) return -1;
+    for (; s < end; s++) {
+        if (*s < '0' || *s > '9') return -1;
+        x = x * 10 + (*s - '0');
+        if (x > max) return -1;
+    }
+    *v = (int)x;
+    return 0;
+}
+
 static int set_size(Cli *c, const char *v)
 {
+    const char *x = strchr(v, 'x');
     int w, h;
-    char tail;
-    if (sscanf(v, "%dx%d%c", &w, &h, &tail) != 2 || w < 1 || h < 1 ||
-        w > QR_MAX_IMAGE || h > QR_MAX_IMAGE)
-        return usage_error("--size: '%s' is not WxH in 1 .. 16384", v);
+    if (!x || parse_side(v, x, QR_MAX_IMAGE, &w) ||
+        parse_side(x + 1, x + strlen(x), QR_MAX_IMAGE, &h) || w < 1 || h < 1) {
+        fprintf(stderr, "qmcrad: --size: '%s' is not WxH in 1 .. %d\n"
+                        "Try 'qmcrad --help'.\n", v, QR_MAX_IMAGE);
+        return 2;
+    }
     c->ropt.camera.width = w;
     c->ropt.camera.height = h;
     return 0;
@@ -403,9 +443,107 @@ static int parse_args(Cli *c, int argc, char **argv)
         if (rc) return rc;
     }
     if (!c->scene) return usage_error("%s", "no scene given");
+    if (!c->scene[0] || (c->image && !c->image[0]) ||
+        (c->elements && !c->elements[0]))
+        return usage_error("%s", "an empty file name");
     if (c->opt.preview_every && !c->image)
         return usage_error("%s", "--preview-every needs -o FILE");
+    if (c->image && c->elements && !strcmp(c->image, "-") &&
+        !strcmp(c->elements, "-"))
+        return usage_error("%s", "-o - and --elements - would both write to "
+                           "standard output");
     return 0;
+}
+
+/* ---- Outputs, checked before any work ---------------------------------- */
+
+/* Whether a and b name one file: the same device and inode where both
+   exist; where neither does, the same name in the same folder. Character
+   devices (/dev/null, a terminal) may take several outputs. */
+static int same_file(const char *a, const char *b)
+{
+    struct stat sa, sb;
+    int ea = stat(a, &sa) == 0, eb = stat(b, &sb) == 0;
+    if (ea && eb)
+        return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino &&
+               !S_ISCHR(sa.st_mode);
+    if (ea || eb) return 0;
+    const char *na = strrchr(a, '/'), *nb = strrchr(b, '/');
+    const char *ba = na ? na + 1 : a, *bb = nb ? nb + 1 : b;
+    if (strcmp(ba, bb)) return 0;
+    char da[4096], db[4096];
+    snprintf(da, sizeof da, "%.*s", na ? (int)(na - a + 1) : 1, na ? a : ".");
+    snprintf(db, sizeof db, "%.*s", nb ? (int)(nb - b + 1) : 1, nb ? b : ".");
+    return stat(da, &sa) == 0 && stat(db, &sb) == 0 && sa.st_dev == sb.st_dev &&
+           sa.st_ino == sb.st_ino;
+}
+
+/* 2 (usage) if an output is one of the inputs or the other output. */
+static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
+{
+    const char *out[2] = {c->elements, c->image};
+    for (int k = 0; k < 2; k++) {
+        if (!out[k] || !strcmp(out[k], "-")) continue;
+        for (size_t i = 0; i < n; i++)
+            if (same_file(out[k], inputs[i])) {
+                fprintf(stderr, "qmcrad: the output '%s' is the input '%s'; "
+                        "refused\n", out[k], inputs[i]);
+                return 2;
+            }
+    }
+    if (out[0] && out[1] && strcmp(out[0], "-") && same_file(out[0], out[1])) {
+        fprintf(stderr, "qmcrad: --elements '%s' and -o '%s' are the same file\n",
+                out[0], out[1]);
+        return 2;
+    }
+    return 0;
+}
+
+/* 1 if an output could not be written: a folder, a folder that does not
+   exist or is not writable, a link or device that is not writable. */
+static int outputs_writable(const Cli *c)
+{
+    const char *out[2] = {c->elements, c->image};
+    for (int k = 0; k < 2; k++) {
+        const char *p = out[k];
+        struct stat st;
+        if (!p || !strcmp(p, "-")) continue;
+        int e = 0;
+        if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode)) {
+            e = EISDIR;
+        } else if (lstat(p, &st) == 0 && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
+            if (access(p, W_OK) != 0) e = errno;
+        } else {
+            const char *slash = strrchr(p, '/');
+            char dir[4096];
+            snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - p + 1) : 1,
+                     slash ? p : ".");
+            if (stat(dir, &st) != 0) e = errno;
+            else if (!S_ISDIR(st.st_mode)) e = ENOTDIR;
+            else if (access(dir, W_OK | X_OK) != 0) e = errno;
+        }
+        if (e) {
+            fprintf(stderr, "%s: cannot write: %s\n", p, strerror(e));
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* 2 if the picture asked for could not be drawn: its size, its camera. */
+static int picture_possible(const Cli *c, const qr_Scene *scene)
+{
+    if (!c->image) return 0;
+    qr_RenderOptions ro = c->ropt;
+    qr_Camera def = qr_camera_scene(scene, ro.camera.width, ro.camera.height,
+                                    ro.camera.fov);
+    if (!c->have_at) memcpy(ro.camera.at, def.at, sizeof def.at);
+    if (!c->have_eye) memcpy(ro.camera.eye, def.eye, sizeof def.eye);
+    if (!c->have_up) memcpy(ro.camera.up, def.up, sizeof def.up);
+    qr_Error err;
+    if (qr_render_check(&ro, &err) == QR_OK) return 0;
+    fprintf(stderr, "qmcrad: %s\n", err.message);
+    return 2;
 }
 
 static void print_warnings(const char *w)
@@ -465,6 +603,8 @@ static int solve(Cli *c, const qr_Scene *scene, qr_Solution **sol)
         c->opt.preview = on_preview;
         c->opt.preview_ud = c;
     }
+    /* Signals stop the walk at its next block (on_progress). */
+    stage = "building the BVH";
     int rc = qr_solve(sol, scene, &c->opt, &err);
     if (c->tty && !c->quiet && now() - c->start >= 0.25)
         fprintf(stderr, "\r%60s\r", "");
@@ -508,17 +648,28 @@ int main(int argc, char **argv)
     c.ropt.camera.fov = 40;
     int rc = parse_args(&c, argc, argv);
     if (rc) return rc < 0 ? 0 : rc;
+    const char *scene_file = c.scene;
+    if ((rc = outputs_distinct(&c, &scene_file, 1)) || (rc = outputs_writable(&c)))
+        return rc;
 
     qr_Error err;
     qr_Scene *scene = NULL;
     qr_Solution *sol = NULL;
     double t0 = now(), stops = 0;
+    stage = "loading the scene";
     if (qr_scene_load(&scene, c.scene, &err) != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         return 1;
     }
     if (!c.quiet) print_warnings(scene->warnings);
+    rc = outputs_distinct(&c, (const char *const *)scene->files, scene->nfiles);
+    if (!rc) rc = picture_possible(&c, scene);
+    if (rc) {
+        qr_scene_free(scene);
+        return rc;
+    }
     int status = solve(&c, scene, &sol);
+    stage = "writing the outputs";
     if (status == 0) status = write_outputs(&c, sol, &stops);
     if (status == 0 && !c.quiet) {
         print_summary(&c, scene, sol, now() - t0);

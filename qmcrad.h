@@ -60,6 +60,11 @@
 #ifndef QR_MAX_IMAGE
 #define QR_MAX_IMAGE 16384   /* pixels per side */
 #endif
+/* Samples of a picture's frame, (width * aa) * (height * aa): each takes 20
+   bytes while it is drawn, so 2^26 of them 1.3 GB. */
+#ifndef QR_MAX_SAMPLES
+#define QR_MAX_SAMPLES (1 << 26)
+#endif
 /* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
    reflections needs 2j + 4 of them (docs/ALGORITHM.md section 3), so path 0
    has at most QR_MAX_DIMS / 2 - 3 reflections. */
@@ -277,6 +282,16 @@ QR_API qr_RenderOptions qr_render_options_default(void);
    enough for the box's front to fill the view (README). */
 QR_API qr_Camera qr_camera_default(const qr_Solution *sol, int width,
                                    int height, double fov);
+/* The default camera for the box of a scene's triangles: the same view
+   qr_camera_default gives its solution (to rounding), known before the
+   solve. */
+QR_API qr_Camera qr_camera_scene(const qr_Scene *scene, int width, int height,
+                                 double fov);
+/* Whether opt can be rendered, before any work: the size within
+   QR_MAX_IMAGE and QR_MAX_SAMPLES, the camera not degenerate (each case
+   its own message). QR_OK or QR_EINPUT. width 0 (the default camera) is
+   always fine. */
+QR_API int qr_render_check(const qr_RenderOptions *opt, qr_Error *err);
 /* Draws sol's elements. QR_OK and *out; QR_EINPUT (a size beyond
    QR_MAX_IMAGE, a degenerate camera) or QR_ENOMEM with *out NULL. Free
    with qr_image_free. */

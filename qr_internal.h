@@ -77,6 +77,8 @@ _Static_assert(QR_MAX_ELEMENTS <= UINT32_MAX,
                "a triangle's first element is a uint32_t (walk.c)");
 _Static_assert(QR_MAX_LINE > 0 && QR_MAX_LINE <= 0x7fffffff,
                "a line's length limit is printed as an int");
+_Static_assert(QR_MAX_SAMPLES >= 1 && QR_MAX_SAMPLES <= 0x7fffffff,
+               "a frame's sample count is printed as an int");
 _Static_assert(QR_MAX_IMAGE >= 1 && QR_MAX_IMAGE <= 65536,
                "the rasterizer's 1/256-pixel coordinates of a 2 * "
                "QR_MAX_IMAGE frame are exact in its integer edge functions");

@@ -137,20 +137,11 @@ int qrR_view_init(qrR_View *v, const qr_Camera *cam, double znear)
     return 0;
 }
 
-qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
-                            double fov)
+/* The default camera for the box lo .. hi (qr_camera_default). */
+static qr_Camera camera_for_box(const double lo[3], const double hi[3],
+                                int width, int height, double fov)
 {
     qr_Camera c;
-    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL,
-                                                            -HUGE_VAL};
-    for (size_t e = 0; e < sol->nelements; e++)
-        for (int k = 0; k < 3; k++)
-            for (int m = 0; m < 3; m++) {
-                lo[m] = fmin(lo[m], sol->elements[e].p[k][m]);
-                hi[m] = fmax(hi[m], sol->elements[e].p[k][m]);
-            }
-    if (sol->nelements == 0)
-        for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
     double aspect = (double)width / height, hx = (hi[0] - lo[0]) / 2,
            hy = (hi[1] - lo[1]) / 2, hz = (hi[2] - lo[2]) / 2;
     memset(&c, 0, sizeof c);
@@ -162,6 +153,70 @@ qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
     c.eye[2] -= fmax(d + hz, 1e-9 + hz);  /* 1e-9: a flat scene seen from a point */
     c.up[1] = 1;
     return c;
+}
+
+static void box_add(double lo[3], double hi[3], const double p[3])
+{
+    for (int m = 0; m < 3; m++) {
+        lo[m] = fmin(lo[m], p[m]);
+        hi[m] = fmax(hi[m], p[m]);
+    }
+}
+
+qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
+                            double fov)
+{
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL,
+                                                            -HUGE_VAL};
+    for (size_t e = 0; e < sol->nelements; e++)
+        for (int k = 0; k < 3; k++) box_add(lo, hi, sol->elements[e].p[k]);
+    if (sol->nelements == 0)
+        for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
+    return camera_for_box(lo, hi, width, height, fov);
+}
+
+qr_Camera qr_camera_scene(const qr_Scene *s, int width, int height, double fov)
+{
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL,
+                                                            -HUGE_VAL};
+    for (size_t t = 0; t < s->ntriangles; t++)
+        for (int k = 0; k < 3; k++)
+            box_add(lo, hi, s->vertices[s->triangles[t].v[k]]);
+    if (s->ntriangles == 0)
+        for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
+    return camera_for_box(lo, hi, width, height, fov);
+}
+
+int qr_render_check(const qr_RenderOptions *opt, qr_Error *err)
+{
+    const qr_Camera *c = &opt->camera;
+    int aa = opt->aa < 1 ? 1 : opt->aa;
+    if (c->width == 0) return QR_OK;  /* the default camera, made to fit */
+    if (c->width < 1 || c->height < 1 || c->width > QR_MAX_IMAGE ||
+        c->height > QR_MAX_IMAGE || aa > 16)
+        return qrU_error(err, QR_EINPUT, "image size %dx%d with --aa %d is not "
+                         "in 1 .. %d per side (--aa 1 .. 16)", c->width,
+                         c->height, aa, QR_MAX_IMAGE);
+    double samples = (double)c->width * aa * ((double)c->height * aa);
+    if (samples > QR_MAX_SAMPLES)
+        return qrU_error(err, QR_EINPUT, "image size %dx%d with --aa %d is %.0f "
+                         "samples, %.1f GB of frame; the limit is %d samples",
+                         c->width, c->height, aa, samples, samples * 20 / 1e9,
+                         QR_MAX_SAMPLES);
+    double f[3], r[3];
+    for (int k = 0; k < 3; k++) f[k] = c->at[k] - c->eye[k];
+    cross3(f, c->up, r);
+    if (!(dot3(f, f) > 0) || !isfinite(dot3(f, f)))
+        return qrU_error(err, QR_EINPUT, "the camera looks nowhere: eye and at "
+                         "are the same point");
+    if (!(dot3(r, r) > 0) || !isfinite(dot3(r, r)))
+        return qrU_error(err, QR_EINPUT, "the camera's up (%g,%g,%g) is along "
+                         "its view direction (or zero)", c->up[0], c->up[1],
+                         c->up[2]);
+    if (!(c->fov > 0 && c->fov < 180))
+        return qrU_error(err, QR_EINPUT, "the field of view %g is not in "
+                         "(0, 180) degrees", c->fov);
+    return QR_OK;
 }
 
 /* ---- Scan conversion -------------------------------------------------------- */
@@ -352,13 +407,10 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
     int aa = opt->aa < 1 ? 1 : opt->aa;
     *out = NULL;
     if (cam.width == 0) cam = qr_camera_default(sol, 512, 512, 40);
-    if (cam.width < 1 || cam.height < 1 || cam.width > QR_MAX_IMAGE ||
-        cam.height > QR_MAX_IMAGE || aa > 16 ||
-        (double)cam.width * aa > QR_MAX_IMAGE * 2.0 ||
-        (double)cam.height * aa > QR_MAX_IMAGE * 2.0)
-        return qrU_error(err, QR_EINPUT, "image size %dx%d with --aa %d is not "
-                        "in 1 .. %d per side", cam.width, cam.height, aa,
-                        QR_MAX_IMAGE);
+    qr_RenderOptions checked = *opt;
+    checked.camera = cam;
+    int rc = qr_render_check(&checked, err);
+    if (rc != QR_OK) return rc;
     qr_Camera big = cam;
     big.width *= aa;
     big.height *= aa;
@@ -371,7 +423,7 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
     qrR_View view;
     if (qrR_view_init(&view, &big, fmax(diag, 1e-300) * 1e-6) != 0)
         return qrU_error(err, QR_EINPUT, "the camera is degenerate (eye = at, "
-                        "up along the view, or a field of view outside 0..180)");
+                         "up along the view, or a field of view outside 0..180)");
 
     float (*col)[3] = QR_MALLOC((3 * sol->nelements + 1) * sizeof *col);
     qrR_Raster r;
