@@ -33,6 +33,7 @@
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
+#include <math.h>
 #include <pthread.h>
 #include <string.h>
 #include <unistd.h>
@@ -144,7 +145,8 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
             for (int c = 0; c < 3; c++) {
                 el->le[c] = m->ke[c];
                 el->rho[c] = m->kd[c];
-                el->phi[c] = (double)sum->phi[e][c] * w->unit * scale;
+                el->phi[c] = ldexp((double)sum->phi[e][c] * w->unit * scale,
+                                   w->ke_exp);
                 /* (3.4) L = Le + rho E / pi with E = Phi / |A| */
                 el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] /
                                                       (PI * el->area) : 0);
@@ -153,7 +155,8 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
         for (int c = 0; c < 3; c++) sol->emitted[c] += PI * w->area[t] * m->ke[c];
     }
     for (int c = 0; c < 3; c++)
-        sol->escaped[c] = (double)sum->escaped[c] * w->unit * scale;
+        sol->escaped[c] = ldexp((double)sum->escaped[c] * w->unit * scale,
+                                w->ke_exp);
     sol->rays = sum->rays;
 }
 
@@ -172,6 +175,26 @@ static void workers_free(Worker *wk, int n)
     }
     qrU_aligned_free(wk);
 }
+/* Every number of the solution finite: QR_OK, or QR_EINPUT naming the
+   first element whose radiance a double cannot hold (Le or Phi / A too
+   large). */
+static int check_finite(const qr_Solution *sol, const qr_Scene *s,
+                        qr_Error *err)
+{
+    for (size_t e = 0; e < sol->nelements; e++)
+        for (int c = 0; c < 3; c++)
+            if (!isfinite(sol->elements[e].L[c]) ||
+                !isfinite(sol->elements[e].phi[c]))
+                return qrU_error(err, QR_EINPUT, "%s: element %zu: its "
+                                 "radiance is beyond a double's range (Ke too "
+                                 "large for its area)", s->name, e);
+    for (int c = 0; c < 3; c++)
+        if (!isfinite(sol->emitted[c]) || !isfinite(sol->escaped[c]))
+            return qrU_error(err, QR_EINPUT, "%s: the emitted power is beyond "
+                             "a double's range", s->name);
+    return QR_OK;
+}
+
 static int check_options(const qr_Scene *s, const qr_Options *opt,
                          qr_Error *err)
 {
@@ -227,7 +250,7 @@ static void solution_header(qr_Solution *sol, const qrW_Walk *w, int nthreads)
     sol->max_reflections = w->nranges > 0 ? w->nranges - 1 : 0;
     sol->threads = nthreads;
     sol->rho_bar = w->rho_bar;
-    sol->unit = w->unit;
+    sol->unit = ldexp(w->unit, w->ke_exp);
     sol->build_seconds = w->build_seconds;
 }
 
@@ -303,6 +326,7 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     }
     sol->trace_seconds = qrU_seconds() - t0;
     solution_fill(sol, &w, &sum, 1);
+    if ((rc = check_finite(sol, s, err)) != QR_OK) goto done;
     *out = sol;
     sol = NULL;
 done:

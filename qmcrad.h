@@ -54,6 +54,11 @@
 #ifndef QR_MAX_COORD
 #define QR_MAX_COORD 1e18
 #endif
+/* The smallest extent of a scene's box the walk takes: below it the ray
+   caster's float boxes could not tell its triangles apart. */
+#ifndef QR_MIN_EXTENT
+#define QR_MIN_EXTENT 1e-18
+#endif
 #ifndef QR_MAX_LINE
 #define QR_MAX_LINE (64 << 20)   /* bytes in one line of an OBJ or MTL file */
 #endif

@@ -395,7 +395,8 @@ typedef struct qrW_Walk {
     qrW_Guide guide;         /* the emitter of v0, by the cdf */
     double (*w0)[3];         /* P_k / (p_k N), the starting power */
     double (*eframe)[2][3];  /* the frame (t, b) about emitter k's normal */
-    double unit, inv_unit;   /* fixed-point quantum of the power sums */
+    double unit, inv_unit;   /* fixed-point quantum of the power sums, */
+    int ke_exp;              /* in units of 2^ke_exp (walk.c, ke_scaled) */
     qr_Range ranges[QR_MAX_DIMS / 2];
     int nranges;
     uint64_t untraced;

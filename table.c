@@ -7,6 +7,20 @@
    host chose, so that the bytes depend on the solution alone. */
 #include "qr_internal.h"
 
+/* x, but 0 for -0: in round-to-nearest -0 + 0 is +0, and every other x
+   is unchanged, so "-0" is never printed. */
+static double unsigned_zero(double x)
+{
+    return x + 0.0;
+}
+
+/* Three values as " %.9g %.9g %.9g". */
+static void put3(FILE *f, const double v[3])
+{
+    fprintf(f, " %.9g %.9g %.9g", unsigned_zero(v[0]), unsigned_zero(v[1]),
+            unsigned_zero(v[2]));
+}
+
 int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
 {
     qrU_Out o;
@@ -26,19 +40,21 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "# elements: %zu\n", sol->nelements);
     fprintf(f, "# untraced_paths: %llu\n", (unsigned long long)sol->untraced);
     fprintf(f, "# max_reflections: %d\n", sol->max_reflections);
-    fprintf(f, "# emitted: %.9g %.9g %.9g\n", sol->emitted[0], sol->emitted[1],
-            sol->emitted[2]);
-    fprintf(f, "# escaped: %.9g %.9g %.9g\n", sol->escaped[0], sol->escaped[1],
-            sol->escaped[2]);
+    fprintf(f, "# emitted:");
+    put3(f, sol->emitted);
+    fprintf(f, "\n# escaped:");
+    put3(f, sol->escaped);
+    fputc('\n', f);
     fprintf(f, "# power_unit: %.9g\n", sol->unit);
     fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
                "phi_r phi_g phi_b L_r L_g L_b\n");
     for (size_t i = 0; i < sol->nelements; i++) {
         const qr_Element *e = &sol->elements[i];
-        fprintf(f, "%zu %d %.9g", i, e->tri, e->area);
-        const double *cols[4] = {e->le, e->rho, e->phi, e->L};
-        for (int k = 0; k < 4; k++)
-            fprintf(f, " %.9g %.9g %.9g", cols[k][0], cols[k][1], cols[k][2]);
+        fprintf(f, "%zu %d %.9g", i, e->tri, unsigned_zero(e->area));
+        put3(f, e->le);
+        put3(f, e->rho);
+        put3(f, e->phi);
+        put3(f, e->L);
         fputc('\n', f);
     }
     return qrU_out_close(&o, err);

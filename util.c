@@ -49,17 +49,29 @@ int qrU_error(qr_Error *err, int code, const char *fmt, ...)
 double qrU_unit_normal(const double a[3], const double b[3], const double c[3],
                        double n[3])
 {
-    double e1[3], e2[3];
+    /* The edges scaled by 2^-s, s the exponent of their largest component,
+       so that the squares below neither underflow (a triangle 1e-100
+       across) nor overflow; a power of two scales exactly, so the normal
+       and the length are the same bits as unscaled wherever those do not
+       underflow. */
+    double e1[3], e2[3], m = 0;
+    int s = 0;
     for (int k = 0; k < 3; k++) {
         e1[k] = b[k] - a[k];
         e2[k] = c[k] - a[k];
+        m = fmax(m, fmax(fabs(e1[k]), fabs(e2[k])));
+    }
+    if (m > 0 && isfinite(m)) frexp(m, &s);
+    for (int k = 0; k < 3; k++) {
+        e1[k] = ldexp(e1[k], -s);
+        e2[k] = ldexp(e2[k], -s);
     }
     n[0] = e1[1] * e2[2] - e1[2] * e2[1];
     n[1] = e1[2] * e2[0] - e1[0] * e2[2];
     n[2] = e1[0] * e2[1] - e1[1] * e2[0];
     double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
-    return len;
+    return ldexp(len, 2 * s);
 }
 
 double qrU_seconds(void)

@@ -80,6 +80,26 @@ static int walk_alloc(qrW_Walk *w, qr_Error *err)
     return QR_OK;
 }
 
+/* Emission is computed in units of 2^ke_exp, the power of two at or just
+   above the brightest Ke, so that Ke = 1e300 and Ke = 1e-300 are walked
+   as Ke near 1: the scaling is exact, so for every other Ke the numbers
+   are the same bits as unscaled, and the results are scaled back by
+   2^ke_exp, exactly, in qmcrad.c. */
+static void ke_scaled(const qrW_Walk *w, const double ke[3], double out[3])
+{
+    for (int c = 0; c < 3; c++) out[c] = ldexp(ke[c], -w->ke_exp);
+}
+
+static int ke_exponent(const qr_Scene *s)
+{
+    double m = 0;
+    int e = 0;
+    for (size_t k = 0; k < s->nmaterials; k++)
+        for (int c = 0; c < 3; c++) m = fmax(m, s->materials[k].ke[c]);
+    if (m > 0) frexp(m, &e);
+    return e;
+}
+
 /* Areas and normals; rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-
    weighted, and the attenuation rho / rho_bar of (3.3); the emitters, with
    the cumulative sum of |A_k| s(Le_k) in cdf (normalized by
@@ -88,20 +108,39 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
 {
     const qr_Scene *s = w->scene;
     size_t nt = s->ntriangles, ndegenerate = 0;
-    double total = 0, reflect = 0;
+    double total = 0, reflect = 0, brightest = 0, lo[3], hi[3];
+    for (int k = 0; k < 3; k++) lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
     *emitted = 0;
     for (size_t i = 0; i < nt; i++) {
         const qr_Material *m = &s->materials[s->triangles[i].material];
+        double ke[3];
+        ke_scaled(w, m->ke, ke);
         w->area[i] = tri_normal(s, &s->triangles[i], w->face[i].n);
         ndegenerate += w->area[i] == 0;
         total += w->area[i];
         reflect += w->area[i] * mean3(m->kd);
-        if (w->area[i] > 0 && mean3(m->ke) > 0) {
-            *emitted += w->area[i] * mean3(m->ke);
+        for (int v = 0; v < 3; v++)
+            for (int k = 0; k < 3; k++) {
+                lo[k] = fmin(lo[k], s->vertices[s->triangles[i].v[v]][k]);
+                hi[k] = fmax(hi[k], s->vertices[s->triangles[i].v[v]][k]);
+            }
+        if (w->area[i] > 0 && mean3(ke) > 0) {
+            *emitted += w->area[i] * mean3(ke);
+            brightest += w->area[i] * fmax(ke[0], fmax(ke[1], ke[2]));
             w->emit[w->nemit] = (int32_t)i;
             w->cdf[w->nemit++] = *emitted;
         }
     }
+    double extent = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
+    if (nt > 0 && !(extent >= QR_MIN_EXTENT))
+        return qrU_error(err, QR_EINPUT, "%s: the scene is %g across, below "
+                         "%g: too small for the ray caster's float boxes; "
+                         "scale it up", s->name, nt ? extent : 0.0,
+                         QR_MIN_EXTENT);
+    if (!isfinite(ldexp(PI * brightest, w->ke_exp)))
+        return qrU_error(err, QR_EINPUT, "%s: the emitted power (pi A Ke "
+                         "summed) is beyond a double's range: Ke too large "
+                         "for the scene's size", s->name);
     if (nt == 0 || ndegenerate == nt)
         return qrU_error(err, QR_EINPUT, nt ? "%s: all %zu triangles have zero "
                          "area" : "%s: the scene has no triangles", s->name, nt);
@@ -128,7 +167,8 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
     const qr_Scene *s = w->scene;
     uint64_t n = w->opt->paths;
     for (size_t k = 0; k < w->nemit; k++) {
-        const double *le = s->materials[s->triangles[w->emit[k]].material].ke;
+        double le[3];
+        ke_scaled(w, s->materials[s->triangles[w->emit[k]].material].ke, le);
         w->cdf[k] /= emitted;
         for (int c = 0; c < 3; c++)
             w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
@@ -197,6 +237,27 @@ static int walk_schedule(qrW_Walk *w, qr_Error *err)
                          "%s: rho_bar = %.6f is so close to 1 that path 0 would "
                          "need more than %d reflections", w->scene->name,
                          w->rho_bar, QR_MAX_DIMS / 2 - 3);
+    /* The paper's loop ends once floor(rho_bar^j N) stops falling, which
+       leaves up to about 1 / (1 - rho_bar) of the lowest paths untraced
+       (docs/NUMERICS.md, "Departures"): a bias of O(1/N), unless that is
+       most of N. */
+    uint64_t n = w->opt->paths;
+    if (w->untraced > n / 100) {
+        double need = ceil(100 / (1 - w->rho_bar)),
+               most = pow(1 / w->rho_bar, QR_MAX_DIMS / 2 - 3);
+        char hint[120];
+        if (need <= most)
+            snprintf(hint, sizeof hint, "give -n %.3g or more", need);
+        else
+            snprintf(hint, sizeof hint, "no -n keeps path 0 within %d "
+                     "reflections", QR_MAX_DIMS / 2 - 3);
+        return qrU_error(err, QR_EINPUT,
+                         "%s: rho_bar = %.6f: the paper's scheduler would leave "
+                         "paths 0 .. %llu of %llu untraced (more than 1 %%); "
+                         "%s", w->scene->name, w->rho_bar,
+                         (unsigned long long)w->untraced - 1,
+                         (unsigned long long)n, hint);
+    }
     w->dims = 2 * (w->nranges > 0 ? w->nranges - 1 : 0) + 4;
     return QR_OK;
 }
@@ -208,6 +269,7 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
     memset(w, 0, sizeof *w);
     w->scene = s;
     w->opt = opt;
+    w->ke_exp = ke_exponent(s);
     int rc = walk_alloc(w, err);
     if (rc == QR_OK) rc = walk_reflectance(w, &emitted, err);
     if (rc == QR_OK) rc = walk_emitters(w, emitted, err);
