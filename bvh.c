@@ -502,6 +502,7 @@ typedef struct Ray {
     float fsx, fsy;          /* sx, sy in floats */
     int exact_only;          /* no pre-test: coordinates too large for it,
                                 or the brute-force reference */
+    double tmin;             /* hits count at t > tmin only */
 } Ray;
 
 static void ray_setup(Ray *r, const qrB_Bvh *bvh, const double o[3],
@@ -543,6 +544,7 @@ static void ray_setup(Ray *r, const qrB_Bvh *bvh, const double o[3],
        10^38, inside the range of floats; beyond (or NaN), only the exact
        test. */
     r->exact_only = !(big <= QR_MAX_COORD);
+    r->tmin = 0;
 }
 
 /* The pre-test of a block of four triangles, in floats: bit k is set unless
@@ -625,7 +627,7 @@ static void tri_test(const Ray *r, const qrB_Bvh *bvh, int32_t id, qrB_Hit *hit)
     double t = (u * r->sz * a[kz] + v * r->sz * b[kz] + w * r->sz * c[kz]) / det;
     /* The nearest hit; of hits at the same t, the least triangle index, so
        that the answer does not depend on the order triangles are tested. */
-    if (!(t > 0 && (t < hit->t || (t == hit->t && id < hit->tri)))) return;
+    if (!(t > r->tmin && (t < hit->t || (t == hit->t && id < hit->tri)))) return;
     hit->t = t;
     hit->b1 = v / det;
     hit->b2 = w / det;
@@ -737,8 +739,10 @@ static float float_above(double t)
     return f;
 }
 
-int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
-                     double tmax, int32_t skip, qrB_Hit *hit)
+/* The traversal of qrB_intersect and qrB_intersect_after. Boxes are tested
+   from t = 0 on whatever tmin is: still conservative. */
+static inline int cast(const qrB_Bvh *bvh, const double o[3], const double d[3],
+                       double tmin, double tmax, int32_t skip, qrB_Hit *hit)
 {
     Ray r;
     int32_t stack[STACK];
@@ -748,6 +752,7 @@ int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
     hit->tri = -1;
     if (bvh->nnodes == 0) return 0;
     ray_setup(&r, bvh, o, d);
+    r.tmin = tmin;
     float tf = float_above(tmax);   /* hit->t, rounded up to a float */
     float tf_far = tf * FAR_WIDEN;
     int32_t c = 0;                  /* the node to visit */
@@ -804,6 +809,19 @@ int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
         c = stack[--top];
     }
     return hit->tri >= 0;
+}
+
+int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
+                  double tmax, int32_t skip, qrB_Hit *hit)
+{
+    return cast(bvh, o, d, 0, tmax, skip, hit);
+}
+
+int qrB_intersect_after(const qrB_Bvh *bvh, const double o[3],
+                        const double d[3], double tmin, double tmax,
+                        int32_t skip, qrB_Hit *hit)
+{
+    return cast(bvh, o, d, tmin, tmax, skip, hit);
 }
 
 int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],

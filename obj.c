@@ -652,11 +652,17 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
         return rc;
     }
     s->ndegenerate = qrS_degenerate(s);
-    if (s->ndegenerate) {
-        p.line = 0;  /* the count is about the whole file */
+    p.line = 0;  /* the counts are about the whole file */
+    if (s->ndegenerate)
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",
              s->ndegenerate);
-    }
+    int32_t ex[2];
+    long twins = qrS_coincident(s, ex);
+    if (twins < 0) p.oom = 1;
+    if (twins > 0)
+        warn(&p, "%ld triangles coincide exactly with an earlier one (the "
+             "first: triangles %d and %d, 0-based): a ray leaving one ignores "
+             "the other", twins, (int)ex[0], (int)ex[1]);
     if (p.oom) {
         qr_scene_free(s);
         return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);

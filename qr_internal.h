@@ -260,6 +260,10 @@ size_t qrB_bytes(const qrB_Bvh *bvh);  /* nodes and triangle data */
    one, else 0 (hit->tri = -1). */
 int qrB_intersect(const qrB_Bvh *bvh, const double o[3], const double d[3],
                   double tmax, int32_t skip, qrB_Hit *hit);
+/* The same for tmin < t < tmax: past a hit at tmin. */
+int qrB_intersect_after(const qrB_Bvh *bvh, const double o[3],
+                        const double d[3], double tmin, double tmax,
+                        int32_t skip, qrB_Hit *hit);
 /* The same, by testing every triangle: the reference for the tests. */
 int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
                         const double d[3], double tmax, int32_t skip,
@@ -281,6 +285,10 @@ void qrS_material_init(qr_Material *m, const char *name);
 int qrS_validate(const qr_Scene *s, qr_Error *err);
 /* The count of triangles of zero area. */
 size_t qrS_degenerate(const qr_Scene *s);
+/* Triangles of non-zero area that coincide exactly with an earlier one
+   (the same three corner positions, in any order): their count and one
+   pair in ex (or -1, -1); -1: out of memory. O(n), by hashing. */
+long qrS_coincident(const qr_Scene *s, int32_t ex[2]);
 
 /* ---- ppm.c: image files ---------------------------------------------------- */
 

@@ -127,6 +127,73 @@ int qrS_validate(const qr_Scene *s, qr_Error *err)
     return check_materials(s, err);
 }
 
+/* ---- Coincident triangles ----------------------------------------------- */
+
+/* Triangle t's corners in a fixed order (lexicographic by x, y, z), -0
+   made +0, so that a triangle and its twin give the same nine numbers. */
+static void sorted_corners(const qr_Scene *s, size_t t, double c[9])
+{
+    const double *p[3];
+    for (int k = 0; k < 3; k++) p[k] = s->vertices[s->triangles[t].v[k]];
+    for (int i = 1; i < 3; i++)
+        for (int j = i; j > 0; j--) {
+            const double *a = p[j - 1], *b = p[j];
+            int less = b[0] < a[0] || (b[0] == a[0] && (b[1] < a[1] ||
+                       (b[1] == a[1] && b[2] < a[2])));
+            if (!less) break;
+            p[j - 1] = b;
+            p[j] = a;
+        }
+    for (int k = 0; k < 9; k++) c[k] = p[k / 3][k % 3] + 0.0;
+}
+
+static uint64_t corners_hash(const double c[9])
+{
+    uint64_t h = 14695981039346656037ull;
+    for (int k = 0; k < 9; k++) {
+        uint64_t bits;
+        memcpy(&bits, &c[k], sizeof bits);
+        h = (h ^ bits) * 1099511628211ull;
+        h ^= h >> 32;
+    }
+    return h;
+}
+
+long qrS_coincident(const qr_Scene *s, int32_t ex[2])
+{
+    size_t cap = 64;
+    while (cap < 2 * s->ntriangles) cap *= 2;
+    int32_t *slot = qrU_calloc(cap, sizeof *slot);  /* triangle + 1, 0: free */
+    if (!slot) return -1;
+    long count = 0;
+    ex[0] = ex[1] = -1;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        double c[9], d[9], nrm[3];
+        const int32_t *v = s->triangles[t].v;
+        if (qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
+                            s->vertices[v[2]], nrm) == 0)
+            continue;  /* never hit, never left */
+        sorted_corners(s, t, c);
+        size_t k = corners_hash(c) & (cap - 1);
+        for (; slot[k]; k = (k + 1) & (cap - 1)) {
+            sorted_corners(s, (size_t)slot[k] - 1, d);
+            if (!memcmp(c, d, sizeof c)) break;
+        }
+        if (!slot[k]) {
+            slot[k] = (int32_t)t + 1;
+            continue;
+        }
+        int32_t first = slot[k] - 1;
+        count++;
+        if (ex[0] < 0) {
+            ex[0] = first;
+            ex[1] = (int32_t)t;
+        }
+    }
+    QR_FREE(slot);
+    return count;
+}
+
 int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
                  size_t nvertices, const qr_Triangle *triangles,
                  size_t ntriangles, const qr_Material *materials,

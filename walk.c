@@ -443,6 +443,25 @@ size_t qrW_guide_find(const qrW_Guide *g, double v)
     return guide_find(g, v);
 }
 
+/* Whether triangle b lies in the plane of triangle a, the one the ray from
+   x leaves. Such a hit is rounding: a ray leaves its plane at once and
+   never comes back to it, so it meets a coplanar triangle (a lamp lying on
+   a wall) only at t ~ 0; the walk looks past it. Parallel within 1e-9 and
+   x within 2^-40 of the scene's largest coordinate of b's plane: rounding
+   is 2^-52 of it, and a real gap that thin is below what the float boxes
+   tell apart anyway. */
+static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
+                              const double x[3])
+{
+    const double *na = w->face[a].n, *nb = w->face[b].n;
+    double c = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
+    if (!(fabs(c) > 1 - 1e-9)) return 0;
+    const double *p = w->scene->vertices[w->scene->triangles[b].v[0]];
+    double dist = nb[0] * (x[0] - p[0]) + nb[1] * (x[1] - p[1]) +
+                  nb[2] * (x[2] - p[2]);
+    return fabs(dist) <= ldexp(w->bvh.big, -40);
+}
+
 /* Adds power to a fixed-point sum; the rounding depends on power alone. */
 static void deposit(const qrW_Walk *w, int64_t sum[3], const double power[3])
 {
@@ -483,7 +502,10 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
         double next[3] = {0, 0, 0};
         if (l < j) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
         tally->rays++;
-        if (!qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit)) {
+        int found = qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit);
+        while (found && in_plane_of(w, tri, hit.tri, x))
+            found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
+        if (!found) {
             deposit(w, tally->escaped, power);
             return;
         }
