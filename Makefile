@@ -17,8 +17,10 @@ SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
 FUZZ_CC      ?= clang
 FUZZ_SECONDS ?= 60
 FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
-FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image
-REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image
+FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image \
+                tests/fuzz/fuzz_cli
+REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image \
+                tests/fuzz/replay_cli
 
 LIB_SRC  = util.c halton.c bvh.c scene.c ppm.c obj.c raster.c elements.c \
            walk.c qmcrad.c table.c
@@ -81,6 +83,7 @@ test: qmcrad tests/run tests/run-san tests/caster examples/arrays tests/locale $
 	./tests/fuzz/replay_obj tests/corpus/obj
 	./tests/fuzz/replay_mtl tests/corpus/mtl
 	./tests/fuzz/replay_image tests/corpus/image
+	./tests/fuzz/replay_cli tests/corpus/cli
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -133,15 +136,15 @@ bench: bench/bench
 # findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
 # run tests/corpus through the same harnesses in `make test`.
 
-tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h $(LIB_SRC) $(LIB_HDR)
+tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
 
-tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h $(LIB_SRC) $(LIB_HDR)
+tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(LIB_SRC) $(LDLIBS)
 
 fuzz: $(FUZZERS)
 	@mkdir -p tests/fuzz/work
-	for f in obj mtl image; do \
+	for f in obj mtl image cli; do \
 	    mkdir -p tests/fuzz/work/$$f && \
 	    ./tests/fuzz/fuzz_$$f -max_total_time=$(FUZZ_SECONDS) -timeout=10 \
 	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \

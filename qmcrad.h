@@ -46,8 +46,10 @@
 #ifndef QR_MAX_TRIANGLES
 #define QR_MAX_TRIANGLES 100000000
 #endif
+/* Elements of a solution: each takes about 250 bytes while solving (its
+   row, and a power sum per thread), so 2^25 of them about 8 GB. */
 #ifndef QR_MAX_ELEMENTS
-#define QR_MAX_ELEMENTS 200000000
+#define QR_MAX_ELEMENTS (1 << 25)
 #endif
 /* The largest vertex coordinate accepted; float boxes and squared lengths
    stay far from overflow below it. */

@@ -6,6 +6,7 @@
    QR_TEST_QUICK=1 (the sanitizer build) shrinks the loop counts, never the
    tolerances. Run from the repository root: the CLI tests call ./qmcrad. */
 #include <errno.h>
+#include <fcntl.h>
 #include <locale.h>
 #include <math.h>
 #include <signal.h>
@@ -2301,6 +2302,417 @@ static void test_locale(void)
     unsetenv("LOCPATH");
 }
 
+/* ---- 17. Hardening: each class of hostile input, by what it attacks ------ */
+
+/* A small lit scene with its MTL, in tmpdir under name. */
+static void write_box(const char *name)
+{
+    char obj[400], mtl[300];
+    snprintf(mtl, sizeof mtl, "%s.mtl", name);
+    snprintf(obj, sizeof obj, "mtllib %s.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\n"
+             "v 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nusemtl lamp\n"
+             "f 1 2 3 4\nusemtl wall\nf 5 8 7 6\nf 1 5 6 2\n", name);
+    write_text(mtl, "newmtl lamp\nKd 0.5\nKe 1\nnewmtl wall\nKd 0.5\n");
+    char file[300];
+    snprintf(file, sizeof file, "%s.obj", name);
+    write_text(file, obj);
+}
+
+static char *slurp(const char *path)
+{
+    char *d;
+    size_t n;
+    if (qr_read_file(NULL, path, &d, &n)) return NULL;
+    d = realloc(d, n + 1);
+    d[n] = 0;
+    return d;
+}
+
+/* Runs qmcrad in tmpdir (cd first): status, stderr to errs. */
+static int run_in_tmp(const char *args, char *errs, size_t len)
+{
+    char cmd[4000], errpath[400], self[400];
+    snprintf(errpath, sizeof errpath, "%s/stderr.txt", tmpdir);
+    if (!getcwd(self, sizeof self)) return -1;
+    snprintf(cmd, sizeof cmd, "cd %s && %s/qmcrad %s 2>%s >/dev/null", tmpdir,
+             self, args, errpath);
+    int st = system(cmd);
+    FILE *f = fopen(errpath, "rb");
+    size_t n = f ? fread(errs, 1, len - 1, f) : 0;
+    errs[n] = 0;
+    if (f) fclose(f);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+static void test_outputs_never_harm_inputs(void)
+{
+    char errs[4096], path[400];
+    write_box("base");
+    char *obj0 = slurp(strcat(strcpy(path, tmpdir), "/base.obj"));
+    char *mtl0 = slurp(strcat(strcpy(path, tmpdir), "/base.mtl"));
+    static const char *const attacks[] = {
+        "-q -n 1e9 -o base.obj base.obj",
+        "-q -n 1e9 --elements base.mtl base.obj",
+        "-q -n 1e9 -o ./sub/../base.obj base.obj",
+        "-q -n 1e9 -o link.ppm base.obj",           /* a link to the scene */
+        "-q -n 1e9 --elements same.out -o same.out base.obj",
+        "-q -n 1e9 --elements sub/../two.out -o two.out base.obj",
+        "-q -n 1e9 -o - --elements - base.obj",
+        "-q -n 1e9 -o '' base.obj",
+        "-q -n 1e9 --elements '' base.obj",
+        "-q -n 1e9 ''",
+    };
+    char cmd[600];
+    snprintf(cmd, sizeof cmd, "mkdir -p %s/sub && ln -sf base.obj %s/link.ppm",
+             tmpdir, tmpdir);
+    CHECK(system(cmd) == 0, "%s", cmd);
+    for (size_t k = 0; k < sizeof attacks / sizeof *attacks; k++) {
+        int st = run_in_tmp(attacks[k], errs, sizeof errs);
+        CHECK(st == 2, "outputs harming inputs: '%s' gave status %d: %s",
+              attacks[k], st, errs);
+    }
+    char *obj1 = slurp(strcat(strcpy(path, tmpdir), "/base.obj"));
+    char *mtl1 = slurp(strcat(strcpy(path, tmpdir), "/base.mtl"));
+    CHECK(obj0 && obj1 && mtl0 && mtl1 && !strcmp(obj0, obj1) &&
+          !strcmp(mtl0, mtl1), "an input was changed");
+    free(obj0), free(obj1), free(mtl0), free(mtl1);
+
+    /* Temporary files: exclusive, unpredictable, beside the target. */
+    qrU_Out a, b;
+    qr_Error err;
+    snprintf(path, sizeof path, "%s/tmpname.out", tmpdir);
+    int ra = qrU_out_open(&a, path, &err), rb = qrU_out_open(&b, path, &err);
+    CHECK(ra == QR_OK && rb == QR_OK && a.tmp && b.tmp && strcmp(a.tmp, b.tmp) &&
+          strlen(a.tmp) == strlen(path) + 21 && !strncmp(a.tmp, path, strlen(path)),
+          "two temporary names for one target: '%s' '%s'", ra ? "" : a.tmp,
+          rb ? "" : b.tmp);
+    if (ra == QR_OK) qrU_out_close(&a, &err);
+    if (rb == QR_OK) qrU_out_close(&b, &err);
+
+    /* A link to a regular file is written through and stays a link; a
+       replaced file keeps its mode. */
+    snprintf(cmd, sizeof cmd, "cd %s && echo old > target.el && ln -sf target.el "
+             "viaLink.el && echo x > mode.el && chmod 640 mode.el", tmpdir);
+    CHECK(system(cmd) == 0, "%s", cmd);
+    int st = run_in_tmp("-q -n 1e3 --elements viaLink.el -o mode.el.ppm base.obj",
+                        errs, sizeof errs);
+    struct stat ls;
+    snprintf(path, sizeof path, "%s/viaLink.el", tmpdir);
+    char *through = slurp(strcat(strcpy(path, tmpdir), "/target.el"));
+    snprintf(path, sizeof path, "%s/viaLink.el", tmpdir);
+    CHECK(st == 0 && lstat(path, &ls) == 0 && S_ISLNK(ls.st_mode) && through &&
+          !strncmp(through, "# qmcrad elements", 17),
+          "a link to a file: status %d, %s", st, errs);
+    free(through);
+    st = run_in_tmp("-q -n 1e3 --elements mode.el base.obj", errs, sizeof errs);
+    snprintf(path, sizeof path, "%s/mode.el", tmpdir);
+    CHECK(st == 0 && stat(path, &ls) == 0 && (ls.st_mode & 0777) == 0640,
+          "a replaced file keeps its mode: %o", (unsigned)ls.st_mode & 0777);
+
+    /* /dev/stdout with stdout redirected to a file: written in place, the
+       link left alone. */
+    snprintf(cmd, sizeof cmd, "cd %s && %s/qmcrad -q -n 1e3 --elements /dev/stdout "
+             "base.obj > redirected.el", tmpdir, getcwd(path, sizeof path));
+    st = system(cmd);
+    char *red = slurp(strcat(strcpy(path, tmpdir), "/redirected.el"));
+    CHECK(st == 0 && red && !strncmp(red, "# qmcrad elements", 17) &&
+          lstat("/dev/stdout", &ls) == 0 && S_ISLNK(ls.st_mode),
+          "--elements /dev/stdout into a file: %d", st);
+    free(red);
+}
+
+static void test_checked_before_the_walk(void)
+{
+    /* With -n 1e9 any of these would run for minutes if the walk began. */
+    static const struct { const char *args; int status; const char *want; } c[] = {
+        {"--eye 1,2,3 --at 1,2,3 -o x.ppm", 2, "eye and at are the same point"},
+        {"--up 0,0,1 -o x.ppm", 2, "along its view direction"},
+        {"--size 99999999999x10 -o x.ppm", 2, "is not WxH"},
+        {"--size 10x-5 -o x.ppm", 2, "is not WxH"},
+        {"--size 16384x16384 -o x.ppm", 2, "samples"},
+        {"--size 8192x8192 --aa 2 -o x.ppm", 2, "samples"},
+        {"-o nowhere/x.ppm", 1, "nowhere/x.ppm: cannot write: No such file"},
+        {"--elements sub", 1, "sub: cannot write: Is a directory"},
+        {"--subdiv 4096", 1, "more than 33554432 elements"},
+    };
+    char args[600], errs[4096];
+    write_box("early");
+    for (size_t k = 0; k < sizeof c / sizeof *c; k++) {
+        snprintf(args, sizeof args, "-q -n 1e9 %s early.obj", c[k].args);
+        int st = run_in_tmp(args, errs, sizeof errs);
+        CHECK(st == c[k].status && strstr(errs, c[k].want),
+              "checked before the walk: '%s': status %d, '%s'", c[k].args, st,
+              errs);
+    }
+}
+
+static int count_lines(const char *s)
+{
+    int n = 0;
+    for (; s && *s; s++) n += *s == '\n';
+    return n;
+}
+
+static void test_reading_bounded(void)
+{
+    char errs[4096], cmd[3000], args[3000];
+    /* /dev/zero as a scene: refused after the line limit, not gigabytes. */
+    int st = run_cli("-q /dev/zero", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "a line longer than 67108864 bytes"),
+          "/dev/zero: %d '%s'", st, errs);
+    /* A FIFO as a material library or a texture: refused, never waited on. */
+    snprintf(cmd, sizeof cmd, "cd %s && rm -f fifo.mtl fifo.png && mkfifo "
+             "fifo.mtl fifo.png", tmpdir);
+    CHECK(system(cmd) == 0, "mkfifo");
+    write_text("fifo.obj", "mtllib fifo.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    st = run_in_tmp("-q -n 100 fifo.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "'fifo.mtl': not a regular file"),
+          "a FIFO mtllib: %d '%s'", st, errs);
+    write_text("tex.mtl", "newmtl m\nKe 1\nmap_Kd fifo.png\n");
+    write_text("tex.obj", "mtllib tex.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+               "f 1 2 3\n");
+    st = run_in_tmp("-n 100 tex.obj", errs, sizeof errs);
+    CHECK(st == 0 && strstr(errs, "texture 'fifo.png': not a regular file"),
+          "a FIFO texture: %d '%s'", st, errs);
+    /* A link that leads out of the scene's folder. */
+    snprintf(cmd, sizeof cmd, "cd %s && mkdir -p in && ln -sf ../tex.mtl in/out.mtl",
+             tmpdir);
+    CHECK(system(cmd) == 0, "%s", cmd);
+    write_text("in/in.obj", "mtllib out.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    st = run_in_tmp("-q -n 100 in/in.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "material library 'out.mtl' is outside the "
+          "scene's folder"), "a link out of the folder: %d '%s'", st, errs);
+    /* Names with newlines and escapes: one line, '?' for each such byte. */
+    st = run_in_tmp("-q \"$(printf 'a\\nb\\033[31m.obj')\"", errs, sizeof errs);
+    CHECK(st == 1 && count_lines(errs) == 1 && strstr(errs, "a?b?[31m.obj"),
+          "an unprintable name: %d '%s'", st, errs);
+    /* A path of 1200 bytes works. */
+    char deep[1400] = "";
+    for (int k = 0; k < 6; k++) {
+        size_t n = strlen(deep);
+        snprintf(deep + n, sizeof deep - n, "%s%0199d", k ? "/" : "", k);
+    }
+    snprintf(cmd, sizeof cmd, "cd %s && mkdir -p %s && cp early.obj early.mtl %s/",
+             tmpdir, deep, deep);
+    CHECK(system(cmd) == 0, "deep folders");
+    snprintf(args, sizeof args, "-q -n 100 --elements %s/t.el %s/early.obj", deep,
+             deep);
+    st = run_in_tmp(args, errs, sizeof errs);
+    CHECK(st == 0, "a path of %zu bytes: %d '%s'", strlen(deep) + 10, st, errs);
+}
+
+static void test_exporter_files(void)
+{
+    qr_Error err;
+    /* A BOM, a lone CR, \v and \f between tokens: one triangle, lit. */
+    const char *obj = "\xEF\xBB\xBFmtllib m.mtl\rv 0 0 0\rv 1\v0\f0\r\n"
+                      "v 0 1 0\nusemtl m\nf\v1 2\f3\r";
+    const char *mtl = "\xEF\xBB\xBFnewmtl m\rKd 0.5\rKe 1\r";
+    qr_Scene *s = NULL;
+    int rc = qr_scene_parse(&s, "x.obj", obj, strlen(obj), mem_read, (void *)mtl,
+                            &err);
+    CHECK(rc == QR_OK && s->nvertices == 3 && s->ntriangles == 1 &&
+          s->vertices[1][0] == 1 && s->materials[0].ke[0] == 1 && !s->warnings,
+          "exporter files: %s", rc ? err.message : s->warnings);
+    qr_scene_free(s);
+    bad_input("mtllib bad.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+              "f 1/1/1/1 2 3\n", NULL, "bad.obj:6: malformed face corner '1/1/1/1'");
+}
+
+/* A reader counting how often each file is read. */
+typedef struct Counting {
+    const char *mtl;
+    int reads;
+} Counting;
+
+static int counting_read(void *ud, const char *path, char **data, size_t *len)
+{
+    Counting *c = ud;
+    (void)path;
+    if (!data) return 0;
+    c->reads++;
+    return mem_read((void *)c->mtl, path, data, len);
+}
+
+static void test_linear_work(void)
+{
+    /* 10^5 materials, each used once: a hash, not a scan per usemtl. */
+    size_t nm = quick ? 20000 : 100000, cap = nm * 48 + 4096;
+    char *mtl = malloc(cap), *obj = malloc(cap);
+    size_t a = 0, b = 0;
+    b += (size_t)snprintf(obj + b, cap - b, "mtllib m.mtl\nv 0 0 0\nv 1 0 0\n"
+                          "v 0 1 0\n");
+    for (size_t k = 0; k < nm; k++) {
+        a += (size_t)snprintf(mtl + a, cap - a, "newmtl m%zu\nKd 0.5\nKe 1\n", k);
+        b += (size_t)snprintf(obj + b, cap - b, "usemtl m%zu\nf 1 2 3\n", nm - 1 - k);
+    }
+    qr_Error err;
+    qr_Scene *s = NULL;
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    int rc = qr_scene_parse(&s, "many.obj", obj, b, mem_read, mtl, &err);
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("linear work: %zu materials loaded in %.3f s\n", nm,
+           (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec));
+    CHECK(rc == QR_OK && s->nmaterials == nm && s->ntriangles == nm &&
+          s->triangles[0].material == (int32_t)nm - 1 &&
+          s->triangles[nm - 1].material == 0, "10^5 materials: %s",
+          rc ? err.message : "wrong indices");
+    qr_scene_free(s);
+    free(mtl);
+    free(obj);
+
+    /* The same mtllib three times: read once. */
+    Counting c = {"newmtl m\nKe 1\n", 0};
+    const char *o3 = "mtllib a.mtl a.mtl\nmtllib a.mtl\nv 0 0 0\nv 1 0 0\n"
+                     "v 0 1 0\nusemtl m\nf 1 2 3\n";
+    rc = qr_scene_parse(&s, "x.obj", o3, strlen(o3), counting_read, &c, &err);
+    CHECK(rc == QR_OK && c.reads == 1 && s->nfiles == 2, "mtllib read %d times",
+          c.reads);
+    qr_scene_free(s);
+
+    /* 10^4 unknown statements, missing textures and redefinitions: bounded. */
+    size_t n = 10000;
+    char *w = malloc(n * 40 + 200), *m2 = malloc(n * 60 + 200);
+    size_t wl = (size_t)sprintf(w, "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+                                "usemtl m\nf 1 2 3\n");
+    size_t ml = (size_t)sprintf(m2, "newmtl m\nKe 1\n");
+    for (size_t k = 0; k < n; k++) {
+        wl += (size_t)sprintf(w + wl, "odd%zu 1 2\n", k);
+        ml += (size_t)sprintf(m2 + ml, "map_Kd none%zu.png\nnewmtl m\nKe 1\n", k);
+    }
+    rc = qr_scene_parse(&s, "w.obj", w, wl, mem_read, m2, &err);
+    CHECK(rc == QR_OK && count_lines(s->warnings) <= 8, "warnings: %d lines",
+          rc ? -1 : count_lines(s->warnings));
+    if (rc == QR_OK) printf("linear work: %zu odd lines give:\n%s", 3 * n, s->warnings);
+    qr_scene_free(s);
+    free(w);
+    free(m2);
+
+    /* SIGINT while the loader waits on its input (a FIFO): it stops at once
+       and says where. */
+    char fifo[400], errpath[400];
+    snprintf(fifo, sizeof fifo, "%s/scene.fifo", tmpdir);
+    snprintf(errpath, sizeof errpath, "%s/int2.txt", tmpdir);
+    unlink(fifo);
+    if (mkfifo(fifo, 0600) == 0) {
+        pid_t pid = fork();
+        if (pid == 0) {
+            FILE *f = freopen(errpath, "w", stderr);
+            (void)f;
+            execl("./qmcrad", "qmcrad", "-q", fifo, (char *)NULL);
+            _exit(127);
+        }
+        int fd = open(fifo, O_WRONLY);  /* returns once qmcrad has opened it */
+        if (fd >= 0 && write(fd, "v 0 0 0\n", 8) == 8) {}
+        kill(pid, SIGINT);
+        int status;
+        waitpid(pid, &status, 0);
+        if (fd >= 0) close(fd);
+        char *e = slurp(errpath);
+        CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 1 && e &&
+              strstr(e, "interrupted by signal 2 while loading the scene"),
+              "SIGINT while loading: '%s'", e ? e : "");
+        free(e);
+    }
+}
+
+static void test_finite_at_every_scale(void)
+{
+    char errs[4096];
+    double ke[3] = {1, 1e300, 1e-300};
+    qr_Solution *sol[3] = {NULL, NULL, NULL};
+    for (int k = 0; k < 3; k++) {
+        char mtl[200];
+        snprintf(mtl, sizeof mtl, "newmtl lamp\nKd 0.5\nKe %g\nnewmtl wall\n"
+                 "Kd 0.5\n", ke[k]);
+        const char *obj = "mtllib s.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
+                          "v 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nusemtl lamp\n"
+                          "f 1 2 3 4\nusemtl wall\nf 5 8 7 6\nf 1 5 6 2\n";
+        qr_Scene *s;
+        qr_Error err;
+        qr_Options opt = qr_options_default();
+        opt.paths = 20000;
+        if (qr_scene_parse(&s, "s.obj", obj, strlen(obj), mem_read, mtl, &err))
+            continue;
+        sol[k] = solved(s, &opt, "Ke scaled");
+        qr_scene_free(s);
+    }
+    double worst = sol[0] && sol[1] && sol[2] ? 0 : 1;
+    for (size_t e = 0; worst < 1 && e < sol[0]->nelements; e++)
+        for (int k = 1; k < 3; k++)
+            for (int c = 0; c < 3; c++) {
+                double a = sol[0]->elements[e].phi[c] * ke[k],
+                       b = sol[k]->elements[e].phi[c];
+                worst = fmax(worst, a == b ? 0 : fabs(b / a - 1));
+                if (!isfinite(b) || !isfinite(sol[k]->elements[e].L[c])) worst = 1;
+            }
+    CHECK(worst < 1e-14, "Ke 1e300 and 1e-300: the Ke 1 table scaled, off by %g",
+          worst);
+    for (int k = 0; k < 3; k++) qr_solution_free(sol[k]);
+
+    /* A scene 1e-100 across: refused with its scale; 1e-15: solved. */
+    write_text("tiny.mtl", "newmtl lamp\nKd 0.5\nKe 1\n");
+    write_text("tiny.obj", "mtllib tiny.mtl\nusemtl lamp\nv 0 0 0\nv 1e-100 0 0\n"
+               "v 0 1e-100 0\nv 0 0 1e-100\nf 1 2 3\nf 1 4 2\n");
+    int st = run_in_tmp("-q -n 1000 tiny.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "the scene is 1e-100 across"),
+          "1e-100: %d '%s'", st, errs);
+    /* rho_bar 0.999999 at N = 10^5: not 99,999 paths silently untraced. */
+    write_text("white.mtl", "newmtl w\nKd 0.999999\nKe 1\n");
+    write_text("white.obj", "mtllib white.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\n"
+               "v 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+               "f 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\nf 4 8 5 1\n");
+    st = run_in_tmp("-q -n 1e5 white.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "paths 0 .. 99998 of 100000 untraced"),
+          "rho_bar 0.999999: %d '%s'", st, errs);
+    /* -0 is printed as 0. */
+    write_text("negz.mtl", "newmtl lamp\nKd -0 -0 -0\nKe 1 -0 1\n");
+    write_text("negz.obj", "mtllib negz.mtl\nusemtl lamp\nv 0 0 0\nv 1 0 0\n"
+               "v 0 1 0\nf 1 2 3\n");
+    st = run_in_tmp("-q -n 100 --elements negz.el negz.obj", errs, sizeof errs);
+    char path[400];
+    char *tab = slurp(strcat(strcpy(path, tmpdir), "/negz.el"));
+    CHECK(st == 0 && tab && !strstr(tab, "-0 ") && !strstr(tab, "-0\n"),
+          "-0 printed: %d", st);
+    free(tab);
+}
+
+static void test_coincident_surfaces(void)
+{
+    /* A lamp lying on the floor of a closed box, facing in: the same shape
+       as the floor, and smaller; nothing may escape. */
+    static const char *lamps[2] = {"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n",
+                                   "v .25 .25 0\nv .75 .25 0\nv .75 .75 0\n"
+                                   "v .25 .75 0\n"};
+    for (int k = 0; k < 2; k++) {
+        char obj[1200];
+        snprintf(obj, sizeof obj, "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\n"
+                 "v 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n%susemtl w\n"
+                 "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\n"
+                 "f 4 1 5 8\nusemtl lamp\nf 9 10 11 12\n", lamps[k]);
+        const char *mtl = "newmtl w\nKd 0.5\nnewmtl lamp\nKd 0.5\nKe 1\n";
+        qr_Scene *s;
+        qr_Error err;
+        if (qr_scene_parse(&s, "lamp.obj", obj, strlen(obj), mem_read,
+                           (void *)mtl, &err) != QR_OK) {
+            CHECK(0, "%s", err.message);
+            continue;
+        }
+        CHECK(k == 1 || (s->warnings && strstr(s->warnings, "2 triangles "
+              "coincide exactly with an earlier one (the first: triangles 1 "
+              "and 12")), "coincident: the warning: %s", s->warnings);
+        qr_Options opt = qr_options_default();
+        opt.paths = 50000;
+        qr_Solution *sol = solved(s, &opt, "a lamp on a wall");
+        double esc = sol ? sol->escaped[0] / sol->emitted[0] : 1;
+        CHECK(esc == 0, "a lamp lying on a wall (%s): %.2f%% escaped",
+              k ? "smaller" : "the same shape", 100 * esc);
+        qr_solution_free(sol);
+        qr_scene_free(s);
+    }
+}
+
 int main(void)
 {
     quick = getenv("QR_TEST_QUICK") != NULL;
@@ -2334,6 +2746,13 @@ int main(void)
         {"linking", test_linking},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
+        {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
+        {"checked_before_the_walk", test_checked_before_the_walk},
+        {"reading_bounded", test_reading_bounded},
+        {"exporter_files", test_exporter_files},
+        {"linear_work", test_linear_work},
+        {"finite_at_every_scale", test_finite_at_every_scale},
+        {"coincident_surfaces", test_coincident_surfaces},
     };
     int timing = getenv("QR_TEST_TIMES") != NULL;
     for (size_t k = 0; k < sizeof tests / sizeof tests[0]; k++) {
