@@ -208,7 +208,7 @@ static int parse_numbers(Parser *p, char **tok, int ntok, double *x,
 {
     int n = ntok - 1;
     if (!(n == count || (one_ok && n == 1)))
-        return fail(p, QR_EINPUT, "'%s' takes %d numbers, found %d", tok[0],
+        return fail(p, QR_EINPUT, "'%.40s' takes %d numbers, found %d", tok[0],
                     count, n);
     for (int k = 0; k < n; k++) {
         int rc = parse_number(p, tok[1 + k], &x[k]);
@@ -366,7 +366,7 @@ static int mtl_line(Parser *p, char *line, void *ud)
     int n = tokenize(line, tok, MAX_TOKENS_PER_LINE);
     if (n == 0) return QR_OK;
     if (n > MAX_TOKENS_PER_LINE)
-        return fail(p, QR_EINPUT, "too many values for '%s'", tok[0]);
+        return fail(p, QR_EINPUT, "too many values for '%.40s'", tok[0]);
     const char *kw = tok[0];
     if (!strcmp(kw, "newmtl")) {
         if (n != 2) return fail(p, QR_EINPUT, "newmtl takes one name");
@@ -383,7 +383,7 @@ static int mtl_line(Parser *p, char *line, void *ud)
         return add_material(p, tok[1], &st->current);
     }
     if (st->current < 0)
-        return fail(p, QR_EINPUT, "'%s' before any newmtl", kw);
+        return fail(p, QR_EINPUT, "'%.40s' before any newmtl", kw);
     qr_Material *m = &p->scene->materials[st->current];
     double v[3];
     char msg[200];
@@ -410,7 +410,7 @@ static int mtl_line(Parser *p, char *line, void *ud)
     } else if (!strncmp(kw, "map_", 4) || !strcmp(kw, "bump") ||
                !strcmp(kw, "disp") || !strcmp(kw, "decal") ||
                !strcmp(kw, "refl")) {
-        if (n < 2) return fail(p, QR_EINPUT, "'%s' names no file", kw);
+        if (n < 2) return fail(p, QR_EINPUT, "'%.40s' names no file", kw);
         const char *file = tok[n - 1];  /* options such as -bm 1 come first */
         char *path = join(st->dir, file);
         if (!path || note_file(p, path) < 0) {
