@@ -457,6 +457,20 @@ static int parse_args(Cli *c, int argc, char **argv)
 
 /* ---- Outputs, checked before any work ---------------------------------- */
 
+/* The folder of path, up to its last '/' ("." if none): from malloc, or
+   NULL. */
+static char *folder_of(const char *path)
+{
+    const char *slash = strrchr(path, '/');
+    size_t n = slash ? (size_t)(slash - path) + 1 : 1;
+    char *d = malloc(n + 1);
+    if (d) {
+        memcpy(d, slash ? path : ".", n);
+        d[n] = 0;
+    }
+    return d;
+}
+
 /* Whether a and b name one file: the same device and inode where both
    exist; where neither does, the same name in the same folder. Character
    devices (/dev/null, a terminal) may take several outputs. */
@@ -471,11 +485,12 @@ static int same_file(const char *a, const char *b)
     const char *na = strrchr(a, '/'), *nb = strrchr(b, '/');
     const char *ba = na ? na + 1 : a, *bb = nb ? nb + 1 : b;
     if (strcmp(ba, bb)) return 0;
-    char da[4096], db[4096];
-    snprintf(da, sizeof da, "%.*s", na ? (int)(na - a + 1) : 1, na ? a : ".");
-    snprintf(db, sizeof db, "%.*s", nb ? (int)(nb - b + 1) : 1, nb ? b : ".");
-    return stat(da, &sa) == 0 && stat(db, &sb) == 0 && sa.st_dev == sb.st_dev &&
-           sa.st_ino == sb.st_ino;
+    char *da = folder_of(a), *db = folder_of(b);
+    int same = da && db && stat(da, &sa) == 0 && stat(db, &sb) == 0 &&
+               sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+    free(da);
+    free(db);
+    return same;
 }
 
 /* 2 (usage) if an output is one of the inputs or the other output. */
@@ -514,13 +529,12 @@ static int outputs_writable(const Cli *c)
         } else if (lstat(p, &st) == 0 && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
             if (access(p, W_OK) != 0) e = errno;
         } else {
-            const char *slash = strrchr(p, '/');
-            char dir[4096];
-            snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - p + 1) : 1,
-                     slash ? p : ".");
-            if (stat(dir, &st) != 0) e = errno;
+            char *dir = folder_of(p);
+            if (!dir) e = ENOMEM;
+            else if (stat(dir, &st) != 0) e = errno;
             else if (!S_ISDIR(st.st_mode)) e = ENOTDIR;
             else if (access(dir, W_OK | X_OK) != 0) e = errno;
+            free(dir);
         }
         if (e) {
             fprintf(stderr, "%s: cannot write: %s\n", p, strerror(e));
