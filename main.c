@@ -179,6 +179,14 @@ static int parse_vec(const char *s, double v[3])
     return *end ? -1 : 0;
 }
 
+/* The user's eye, at and up over the default camera's. */
+static void camera_merge(const Cli *c, qr_RenderOptions *ro, const qr_Camera *def)
+{
+    if (!c->have_at) memcpy(ro->camera.at, def->at, sizeof def->at);
+    if (!c->have_eye) memcpy(ro->camera.eye, def->eye, sizeof def->eye);
+    if (!c->have_up) memcpy(ro->camera.up, def->up, sizeof def->up);
+}
+
 static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
 {
     qr_Error err;
@@ -188,9 +196,7 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     qr_RenderOptions ro = cli->ropt;
     qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
                                       ro.camera.fov);
-    if (!cli->have_at) memcpy(ro.camera.at, def.at, sizeof def.at);
-    if (!cli->have_eye) memcpy(ro.camera.eye, def.eye, sizeof def.eye);
-    if (!cli->have_up) memcpy(ro.camera.up, def.up, sizeof def.up);
+    camera_merge(cli, &ro, &def);
     if (qr_render(&img, sol, &ro, &err) != QR_OK) {
         fprintf(stderr, "qmcrad: %s\n", err.message);
         stage = was;
@@ -551,9 +557,7 @@ static int picture_possible(const Cli *c, const qr_Scene *scene)
     qr_RenderOptions ro = c->ropt;
     qr_Camera def = qr_camera_scene(scene, ro.camera.width, ro.camera.height,
                                     ro.camera.fov);
-    if (!c->have_at) memcpy(ro.camera.at, def.at, sizeof def.at);
-    if (!c->have_eye) memcpy(ro.camera.eye, def.eye, sizeof def.eye);
-    if (!c->have_up) memcpy(ro.camera.up, def.up, sizeof def.up);
+    camera_merge(c, &ro, &def);
     qr_Error err;
     if (qr_render_check(&ro, &err) == QR_OK) return 0;
     fprintf(stderr, "qmcrad: %s\n", err.message);
@@ -651,15 +655,21 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
     return 0;
 }
 
+/* The options before the command line: a 512 x 512 picture, 40 degrees. */
+static void cli_defaults(Cli *c)
+{
+    memset(c, 0, sizeof *c);
+    c->opt = qr_options_default();
+    c->ropt = qr_render_options_default();
+    c->ropt.camera.width = c->ropt.camera.height = 512;
+    c->ropt.camera.fov = 40;
+}
+
 int main(int argc, char **argv)
 {
     catch_signals();
     Cli c;
-    memset(&c, 0, sizeof c);
-    c.opt = qr_options_default();
-    c.ropt = qr_render_options_default();
-    c.ropt.camera.width = c.ropt.camera.height = 512;
-    c.ropt.camera.fov = 40;
+    cli_defaults(&c);
     int rc = parse_args(&c, argc, argv);
     if (rc) return rc < 0 ? 0 : rc;
     const char *scene_file = c.scene;

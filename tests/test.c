@@ -839,13 +839,21 @@ static void test_furnace(void)
 
 /* ---- 7. Determinism and the pure-function property ------------------------------------ */
 
+/* A file's whole text, NUL-terminated, or NULL. */
+static char *slurp(const char *path)
+{
+    char *d;
+    size_t n;
+    if (qr_read_file(NULL, path, &d, &n)) return NULL;
+    d = realloc(d, n + 1);
+    d[n] = 0;
+    return d;
+}
+
 static char *read_rows(const char *path)
 {
-    char *data;
-    size_t len;
-    if (qr_read_file(NULL, path, &data, &len)) return NULL;
-    data = realloc(data, len + 1);
-    data[len] = 0;
+    char *data = slurp(path);
+    if (!data) return NULL;
     /* Blank out the timing lines. */
     const char *timing[] = {"# trace_seconds:", "# build_seconds:"};
     for (int k = 0; k < 2; k++) {
@@ -2316,16 +2324,6 @@ static void write_box(const char *name)
     char file[300];
     snprintf(file, sizeof file, "%s.obj", name);
     write_text(file, obj);
-}
-
-static char *slurp(const char *path)
-{
-    char *d;
-    size_t n;
-    if (qr_read_file(NULL, path, &d, &n)) return NULL;
-    d = realloc(d, n + 1);
-    d[n] = 0;
-    return d;
 }
 
 /* Runs qmcrad in tmpdir (cd first): status, stderr to errs. */

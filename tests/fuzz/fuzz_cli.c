@@ -24,11 +24,7 @@ int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
         argv[argc++] = p;
     argv[argc] = NULL;
     Cli c;
-    memset(&c, 0, sizeof c);
-    c.opt = qr_options_default();
-    c.ropt = qr_render_options_default();
-    c.ropt.camera.width = c.ropt.camera.height = 512;
-    c.ropt.camera.fov = 40;
+    cli_defaults(&c);
     /* The parser's messages to /dev/null for the call, libFuzzer's not. */
     fflush(stdout);
     fflush(stderr);
