@@ -2342,6 +2342,16 @@ static int run_in_tmp(const char *args, char *errs, size_t len)
     return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
+/* run_in_tmp, checking the status and a part of stderr. */
+static void expect_in_tmp(const char *args, int status, const char *want,
+                          const char *what)
+{
+    char errs[4096];
+    int st = run_in_tmp(args, errs, sizeof errs);
+    CHECK(st == status && strstr(errs, want), "%s: status %d, '%s'", what, st,
+          errs);
+}
+
 static void test_outputs_never_harm_inputs(void)
 {
     char errs[4096], path[400];
@@ -2463,23 +2473,20 @@ static void test_reading_bounded(void)
              "fifo.mtl fifo.png", tmpdir);
     CHECK(system(cmd) == 0, "mkfifo");
     write_text("fifo.obj", "mtllib fifo.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
-    st = run_in_tmp("-q -n 100 fifo.obj", errs, sizeof errs);
-    CHECK(st == 1 && strstr(errs, "'fifo.mtl': not a regular file"),
-          "a FIFO mtllib: %d '%s'", st, errs);
+    expect_in_tmp("-q -n 100 fifo.obj", 1, "'fifo.mtl': not a regular file",
+                  "a FIFO mtllib");
     write_text("tex.mtl", "newmtl m\nKe 1\nmap_Kd fifo.png\n");
     write_text("tex.obj", "mtllib tex.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
                "f 1 2 3\n");
-    st = run_in_tmp("-n 100 tex.obj", errs, sizeof errs);
-    CHECK(st == 0 && strstr(errs, "texture 'fifo.png': not a regular file"),
-          "a FIFO texture: %d '%s'", st, errs);
+    expect_in_tmp("-n 100 tex.obj", 0, "texture 'fifo.png': not a regular file",
+                  "a FIFO texture");
     /* A link that leads out of the scene's folder. */
     snprintf(cmd, sizeof cmd, "cd %s && mkdir -p in && ln -sf ../tex.mtl in/out.mtl",
              tmpdir);
     CHECK(system(cmd) == 0, "%s", cmd);
     write_text("in/in.obj", "mtllib out.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
-    st = run_in_tmp("-q -n 100 in/in.obj", errs, sizeof errs);
-    CHECK(st == 1 && strstr(errs, "material library 'out.mtl' is outside the "
-          "scene's folder"), "a link out of the folder: %d '%s'", st, errs);
+    expect_in_tmp("-q -n 100 in/in.obj", 1, "material library 'out.mtl' is "
+                  "outside the scene's folder", "a link out of the folder");
     /* Names with newlines and escapes: one line, '?' for each such byte. */
     st = run_in_tmp("-q \"$(printf 'a\\nb\\033[31m.obj')\"", errs, sizeof errs);
     CHECK(st == 1 && count_lines(errs) == 1 && strstr(errs, "a?b?[31m.obj"),
@@ -2653,22 +2660,20 @@ static void test_finite_at_every_scale(void)
     write_text("tiny.mtl", "newmtl lamp\nKd 0.5\nKe 1\n");
     write_text("tiny.obj", "mtllib tiny.mtl\nusemtl lamp\nv 0 0 0\nv 1e-100 0 0\n"
                "v 0 1e-100 0\nv 0 0 1e-100\nf 1 2 3\nf 1 4 2\n");
-    int st = run_in_tmp("-q -n 1000 tiny.obj", errs, sizeof errs);
-    CHECK(st == 1 && strstr(errs, "the scene is 1e-100 across"),
-          "1e-100: %d '%s'", st, errs);
+    expect_in_tmp("-q -n 1000 tiny.obj", 1, "the scene is 1e-100 across",
+                  "a scene 1e-100 across");
     /* rho_bar 0.999999 at N = 10^5: not 99,999 paths silently untraced. */
     write_text("white.mtl", "newmtl w\nKd 0.999999\nKe 1\n");
     write_text("white.obj", "mtllib white.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\n"
                "v 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
                "f 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\nf 4 8 5 1\n");
-    st = run_in_tmp("-q -n 1e5 white.obj", errs, sizeof errs);
-    CHECK(st == 1 && strstr(errs, "paths 0 .. 99998 of 100000 untraced"),
-          "rho_bar 0.999999: %d '%s'", st, errs);
+    expect_in_tmp("-q -n 1e5 white.obj", 1, "paths 0 .. 99998 of 100000 "
+                  "untraced", "rho_bar 0.999999");
     /* -0 is printed as 0. */
     write_text("negz.mtl", "newmtl lamp\nKd -0 -0 -0\nKe 1 -0 1\n");
     write_text("negz.obj", "mtllib negz.mtl\nusemtl lamp\nv 0 0 0\nv 1 0 0\n"
                "v 0 1 0\nf 1 2 3\n");
-    st = run_in_tmp("-q -n 100 --elements negz.el negz.obj", errs, sizeof errs);
+    int st = run_in_tmp("-q -n 100 --elements negz.el negz.obj", errs, sizeof errs);
     char path[400];
     char *tab = slurp(strcat(strcpy(path, tmpdir), "/negz.el"));
     CHECK(st == 0 && tab && !strstr(tab, "-0 ") && !strstr(tab, "-0\n"),
