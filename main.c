@@ -41,13 +41,16 @@ static const char *usage_text =
     "\n"
     "Outputs:\n"
     "  --elements FILE   the element table ('-': stdout)\n"
+    "                    (outputs are refused if they are an input; a\n"
+    "                    link or a device is written through, in place)\n"
     "  -o FILE           the picture: 8-bit sRGB PPM, or linear, unscaled\n"
     "                    radiance as PFM if FILE ends in .pfm\n"
     "  --preview-every K trace paths N-1 down to 0 and rewrite the picture\n"
     "                    every K paths (the paper's figure 5)\n"
     "\n"
     "The picture:\n"
-    "  --size WxH        pixels (default 512x512)\n"
+    "  --size WxH        pixels (default 512x512), at most 16384 a side and\n"
+    "                    2^26 samples with --aa\n"
     "  --eye X,Y,Z       camera position (default: in front of the scene,\n"
     "                    looking along +z, see README)\n"
     "  --at X,Y,Z        the point looked at (default: the scene's centre)\n"
@@ -60,11 +63,12 @@ static const char *usage_text =
     "  --crease DEG      do not average across normals further apart\n"
     "                    (default 30)\n"
     "\n"
-    "  -q                no progress and no summary on stderr\n"
+    "  -q                no progress, summary or warnings on stderr\n"
     "  --help            this text\n"
     "  --version         the version\n"
     "\n"
-    "Exit status: 0 ok, 1 bad input or failed write, 2 bad usage.\n";
+    "Exit status: 0 ok, 1 bad input or failed write, 2 bad usage (also an\n"
+    "output that is an input, a picture that cannot be drawn).\n";
 
 typedef struct Cli {
     qr_Options opt;
