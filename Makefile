@@ -9,7 +9,7 @@ OPT     ?= -O2
 WARN     = -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wstrict-prototypes \
            -Wmissing-prototypes -Wvla
 CFLAGS  ?= $(OPT) -g
-ALL_CFLAGS = $(WARN) -D_POSIX_C_SOURCE=200809L $(CFLAGS)
+ALL_CFLAGS = $(WARN) -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(CFLAGS)
 LDLIBS   = -lm -lpthread
 SAN      = -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer \
            -fno-sanitize-recover=all
@@ -131,6 +131,11 @@ bench: bench/bench
 	    cp ../shared/scenes-real/conference.mtl bench/conference/; fi
 	./bench/bench bench/conference/conference.obj
 
+# The same table bytes from gcc and clang at -O0, -O2, -O3 -march=native,
+# and from aarch64 under qemu where its tools are installed.
+crosscheck:
+	sh tests/crosscheck.sh
+
 # Fuzzing with libFuzzer (clang). `make fuzz` builds the three harnesses and
 # runs each for FUZZ_SECONDS over a scratch corpus seeded from tests/corpus;
 # findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
@@ -155,4 +160,4 @@ clean:
 	rm -f experiments/converge bench/bench cornell.elements cornell.ppm
 	rm -rf build bench/conference tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check demo experiments bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments bench fuzz valgrind clean

@@ -40,6 +40,16 @@
 #include <stdlib.h>
 #include "qmcrad.h"
 
+/* The same bytes from every compiler: a * b + c is never fused into one
+   rounding (an FMA), which clang does by default and gcc outside its ISO
+   modes wherever the machine has FMA (-march=native, aarch64). Here in the
+   sources, not only in the Makefile, so that copied sources keep it. */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 /* Memory. Every allocation of the library goes through these three, which
    an embedder may define (all three, before compiling the library; or in
    a header named by QR_ALLOC_HEADER, as the tests do for their failing

@@ -2130,6 +2130,26 @@ static void test_linking(void)
           "a C99 build of the library is not refused: %s", out);
 }
 
+/* The reference bytes: the table of a fixed run, without its _seconds and
+   threads lines, has the SHA-256 checked in as tests/cornell-1e5.sha256
+   (make crosscheck gets the same from gcc and clang at every -O, with and
+   without FMA, and from aarch64). */
+static void test_reference_bytes(void)
+{
+    char out[4096];
+    char *want = slurp("tests/cornell-1e5.sha256");
+    int st = run_cmd("./qmcrad -q -n 1e5 --seq halton --elements - "
+                     "scenes/cornell.obj | grep -v '_seconds\\|^# threads' | "
+                     "sha256sum | cut -d' ' -f1", out, sizeof out);
+    if (st != 0 || strlen(out) < 64) {
+        printf("reference bytes: no sha256sum here (%d); not compared\n", st);
+    } else {
+        CHECK(want && !strncmp(out, want, 64), "the reference table's SHA-256 "
+              "is %.64s, not %.64s", out, want ? want : "?");
+    }
+    free(want);
+}
+
 /* Two triangles of the unit square and one facing it, as arrays. */
 static const double sq_v[6][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0},
                                   {0, 0, 1}, {1, 1, 1}, {1, 0, 1}};
@@ -2747,6 +2767,7 @@ int main(void)
         {"hostile", test_hostile},
         {"numerics", test_numerics},
         {"linking", test_linking},
+        {"reference_bytes", test_reference_bytes},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
         {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
