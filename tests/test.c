@@ -2330,7 +2330,7 @@ static void test_locale(void)
     unsetenv("LOCPATH");
 }
 
-/* ---- 17. Hardening: each class of hostile input, by what it attacks ------ */
+/* ---- 18. Hardening: each class of hostile input, by what it attacks ------ */
 
 /* A small lit scene with its MTL, in tmpdir under name. */
 static void write_box(const char *name)
