@@ -23,7 +23,7 @@ REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_im
                 tests/fuzz/replay_cli
 
 LIB_SRC  = util.c halton.c bvh.c scene.c ppm.c obj.c raster.c elements.c \
-           walk.c qmcrad.c table.c
+           walk.c qmcrad.c table.c compare.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'

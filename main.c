@@ -20,6 +20,7 @@
 
 static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
+    "       qmcrad diff [--tol X] A.elements B.elements   (qmcrad diff --help)\n"
     "\n"
     "Solves the radiosity of a triangle scene by the quasi-random walk of\n"
     "A. Keller, \"Quasi-Monte Carlo Radiosity\" (1996), and writes the\n"
@@ -659,6 +660,67 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
     return 0;
 }
 
+/* ---- qmcrad diff ---------------------------------------------------------- */
+
+static const char *diff_usage =
+    "usage: qmcrad diff [--tol X] A.elements B.elements\n"
+    "\n"
+    "Compares two element tables of one scene, B the reference: the\n"
+    "area-weighted relative L1 and RMS of the radiance L over every element\n"
+    "and channel, and the largest relative error with its element and\n"
+    "channel. Exit status: 0 if the L1 norm is at most X (default 0.01), 1 if\n"
+    "it is larger, 2 for bad usage or tables that do not describe the same\n"
+    "elements.\n";
+
+static int run_diff(int argc, char **argv)
+{
+    double tol = 0.01;
+    const char *file[2] = {NULL, NULL};
+    int nfiles = 0;
+    for (int i = 2; i < argc; i++) {
+        if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+            fputs(diff_usage, stdout);
+            return 0;
+        } else if (!strcmp(argv[i], "--tol")) {
+            if (i + 1 >= argc || parse_real(argv[++i], &tol) || !(tol >= 0))
+                return usage_error("diff: --tol takes a number >= 0%s", "");
+        } else if (nfiles < 2 && argv[i][0]) {
+            file[nfiles++] = argv[i];
+        } else {
+            return usage_error("diff: '%s': two tables, and --tol X", argv[i]);
+        }
+    }
+    if (nfiles != 2) return usage_error("diff: two tables needed%s", "");
+    qr_Solution *s[2] = {NULL, NULL};
+    qr_Error err;
+    qr_Difference d;
+    int status = 2;
+    for (int k = 0; k < 2; k++)
+        if (qr_solution_load(&s[k], file[k], &err) != QR_OK) {
+            fprintf(stderr, "%s\n", err.message);
+            goto done;
+        }
+    if (qr_solution_compare(s[0], s[1], &d, &err) != QR_OK) {
+        fprintf(stderr, "qmcrad diff: %s and %s: %s\n", file[0], file[1],
+                err.message);
+        goto done;
+    }
+    printf("%s against %s: %zu elements\n", file[0], file[1], s[0]->nelements);
+    printf("  L1, area-weighted, relative:  %.6g\n", d.l1);
+    printf("  RMS, area-weighted, relative: %.6g\n", d.rms);
+    printf("  max relative:                 %.6g (element %zu, channel %c)\n",
+           d.max, d.max_element, "rgb"[d.max_channel]);
+    if (d.zero_mismatch)
+        printf("  elements black in B, not in A: %zu\n", d.zero_mismatch);
+    status = d.l1 <= tol ? 0 : 1;
+    printf("%s: L1 %.3g %s --tol %g\n", status ? "differ" : "agree", d.l1,
+           status ? ">" : "<=", tol);
+done:
+    qr_solution_free(s[0]);
+    qr_solution_free(s[1]);
+    return status;
+}
+
 /* The options before the command line: a 512 x 512 picture, 40 degrees. */
 static void cli_defaults(Cli *c)
 {
@@ -671,6 +733,7 @@ static void cli_defaults(Cli *c)
 
 int main(int argc, char **argv)
 {
+    if (argc > 1 && !strcmp(argv[1], "diff")) return run_diff(argc, argv);
     catch_signals();
     Cli c;
     cli_defaults(&c);

@@ -262,6 +262,32 @@ QR_API void qr_solution_free(qr_Solution *sol);
    left as it was). */
 QR_API int qr_solution_save(const qr_Solution *sol, const char *path,
                             qr_Error *err);
+/* Reads a table back: the header's numbers and every row (the elements'
+   corners are not in a table: they are left 0). QR_OK and *out; QR_EIO, or
+   QR_EINPUT ("file:line: what is wrong") for anything that is not such a
+   table, or QR_ENOMEM, with *out NULL. Free with qr_solution_free. */
+QR_API int qr_solution_load(qr_Solution **out, const char *path,
+                            qr_Error *err);
+/* The same from the len bytes at data; name is for messages. */
+QR_API int qr_solution_parse(qr_Solution **out, const char *name,
+                             const char *data, size_t len, qr_Error *err);
+
+/* How two solutions of one scene differ, in L (qmcrad diff): l1 and rms
+   relative to B, sum_k A_k sum_c |L_a - L_b| / sum_k A_k sum_c |L_b| and
+   the same in squares; max the largest |L_a - L_b| / |L_b| (L_b != 0), at
+   element max_element, channel max_channel; zero_mismatch the elements
+   where L_b = 0 and L_a is not. */
+typedef struct qr_Difference {
+    double l1, rms, max;
+    size_t max_element;
+    int max_channel;
+    size_t zero_mismatch;
+} qr_Difference;
+/* QR_OK and *d, or QR_EINPUT if a and b do not describe the same elements
+   (their count, each element's triangle, its area to 1e-8 relative), with
+   the first that differs in the message. */
+QR_API int qr_solution_compare(const qr_Solution *a, const qr_Solution *b,
+                               qr_Difference *d, qr_Error *err);
 
 /* ---- Images ------------------------------------------------------------ */
 

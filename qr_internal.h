@@ -19,6 +19,7 @@
 
        main.c                  the command line (public API only)
        qmcrad.c  table.c       qr_solve and its threads; the element table
+       compare.c               two solutions' difference (qmcrad diff)
        walk.c                  the scene's quantities, the scheduler, a path
        elements.c              the element grid of a subdivided triangle
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer

@@ -4,7 +4,13 @@
    nine significant digits, within 5e-9 of the double relatively.
 
    Written through util.c's atomic output, in the "C" locale whatever the
-   host chose, so that the bytes depend on the solution alone. */
+   host chose, so that the bytes depend on the solution alone; read back
+   (qr_solution_load) into a qr_Solution whose elements have no corners,
+   for qmcrad diff. */
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
 #include "qr_internal.h"
 
 /* x, but 0 for -0: in round-to-nearest -0 + 0 is +0, and every other x
@@ -58,4 +64,155 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
         fputc('\n', f);
     }
     return qrU_out_close(&o, err);
+}
+
+/* ---- Reading a table back ------------------------------------------------ */
+
+/* The reader's place in the text, for "file:line:" messages. */
+typedef struct Reader {
+    const char *name;
+    const char *p, *end;
+    int line;
+    qr_Error *err;
+} Reader;
+
+static int bad(Reader *r, const char *what)
+{
+    return qrU_error(r->err, QR_EINPUT, "%s:%d: %s", r->name, r->line, what);
+}
+
+/* The next line into buf (cut at cap - 1, which the caller refuses). */
+static int next_line(Reader *r, char *buf, size_t cap)
+{
+    if (r->p >= r->end) return 0;
+    const char *nl = memchr(r->p, '\n', (size_t)(r->end - r->p));
+    size_t n = (size_t)((nl ? nl : r->end) - r->p);
+    if (n >= cap) n = cap - 1;
+    memcpy(buf, r->p, n);
+    buf[n] = 0;
+    r->p = nl ? nl + 1 : r->end;
+    r->line++;
+    return 1;
+}
+
+/* count numbers from s into x; 0, or -1 if s holds another count. */
+static int numbers(const char *s, double *x, int count)
+{
+    char *end;
+    for (int k = 0; k < count; k++) {
+        x[k] = strtod(s, &end);
+        if (end == s || !isfinite(x[k])) return -1;
+        s = end;
+    }
+    while (*s == ' ' || *s == '\t' || *s == '\r') s++;
+    return *s ? -1 : 0;
+}
+
+/* A "# key: value" line into the solution; unknown keys are skipped. */
+static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
+{
+    const char *colon = strchr(line, ':');
+    if (!colon) return QR_OK;
+    size_t k = (size_t)(colon - line);
+    const char *v = colon + 1;
+    double x[3];
+#define KEY(name) (k == sizeof(name) - 1 && !strncmp(line, name, k))
+    if (KEY("# elements")) {
+        if (numbers(v, x, 1) || x[0] < 0 || x[0] > QR_MAX_ELEMENTS ||
+            x[0] != floor(x[0]))
+            return bad(r, "bad element count");
+        sol->nelements = (size_t)x[0];
+        *have = 1;
+    } else if (KEY("# paths") || KEY("# rays") || KEY("# seed") ||
+               KEY("# untraced_paths")) {
+        if (numbers(v, x, 1) || x[0] < 0) return bad(r, "bad count");
+        uint64_t n = (uint64_t)x[0];
+        if (KEY("# paths")) sol->paths = n;
+        else if (KEY("# rays")) sol->rays = n;
+        else if (KEY("# seed")) sol->seed = n;
+        else sol->untraced = n;
+    } else if (KEY("# rho_bar") || KEY("# power_unit")) {
+        if (numbers(v, x, 1)) return bad(r, "bad number");
+        *(KEY("# rho_bar") ? &sol->rho_bar : &sol->unit) = x[0];
+    } else if (KEY("# emitted") || KEY("# escaped")) {
+        if (numbers(v, x, 3)) return bad(r, "bad power");
+        memcpy(KEY("# emitted") ? sol->emitted : sol->escaped, x, sizeof x);
+    } else if (KEY("# sequence")) {
+        while (*v == ' ') v++;
+        if (qr_sequence_parse(v, &sol->sequence)) return bad(r, "unknown sequence");
+    }
+#undef KEY
+    return QR_OK;
+}
+
+/* The rows: index tri area Le rho phi L, in order. */
+static int rows(Reader *r, qr_Solution *sol, char *line, size_t cap)
+{
+    for (size_t i = 0; i < sol->nelements; i++) {
+        double x[15];
+        if (!next_line(r, line, cap)) return bad(r, "fewer rows than elements");
+        if (numbers(line, x, 15) || x[0] != (double)i || x[1] < 0 ||
+            x[1] != floor(x[1]) || x[1] > INT32_MAX || x[2] < 0)
+            return bad(r, "not a row of 15 numbers: index tri area Le rho phi L");
+        qr_Element *e = &sol->elements[i];
+        e->tri = (int32_t)x[1];
+        e->area = x[2];
+        for (int c = 0; c < 3; c++) {
+            e->le[c] = x[3 + c];
+            e->rho[c] = x[6 + c];
+            e->phi[c] = x[9 + c];
+            e->L[c] = x[12 + c];
+        }
+    }
+    while (next_line(r, line, cap))
+        if (line[strspn(line, " \t\r")]) return bad(r, "more rows than elements");
+    return QR_OK;
+}
+
+int qr_solution_parse(qr_Solution **out, const char *name, const char *data,
+                      size_t len, qr_Error *err)
+{
+    Reader r = {name, data, data + len, 0, err};
+    char line[1024];
+    int have = 0, rc = QR_OK;
+    *out = NULL;
+    qr_Solution *sol = qrU_calloc(1, sizeof *sol);
+    if (!sol) return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
+    qrU_Locale loc;
+    qrU_locale_begin(&loc);
+    if (!next_line(&r, line, sizeof line) || strcmp(line, "# qmcrad elements v1"))
+        rc = bad(&r, "not a qmcrad element table (v1)");
+    while (rc == QR_OK && next_line(&r, line, sizeof line) &&
+           strncmp(line, "# index ", 8))
+        rc = line[0] == '#' ? header(&r, sol, line, &have)
+                            : bad(&r, "a row before the column names");
+    if (rc == QR_OK && !have) rc = bad(&r, "no '# elements:' line");
+    if (rc == QR_OK) {
+        sol->elements = qrU_calloc(sol->nelements + 1, sizeof *sol->elements);
+        rc = sol->elements ? rows(&r, sol, line, sizeof line)
+                           : qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
+    }
+    qrU_locale_end(&loc);
+    if (rc != QR_OK) {
+        qr_solution_free(sol);
+        return rc;
+    }
+    *out = sol;
+    return QR_OK;
+}
+
+int qr_solution_load(qr_Solution **out, const char *path, qr_Error *err)
+{
+    char *data;
+    size_t len;
+    *out = NULL;
+    int e = qrU_read(path, 0, 1 << 20, &data, &len);
+    if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    if (e == QR_READ_LONGLINE)
+        return qrU_error(err, QR_EINPUT, "%s: a line longer than 1 MiB: not an "
+                         "element table", path);
+    if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
+    int rc = qr_solution_parse(out, path, data, len, err);
+    QR_FREE(data);
+    return rc;
 }

@@ -2150,6 +2150,61 @@ static void test_reference_bytes(void)
     free(want);
 }
 
+/* qmcrad diff: a table read back is the solution written; two independent
+   runs agree; one element's L raised tenfold is caught and named; tables
+   of other elements are refused. */
+static void test_diff(void)
+{
+    char a[400], b[400], c[400], args[1400], out[4096];
+    snprintf(a, sizeof a, "%s/da.el", tmpdir);
+    snprintf(b, sizeof b, "%s/db.el", tmpdir);
+    snprintf(c, sizeof c, "%s/dc.el", tmpdir);
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.paths = 100000;
+    opt.sequence = QR_SEQ_HALTON_SCRAMBLED;
+    opt.seed = 1;
+    qr_Solution *x = solved(s, &opt, "diff a");
+    opt.seed = 2;
+    qr_Solution *y = solved(s, &opt, "diff b");
+    qr_Solution *back = NULL;
+    if (x && y && qr_solution_save(x, a, &err) == QR_OK &&
+        qr_solution_save(y, b, &err) == QR_OK &&
+        qr_solution_load(&back, a, &err) == QR_OK) {
+        int same = back->nelements == x->nelements && back->paths == x->paths;
+        for (size_t e = 0; same && e < x->nelements; e++)
+            for (int k = 0; k < 3; k++)
+                same &= fabs(back->elements[e].L[k] - x->elements[e].L[k]) <=
+                        5e-9 * fabs(x->elements[e].L[k]);
+        CHECK(same, "a table read back differs from the solution");
+        qr_Difference d;
+        CHECK(qr_solution_compare(back, x, &d, &err) == QR_OK && d.l1 < 1e-8,
+              "a table against its own solution: L1 %g", d.l1);
+        snprintf(args, sizeof args, "./qmcrad diff --tol 0.1 %s %s", a, b);
+        int st = run_cmd(args, out, sizeof out);
+        CHECK(st == 0 && strstr(out, "agree"), "two runs: %d %s", st, out);
+        back->elements[700].L[1] *= 10;
+        if (qr_solution_save(back, c, &err) == QR_OK) {
+            snprintf(args, sizeof args, "./qmcrad diff --tol 0.0001 %s %s", c, a);
+            st = run_cmd(args, out, sizeof out);
+            CHECK(st == 1 && strstr(out, "max relative:                 9 "
+                  "(element 700, channel g)"), "a raised element: %d %s", st, out);
+        }
+        snprintf(args, sizeof args, "./qmcrad diff %s scenes/cornell.obj", a);
+        st = run_cmd(args, out, sizeof out);
+        CHECK(st == 2 && strstr(out, "not a qmcrad element table"),
+              "diff of a non-table: %d %s", st, out);
+    } else {
+        CHECK(0, "diff: %s", err.message);
+    }
+    qr_solution_free(back);
+    qr_solution_free(x);
+    qr_solution_free(y);
+    qr_scene_free(s);
+}
+
 /* Two triangles of the unit square and one facing it, as arrays. */
 static const double sq_v[6][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0},
                                   {0, 0, 1}, {1, 1, 1}, {1, 0, 1}};
@@ -2768,6 +2823,7 @@ int main(void)
         {"numerics", test_numerics},
         {"linking", test_linking},
         {"reference_bytes", test_reference_bytes},
+        {"diff", test_diff},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
         {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
