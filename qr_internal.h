@@ -421,6 +421,8 @@ typedef struct qrW_Walk {
     uint64_t untraced;
     int dims;                /* Halton dimensions of path 0, the longest */
     double build_seconds;    /* the BVH */
+    double coplanar_t;       /* hits nearer may lie in the ray's own plane, */
+    double coplanar_d;       /* which is a plane this near (walk.c) */
     qrH_Table halton;
 } qrW_Walk;
 

@@ -61,17 +61,22 @@ double qrU_unit_normal(const double a[3], const double b[3], const double c[3],
         e2[k] = c[k] - a[k];
         m = fmax(m, fmax(fabs(e1[k]), fabs(e2[k])));
     }
-    if (m > 0 && isfinite(m)) frexp(m, &s);
-    for (int k = 0; k < 3; k++) {
-        e1[k] = ldexp(e1[k], -s);
-        e2[k] = ldexp(e2[k], -s);
+    /* Within 2^-250 .. 2^250 the fourth powers below are normal: no
+       scaling, and no libm call, for every ordinary triangle. */
+    if (m > 0 && isfinite(m) && !(m >= 0x1p-250 && m <= 0x1p250)) {
+        frexp(m, &s);
+        double f = ldexp(1, -s);  /* exact */
+        for (int k = 0; k < 3; k++) {
+            e1[k] *= f;
+            e2[k] *= f;
+        }
     }
     n[0] = e1[1] * e2[2] - e1[2] * e2[1];
     n[1] = e1[2] * e2[0] - e1[0] * e2[2];
     n[2] = e1[0] * e2[1] - e1[1] * e2[0];
     double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     for (int k = 0; k < 3; k++) n[k] = len > 0 ? n[k] / len : 0;
-    return ldexp(len, 2 * s);
+    return s ? ldexp(len, 2 * s) : len;
 }
 
 double qrU_seconds(void)

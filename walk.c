@@ -278,6 +278,8 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
         double t0 = qrU_seconds();
         rc = qrB_build(&w->bvh, s, err);
         w->build_seconds = qrU_seconds() - t0;
+        w->coplanar_t = ldexp(w->bvh.big, -12);
+        w->coplanar_d = ldexp(w->bvh.big, -40);
     }
     if (rc == QR_OK) rc = walk_schedule(w, err);
     if (rc == QR_OK) {
@@ -453,13 +455,17 @@ size_t qrW_guide_find(const qrW_Guide *g, double v)
 static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
                               const double x[3])
 {
+    /* Callers test only hits nearer than coplanar_t = 2^-12 of the scene's
+       largest coordinate: a hit in the plane is within 2^-40 of it of the
+       plane, and a ray leaves its plane at 2^-26.5 at the least (the cosine
+       map's sqrt(1 - u) for u < 1), so it lies nearer than that. */
     const double *na = w->face[a].n, *nb = w->face[b].n;
     double c = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
     if (!(fabs(c) > 1 - 1e-9)) return 0;
     const double *p = w->scene->vertices[w->scene->triangles[b].v[0]];
     double dist = nb[0] * (x[0] - p[0]) + nb[1] * (x[1] - p[1]) +
                   nb[2] * (x[2] - p[2]);
-    return fabs(dist) <= ldexp(w->bvh.big, -40);
+    return fabs(dist) <= w->coplanar_d;
 }
 
 /* Adds power to a fixed-point sum; the rounding depends on power alone. */
@@ -503,7 +509,7 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
         if (l < j) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
         tally->rays++;
         int found = qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit);
-        while (found && in_plane_of(w, tri, hit.tri, x))
+        while (found && hit.t < w->coplanar_t && in_plane_of(w, tri, hit.tri, x))
             found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
         if (!found) {
             deposit(w, tally->escaped, power);
