@@ -9,9 +9,10 @@
 #include "qr_internal.h"
 
 int qr_solution_compare(const qr_Solution *a, const qr_Solution *b,
-                        qr_Difference *d, qr_Error *err)
+                        double sigma, qr_Difference *d, qr_Error *err)
 {
     memset(d, 0, sizeof *d);
+    d->have_se = a->replicas >= 2 || b->replicas >= 2;
     if (a->nelements != b->nelements)
         return qrU_error(err, QR_EINPUT, "the tables have %zu and %zu elements",
                          a->nelements, b->nelements);
@@ -29,6 +30,16 @@ int qr_solution_compare(const qr_Solution *a, const qr_Solution *b,
             ref += x->area * fabs(y->L[c]);
             sq += x->area * diff * diff;
             refsq += x->area * y->L[c] * y->L[c];
+            if (d->have_se) {
+                double se = sqrt(x->se_L[c] * x->se_L[c] + y->se_L[c] * y->se_L[c]);
+                double z = se > 0 ? diff / se : diff > 0 ? INFINITY : 0;
+                d->beyond += z > sigma;
+                if (z > d->worst_z) {
+                    d->worst_z = z;
+                    d->worst_z_element = k;
+                    d->worst_z_channel = c;
+                }
+            }
             if (y->L[c] == 0) {
                 d->zero_mismatch += diff != 0;
             } else if (diff / fabs(y->L[c]) > d->max) {

@@ -34,6 +34,10 @@ static const char *usage_text =
     "                    halton-scrambled: Halton with random digit\n"
     "                    permutations; halton-faure: with Faure's\n"
     "  --seed S          seed of random and halton-scrambled (default 0)\n"
+    "  --replicas R      R randomized solves (seeds S .. S+R-1, about N/R\n"
+    "                    paths each; halton-scrambled unless --seq random):\n"
+    "                    their mean, and per element the standard error of\n"
+    "                    L (the table becomes v2, with se_L columns)\n"
     "  --subdiv K        cut every triangle into K*K elements (default 1)\n"
     "  --max-edge X      instead, cut each triangle until no element edge is\n"
     "                    longer than X scene units\n"
@@ -75,7 +79,7 @@ typedef struct Cli {
     qr_Options opt;
     qr_RenderOptions ropt;
     const char *scene, *elements, *image;
-    int quiet, have_eye, have_at, have_up, have_exposure;
+    int quiet, have_eye, have_at, have_up, have_exposure, have_seq;
     double exposure;
     double start, last;      /* progress */
     int tty;
@@ -250,6 +254,7 @@ static int set_image(Cli *c, const char *v)
 
 static int set_sequence(Cli *c, const char *v)
 {
+    c->have_seq = 1;
     if (qr_sequence_parse(v, &c->opt.sequence))
         return usage_error("--seq: unknown sequence '%s' (halton, random, "
                            "halton-scrambled or halton-faure)", v);
@@ -274,6 +279,11 @@ static int set_small(const char *option, const char *v, int max, int *dst)
     }
     *dst = (int)n;
     return 0;
+}
+
+static int set_replicas(Cli *c, const char *v)
+{
+    return set_small("--replicas", v, 1024, &c->opt.replicas);
 }
 
 static int set_subdiv(Cli *c, const char *v)
@@ -422,6 +432,7 @@ typedef struct Option {
 static const Option options[] = {
     {"-n", 1, set_paths},           {"--seq", 1, set_sequence},
     {"--seed", 1, set_seed},        {"--subdiv", 1, set_subdiv},
+    {"--replicas", 1, set_replicas},
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},
     {"--preview-every", 1, set_preview}, {"--size", 1, set_size},
@@ -454,6 +465,14 @@ static int parse_args(Cli *c, int argc, char **argv)
         if (rc) return rc;
     }
     if (!c->scene) return usage_error("%s", "no scene given");
+    if (c->opt.replicas >= 2 && !c->have_seq)
+        c->opt.sequence = QR_SEQ_HALTON_SCRAMBLED;  /* a randomized walk */
+    if (c->opt.replicas >= 2 && c->opt.sequence != QR_SEQ_HALTON_SCRAMBLED &&
+        c->opt.sequence != QR_SEQ_RANDOM)
+        return usage_error("--replicas needs --seq halton-scrambled or random, "
+                           "not %s", qr_sequence_name(c->opt.sequence));
+    if (c->opt.replicas >= 2 && c->opt.preview_every)
+        return usage_error("%s", "--replicas does not go with --preview-every");
     if (!c->scene[0] || (c->image && !c->image[0]) ||
         (c->elements && !c->elements[0]))
         return usage_error("%s", "an empty file name");
@@ -663,18 +682,21 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
 /* ---- qmcrad diff ---------------------------------------------------------- */
 
 static const char *diff_usage =
-    "usage: qmcrad diff [--tol X] A.elements B.elements\n"
+    "usage: qmcrad diff [--tol X] [--sigma K] A.elements B.elements\n"
     "\n"
     "Compares two element tables of one scene, B the reference: the\n"
     "area-weighted relative L1 and RMS of the radiance L over every element\n"
     "and channel, and the largest relative error with its element and\n"
-    "channel. Exit status: 0 if the L1 norm is at most X (default 0.01), 1 if\n"
-    "it is larger, 2 for bad usage or tables that do not describe the same\n"
-    "elements.\n";
+    "channel. Where either table has error bars (--replicas, table v2): the\n"
+    "z-score of every element and channel, (L_A - L_B) over their combined\n"
+    "standard error, the worst, and how many exceed K (default 4).\n"
+    "Exit status: 0 if they agree (with error bars: no z beyond K; without:\n"
+    "the L1 norm at most X, default 0.01), 1 if not, 2 for bad usage or\n"
+    "tables that do not describe the same elements.\n";
 
 static int run_diff(int argc, char **argv)
 {
-    double tol = 0.01;
+    double tol = 0.01, sigma = 4;
     const char *file[2] = {NULL, NULL};
     int nfiles = 0;
     for (int i = 2; i < argc; i++) {
@@ -684,6 +706,9 @@ static int run_diff(int argc, char **argv)
         } else if (!strcmp(argv[i], "--tol")) {
             if (i + 1 >= argc || parse_real(argv[++i], &tol) || !(tol >= 0))
                 return usage_error("diff: --tol takes a number >= 0%s", "");
+        } else if (!strcmp(argv[i], "--sigma")) {
+            if (i + 1 >= argc || parse_real(argv[++i], &sigma) || !(sigma > 0))
+                return usage_error("diff: --sigma takes a number > 0%s", "");
         } else if (nfiles < 2 && argv[i][0]) {
             file[nfiles++] = argv[i];
         } else {
@@ -700,7 +725,7 @@ static int run_diff(int argc, char **argv)
             fprintf(stderr, "%s\n", err.message);
             goto done;
         }
-    if (qr_solution_compare(s[0], s[1], &d, &err) != QR_OK) {
+    if (qr_solution_compare(s[0], s[1], sigma, &d, &err) != QR_OK) {
         fprintf(stderr, "qmcrad diff: %s and %s: %s\n", file[0], file[1],
                 err.message);
         goto done;
@@ -712,9 +737,17 @@ static int run_diff(int argc, char **argv)
            d.max, d.max_element, "rgb"[d.max_channel]);
     if (d.zero_mismatch)
         printf("  elements black in B, not in A: %zu\n", d.zero_mismatch);
-    status = d.l1 <= tol ? 0 : 1;
-    printf("%s: L1 %.3g %s --tol %g\n", status ? "differ" : "agree", d.l1,
-           status ? ">" : "<=", tol);
+    if (d.have_se) {
+        printf("  worst z-score:                %.3g (element %zu, channel %c)\n",
+               d.worst_z, d.worst_z_element, "rgb"[d.worst_z_channel]);
+        status = d.beyond > 0;
+        printf("%s: %zu of %zu values beyond %g sigma\n", status ? "differ" : "agree",
+               d.beyond, 3 * s[0]->nelements, sigma);
+    } else {
+        status = d.l1 <= tol ? 0 : 1;
+        printf("%s: L1 %.3g %s --tol %g\n", status ? "differ" : "agree", d.l1,
+               status ? ">" : "<=", tol);
+    }
 done:
     qr_solution_free(s[0]);
     qr_solution_free(s[1]);

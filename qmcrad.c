@@ -209,6 +209,18 @@ static int check_options(const qr_Scene *s, const qr_Options *opt,
                          (unsigned long long)opt->paths);
     if (!qr_sequence_name(opt->sequence))
         return qrU_error(err, QR_EINPUT, "unknown sequence %d", (int)opt->sequence);
+    if (opt->replicas < 0 || opt->replicas > 1024 ||
+        (uint64_t)opt->replicas > opt->paths)
+        return qrU_error(err, QR_EINPUT, "replicas must be 1 .. 1024 and at "
+                         "most the paths, not %d", opt->replicas);
+    if (opt->replicas >= 2 && opt->sequence != QR_SEQ_HALTON_SCRAMBLED &&
+        opt->sequence != QR_SEQ_RANDOM)
+        return qrU_error(err, QR_EINPUT, "replicas need a randomized sequence "
+                         "(halton-scrambled or random), not %s",
+                         qr_sequence_name(opt->sequence));
+    if (opt->replicas >= 2 && (opt->shard_end || opt->preview_every))
+        return qrU_error(err, QR_EINPUT, "replicas do not go with shards or "
+                         "previews");
     if (opt->subdiv < 1 || opt->subdiv > 4096 || !(opt->max_edge >= 0) ||
         opt->threads < 0 || opt->threads > MAX_THREADS)
         return qrU_error(err, QR_EINPUT, "%s: subdiv must be 1 .. 4096, "
@@ -294,8 +306,9 @@ qr_Options qr_options_default(void)
     return o;
 }
 
-int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
-             qr_Error *err)
+/* One solve of all opt->paths paths (qr_solve without replicas). */
+static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+                     qr_Error *err)
 {
     qrW_Walk w;
     qrW_Tally sum = {0};
@@ -303,8 +316,6 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     qr_Solution *sol = NULL;
     int rc, nthreads = opt->threads > 0 ? opt->threads : online_cpus();
     *out = NULL;
-    if ((rc = qrS_validate(s, err)) != QR_OK) return rc;
-    if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
     if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
     if ((rc = solve_alloc(&sol, &wk, &sum, &w, nthreads)) != QR_OK) {
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
@@ -335,6 +346,112 @@ done:
     QR_FREE(sum.phi);
     qrW_free(&w);
     return rc;
+}
+
+/* ---- Replicas: error bars ------------------------------------------------- */
+
+/* Progress over all replicas: the paths of the replicas before this one
+   added to the current one's. */
+typedef struct Overall {
+    const qr_Options *opt;
+    uint64_t before;
+} Overall;
+
+static int overall_progress(void *ud, uint64_t done, uint64_t total)
+{
+    const Overall *o = ud;
+    (void)total;
+    return o->opt->progress(o->opt->progress_ud, o->before + done,
+                            o->opt->paths);
+}
+
+/* R solves of N_r = floor(N / R) paths, one more for the first N mod R,
+   with the seeds seed .. seed + R - 1. The solution is their mean weighted
+   by N_r / N (so it is a solution of N paths); se_L is the standard error
+   of that mean, sqrt(sum_r (L_r - mean_r L_r)^2 / (R (R - 1))), the
+   replicas taken as equal (their N_r differ by one path at most). */
+static int solve_replicas(qr_Solution **out, const qr_Scene *s,
+                          const qr_Options *opt, qr_Error *err)
+{
+    int R = opt->replicas, rc = QR_OK;
+    uint64_t n = opt->paths;
+    qr_Solution *sum = NULL;
+    double (*mean)[3] = NULL, (*m2)[3] = NULL;
+    Overall overall = {opt, 0};
+    for (int r = 0; r < R && rc == QR_OK; r++) {
+        qr_Options o = *opt;
+        qr_Solution *one;
+        o.paths = n / (uint64_t)R + ((uint64_t)r < n % (uint64_t)R);
+        o.seed = opt->seed + (uint64_t)r;
+        o.replicas = 1;
+        if (opt->progress) {
+            o.progress = overall_progress;
+            o.progress_ud = &overall;
+        }
+        if ((rc = solve_one(&one, s, &o, err)) != QR_OK) break;
+        overall.before += o.paths;
+        double w = (double)o.paths / (double)n;
+        if (!sum) {
+            sum = one;
+            mean = qrU_calloc(one->nelements + 1, sizeof *mean);
+            m2 = qrU_calloc(one->nelements + 1, sizeof *m2);
+            if (!mean || !m2) {
+                qr_solution_free(one);
+                rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+                break;
+            }
+            for (int c = 0; c < 3; c++) sum->escaped[c] *= w;
+        } else {
+            sum->rays += one->rays;
+            sum->untraced += one->untraced;
+            sum->build_seconds += one->build_seconds;
+            sum->trace_seconds += one->trace_seconds;
+            if (one->max_reflections > sum->max_reflections)
+                sum->max_reflections = one->max_reflections;
+            for (int c = 0; c < 3; c++) sum->escaped[c] += w * one->escaped[c];
+        }
+        for (size_t e = 0; e < one->nelements; e++)
+            for (int c = 0; c < 3; c++) {
+                qr_Element *x = &sum->elements[e];
+                double L = one->elements[e].L[c];
+                double delta = L - mean[e][c];  /* Welford, unweighted */
+                mean[e][c] += delta / (r + 1);
+                m2[e][c] += delta * (L - mean[e][c]);
+                if (one != sum) x->phi[c] += w * one->elements[e].phi[c];
+                else x->phi[c] *= w;
+            }
+        if (one != sum) qr_solution_free(one);
+    }
+    if (rc == QR_OK) {
+        for (size_t e = 0; e < sum->nelements; e++)
+            for (int c = 0; c < 3; c++) {
+                qr_Element *x = &sum->elements[e];
+                /* (3.4) on the mean phi; se of the mean of R replicas */
+                x->L[c] = x->le[c] + (x->area > 0 ? x->rho[c] * x->phi[c] /
+                                                      (PI * x->area) : 0);
+                x->se_L[c] = sqrt(m2[e][c] / ((double)R * (R - 1)));
+            }
+        sum->paths = n;
+        sum->seed = opt->seed;
+        sum->replicas = R;
+        *out = sum;
+        sum = NULL;
+    }
+    qr_solution_free(sum);
+    QR_FREE(mean);
+    QR_FREE(m2);
+    return rc;
+}
+
+int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+             qr_Error *err)
+{
+    int rc;
+    *out = NULL;
+    if ((rc = qrS_validate(s, err)) != QR_OK) return rc;
+    if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
+    return opt->replicas >= 2 ? solve_replicas(out, s, opt, err)
+                              : solve_one(out, s, opt, err);
 }
 
 void qr_solution_free(qr_Solution *sol)

@@ -215,6 +215,9 @@ typedef struct qr_Options {
     void *preview_ud;
     qr_ProgressFn progress;
     void *progress_ud;
+    int replicas;            /* R >= 2: R randomized solves of about N / R
+                                paths, their mean and its standard error
+                                (halton-scrambled or random only); 0, 1: one */
 } qr_Options;
 
 typedef struct qr_Element {
@@ -225,6 +228,7 @@ typedef struct qr_Element {
     double le[3], rho[3];    /* emitted radiance, reflectance */
     double phi[3];           /* power arriving on the element, both sides */
     double L[3];             /* Le + rho phi / (pi area), (3.4) */
+    double se_L[3];          /* its standard error over the replicas; 0: one */
 } qr_Element;
 
 struct qr_Solution {
@@ -243,6 +247,7 @@ struct qr_Solution {
     double unit;             /* the fixed-point quantum of the power sums */
     double build_seconds;    /* the BVH */
     double trace_seconds;    /* the walk alone */
+    int replicas;            /* 1, or R: the mean of R solves, with se_L */
 };
 
 /* N = 10^6, halton, one element per triangle, all paths, all CPUs. */
@@ -276,18 +281,23 @@ QR_API int qr_solution_parse(qr_Solution **out, const char *name,
    relative to B, sum_k A_k sum_c |L_a - L_b| / sum_k A_k sum_c |L_b| and
    the same in squares; max the largest |L_a - L_b| / |L_b| (L_b != 0), at
    element max_element, channel max_channel; zero_mismatch the elements
-   where L_b = 0 and L_a is not. */
+   where L_b = 0 and L_a is not. Where either has error bars (se_L):
+   z = (L_a - L_b) / sqrt(se_a^2 + se_b^2) per element and channel, the
+   largest |z| and where, and how many exceed sigma (a difference where both
+   se are 0 counts as beyond). */
 typedef struct qr_Difference {
     double l1, rms, max;
     size_t max_element;
     int max_channel;
     size_t zero_mismatch;
+    int have_se;
+    double worst_z;
+    size_t worst_z_element;
+    int worst_z_channel;
+    size_t beyond;
 } qr_Difference;
-/* QR_OK and *d, or QR_EINPUT if a and b do not describe the same elements
-   (their count, each element's triangle, its area to 1e-8 relative), with
-   the first that differs in the message. */
 QR_API int qr_solution_compare(const qr_Solution *a, const qr_Solution *b,
-                               qr_Difference *d, qr_Error *err);
+                               double sigma, qr_Difference *d, qr_Error *err);
 
 /* ---- Images ------------------------------------------------------------ */
 

@@ -33,7 +33,9 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     int rc = qrU_out_open(&o, path, err);
     if (rc) return rc;
     FILE *f = o.f;
-    fprintf(f, "# qmcrad elements v1\n");
+    int v2 = sol->replicas >= 2;  /* v1 stays the format of one solve */
+    fprintf(f, "# qmcrad elements v%d\n", v2 ? 2 : 1);
+    if (v2) fprintf(f, "# replicas: %d\n", sol->replicas);
     fprintf(f, "# paths: %llu\n", (unsigned long long)sol->paths);
     fprintf(f, "# sequence: %s\n", qr_sequence_name(sol->sequence));
     if (sol->sequence == QR_SEQ_RANDOM || sol->sequence == QR_SEQ_HALTON_SCRAMBLED)
@@ -53,7 +55,8 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fputc('\n', f);
     fprintf(f, "# power_unit: %.9g\n", sol->unit);
     fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
-               "phi_r phi_g phi_b L_r L_g L_b\n");
+               "phi_r phi_g phi_b L_r L_g L_b%s\n",
+            v2 ? " se_L_r se_L_g se_L_b" : "");
     for (size_t i = 0; i < sol->nelements; i++) {
         const qr_Element *e = &sol->elements[i];
         fprintf(f, "%zu %d %.9g", i, e->tri, unsigned_zero(e->area));
@@ -61,6 +64,7 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
         put3(f, e->rho);
         put3(f, e->phi);
         put3(f, e->L);
+        if (v2) put3(f, e->se_L);
         fputc('\n', f);
     }
     return qrU_out_close(&o, err);
@@ -137,6 +141,10 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
     } else if (KEY("# emitted") || KEY("# escaped")) {
         if (numbers(v, x, 3)) return bad(r, "bad power");
         memcpy(KEY("# emitted") ? sol->emitted : sol->escaped, x, sizeof x);
+    } else if (KEY("# replicas")) {
+        if (numbers(v, x, 1) || x[0] < 2 || x[0] > 1024 || x[0] != floor(x[0]))
+            return bad(r, "bad replica count");
+        sol->replicas = (int)x[0];
     } else if (KEY("# sequence")) {
         while (*v == ' ') v++;
         if (qr_sequence_parse(v, &sol->sequence)) return bad(r, "unknown sequence");
@@ -145,15 +153,18 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
     return QR_OK;
 }
 
-/* The rows: index tri area Le rho phi L, in order. */
-static int rows(Reader *r, qr_Solution *sol, char *line, size_t cap)
+/* The rows: index tri area Le rho phi L (v2: and se_L), in order. */
+static int rows(Reader *r, qr_Solution *sol, int v2, char *line, size_t cap)
 {
     for (size_t i = 0; i < sol->nelements; i++) {
-        double x[15];
+        double x[18];
         if (!next_line(r, line, cap)) return bad(r, "fewer rows than elements");
-        if (numbers(line, x, 15) || x[0] != (double)i || x[1] < 0 ||
+        if (numbers(line, x, v2 ? 18 : 15) || x[0] != (double)i || x[1] < 0 ||
             x[1] != floor(x[1]) || x[1] > INT32_MAX || x[2] < 0)
-            return bad(r, "not a row of 15 numbers: index tri area Le rho phi L");
+            return bad(r, v2 ? "not a row of 18 numbers: index tri area Le rho "
+                               "phi L se_L"
+                             : "not a row of 15 numbers: index tri area Le rho "
+                               "phi L");
         qr_Element *e = &sol->elements[i];
         e->tri = (int32_t)x[1];
         e->area = x[2];
@@ -162,6 +173,7 @@ static int rows(Reader *r, qr_Solution *sol, char *line, size_t cap)
             e->rho[c] = x[6 + c];
             e->phi[c] = x[9 + c];
             e->L[c] = x[12 + c];
+            e->se_L[c] = v2 ? x[15 + c] : 0;
         }
     }
     while (next_line(r, line, cap))
@@ -180,16 +192,23 @@ int qr_solution_parse(qr_Solution **out, const char *name, const char *data,
     if (!sol) return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     qrU_Locale loc;
     qrU_locale_begin(&loc);
-    if (!next_line(&r, line, sizeof line) || strcmp(line, "# qmcrad elements v1"))
-        rc = bad(&r, "not a qmcrad element table (v1)");
+    int v2 = 0;
+    if (!next_line(&r, line, sizeof line) ||
+        (strcmp(line, "# qmcrad elements v1") &&
+         !(v2 = !strcmp(line, "# qmcrad elements v2"))))
+        rc = bad(&r, "not a qmcrad element table (v1 or v2)");
+    sol->replicas = 1;
     while (rc == QR_OK && next_line(&r, line, sizeof line) &&
            strncmp(line, "# index ", 8))
         rc = line[0] == '#' ? header(&r, sol, line, &have)
                             : bad(&r, "a row before the column names");
     if (rc == QR_OK && !have) rc = bad(&r, "no '# elements:' line");
+    if (rc == QR_OK && v2 != (sol->replicas >= 2))
+        rc = bad(&r, v2 ? "a v2 table without '# replicas:'"
+                        : "a v1 table with '# replicas:'");
     if (rc == QR_OK) {
         sol->elements = qrU_calloc(sol->nelements + 1, sizeof *sol->elements);
-        rc = sol->elements ? rows(&r, sol, line, sizeof line)
+        rc = sol->elements ? rows(&r, sol, v2, line, sizeof line)
                            : qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
     }
     qrU_locale_end(&loc);

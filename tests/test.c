@@ -2180,7 +2180,7 @@ static void test_diff(void)
                         5e-9 * fabs(x->elements[e].L[k]);
         CHECK(same, "a table read back differs from the solution");
         qr_Difference d;
-        CHECK(qr_solution_compare(back, x, &d, &err) == QR_OK && d.l1 < 1e-8,
+        CHECK(qr_solution_compare(back, x, 4, &d, &err) == QR_OK && d.l1 < 1e-8,
               "a table against its own solution: L1 %g", d.l1);
         snprintf(args, sizeof args, "./qmcrad diff --tol 0.1 %s %s", a, b);
         int st = run_cmd(args, out, sizeof out);
@@ -2202,6 +2202,82 @@ static void test_diff(void)
     qr_solution_free(back);
     qr_solution_free(x);
     qr_solution_free(y);
+    qr_scene_free(s);
+}
+
+/* Error bars: R replicas on the closed furnace, whose L = 2 is exact:
+   the share of the 720 values within 2 se and 3 se of it; the v2 table
+   read back; qmcrad diff's z-scores; N not a multiple of R. */
+static void test_error_bars(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/furnace.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.replicas = quick ? 8 : 16;
+    opt.paths = (uint64_t)opt.replicas * 20000;
+    opt.sequence = QR_SEQ_HALTON_SCRAMBLED;
+    qr_Solution *a = solved(s, &opt, "replicas");
+    opt.seed = 1000;
+    qr_Solution *b = solved(s, &opt, "replicas, other seeds");
+    if (!a || !b) goto out;
+    int in2 = 0, in3 = 0, n = 0;
+    for (size_t e = 0; e < a->nelements; e++)
+        for (int c = 0; c < 3; c++, n++) {
+            double d = fabs(a->elements[e].L[c] - 2), se = a->elements[e].se_L[c];
+            in2 += d <= 2 * se;
+            in3 += d <= 3 * se;
+        }
+    printf("error bars, furnace, R = %d, N = %llu: %.1f%% within 2 se, %.1f%% "
+           "within 3 se\n", opt.replicas, (unsigned long long)opt.paths,
+           100.0 * in2 / n, 100.0 * in3 / n);
+    CHECK(in2 >= 0.90 * n && in2 <= 0.98 * n && in3 >= 0.97 * n,
+          "error bars not calibrated: %d and %d of %d within 2 and 3 se", in2,
+          in3, n);
+    CHECK(a->replicas == opt.replicas && a->paths == opt.paths,
+          "replicas: %d, %llu paths", a->replicas, (unsigned long long)a->paths);
+
+    char pa[400], pb[400], pc[400], args[1400], out[4096];
+    snprintf(pa, sizeof pa, "%s/ra.el", tmpdir);
+    snprintf(pb, sizeof pb, "%s/rb.el", tmpdir);
+    snprintf(pc, sizeof pc, "%s/rc.el", tmpdir);
+    qr_Solution *back = NULL;
+    if (qr_solution_save(a, pa, &err) || qr_solution_save(b, pb, &err) ||
+        qr_solution_load(&back, pa, &err)) {
+        CHECK(0, "error bars: %s", err.message);
+        goto out;
+    }
+    CHECK(back->replicas == a->replicas &&
+          fabs(back->elements[7].se_L[1] / a->elements[7].se_L[1] - 1) < 1e-8,
+          "the v2 table read back");
+    snprintf(args, sizeof args, "./qmcrad diff --sigma 6 %s %s", pa, pb);
+    int st = run_cmd(args, out, sizeof out);
+    CHECK(st == 0 && strstr(out, "agree: 0 of 720 values beyond 6 sigma"),
+          "two replicated runs: %d %s", st, out);
+    back->elements[99].L[2] += 10 * a->elements[99].se_L[2] * sqrt(2);
+    if (qr_solution_save(back, pc, &err) == QR_OK) {
+        snprintf(args, sizeof args, "./qmcrad diff --sigma 6 %s %s", pc, pa);
+        st = run_cmd(args, out, sizeof out);
+        CHECK(st == 1 && strstr(out, "(element 99, channel b)") &&
+              strstr(out, "1 of 720 values beyond"), "one element 10 se off: "
+              "%d %s", st, out);
+    }
+    qr_solution_free(back);
+
+    /* N = 1001 with R = 4: replicas of 251, 250, 250, 250 paths. */
+    qr_solution_free(a);
+    opt.paths = 1001;
+    opt.replicas = 4;
+    a = solved(s, &opt, "1001 paths in 4 replicas");
+    CHECK(a && a->paths == 1001, "1001 paths in 4 replicas");
+    opt.sequence = QR_SEQ_HALTON;
+    qr_Solution *c = NULL;
+    CHECK(qr_solve(&c, s, &opt, &err) == QR_EINPUT &&
+          strstr(err.message, "replicas need a randomized sequence"),
+          "replicas of plain Halton refused");
+out:
+    qr_solution_free(a);
+    qr_solution_free(b);
     qr_scene_free(s);
 }
 
@@ -2824,6 +2900,7 @@ int main(void)
         {"linking", test_linking},
         {"reference_bytes", test_reference_bytes},
         {"diff", test_diff},
+        {"error_bars", test_error_bars},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
         {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
