@@ -20,7 +20,9 @@
 
 static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
-    "       qmcrad diff [--tol X] A.elements B.elements   (qmcrad diff --help)\n"
+    "       qmcrad diff [--tol X] [--sigma K] A.elements B.elements\n"
+    "       qmcrad trace --path I [-n N --seq ... --subdiv ...] scene.obj\n"
+    "                    (path I of an N-path solve, a JSON line a step)\n"
     "\n"
     "Solves the radiosity of a triangle scene by the quasi-random walk of\n"
     "A. Keller, \"Quasi-Monte Carlo Radiosity\" (1996), and writes the\n"
@@ -764,9 +766,89 @@ static void cli_defaults(Cli *c)
     c->ropt.camera.fov = 40;
 }
 
+/* ---- qmcrad trace ---------------------------------------------------------- */
+
+static void json3(const char *key, const double v[3])
+{
+    printf(",\"%s\":[%.17g,%.17g,%.17g]", key, v[0] + 0.0, v[1] + 0.0,
+           v[2] + 0.0);
+}
+
+/* One JSON line a step, numbers %.17g: another build can compare them. */
+static void print_event(void *ud, const qr_PathEvent *ev)
+{
+    (void)ud;
+    if (ev->kind == QR_PATH_START) {
+        printf("{\"event\":\"start\",\"reflections\":%d,\"coords\":[",
+               (ev->ncoords - 4) / 2);
+        for (int k = 0; k < ev->ncoords; k++)
+            printf("%s%.17g", k ? "," : "", ev->coords[k]);
+        printf("],\"emitter\":%zu,\"tri\":%d", ev->emitter, (int)ev->tri);
+        json3("x", ev->x);
+        json3("d", ev->d);
+        json3("weight", ev->power);
+    } else if (ev->kind == QR_PATH_HIT) {
+        printf("{\"event\":\"hit\",\"segment\":%d,\"tri\":%d,\"element\":%zu,"
+               "\"t\":%.17g", ev->segment, (int)ev->tri, ev->element, ev->t);
+        json3("x", ev->x);
+        json3("d", ev->d);
+        json3("deposit", ev->power);
+        if (ev->reflected) json3("weight_after", ev->after);
+    } else {
+        printf("{\"event\":\"escape\",\"segment\":%d", ev->segment);
+        json3("x", ev->x);
+        json3("d", ev->d);
+        json3("lost", ev->power);
+    }
+    printf("}\n");
+}
+
+/* qmcrad trace --path I [options] scene.obj: the other options as for a
+   solve (-n, --seq, --seed, --subdiv, --max-edge). */
+static int run_trace(int argc, char **argv)
+{
+    char **args = malloc((size_t)argc * sizeof *args);
+    uint64_t path = 0;
+    int n = 1, have = 0;
+    if (!args) return 1;
+    args[0] = argv[0];
+    for (int i = 2; i < argc; i++) {
+        if (!strcmp(argv[i], "--path") && i + 1 < argc) {
+            if (parse_count(argv[++i], &path)) {
+                free(args);
+                return usage_error("trace: --path '%s' is not a whole number",
+                                   argv[i]);
+            }
+            have = 1;
+        } else {
+            args[n++] = argv[i];
+        }
+    }
+    Cli c;
+    cli_defaults(&c);
+    int rc = have ? parse_args(&c, n, args)
+                  : usage_error("%s", "trace: --path I is needed");
+    free(args);
+    if (rc) return rc < 0 ? 0 : rc;
+    if (c.image || c.elements || c.opt.replicas > 1)
+        return usage_error("%s", "trace writes JSON lines to stdout: no -o, "
+                           "--elements or --replicas");
+    qr_Scene *scene = NULL;
+    qr_Error err;
+    if (qr_scene_load(&scene, c.scene, &err) != QR_OK ||
+        qr_trace_path(scene, &c.opt, path, print_event, NULL, &err) != QR_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        qr_scene_free(scene);
+        return 1;
+    }
+    qr_scene_free(scene);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc > 1 && !strcmp(argv[1], "diff")) return run_diff(argc, argv);
+    if (argc > 1 && !strcmp(argv[1], "trace")) return run_trace(argc, argv);
     catch_signals();
     Cli c;
     cli_defaults(&c);

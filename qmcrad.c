@@ -454,6 +454,37 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
                               : solve_one(out, s, opt, err);
 }
 
+int qr_trace_path(const qr_Scene *s, const qr_Options *opt, uint64_t i,
+                  qr_PathFn fn, void *ud, qr_Error *err)
+{
+    qrW_Walk w;
+    qrW_Tally t = {0};
+    qrH_Vector h = {0};
+    int rc;
+    if ((rc = qrS_validate(s, err)) != QR_OK) return rc;
+    if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
+    if (i >= opt->paths)
+        return qrU_error(err, QR_EINPUT, "path %llu of %llu: no such path",
+                         (unsigned long long)i, (unsigned long long)opt->paths);
+    if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
+    double *v = QR_MALLOC((size_t)w.dims * sizeof *v);
+    t.phi = qrU_calloc(w.nelements + 1, sizeof *t.phi);
+    if (!v || !t.phi || qrH_init(&h, &w.halton, w.dims)) {
+        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    } else {
+        qrW_Recorder rec = {fn, ud};
+        if (qrW_trace_one(&w, &t, &h, v, i, &rec) < 0)
+            rc = qrU_error(err, QR_EINPUT, "%s: path %llu is one of the %llu "
+                           "the scheduler never traces", s->name,
+                           (unsigned long long)i, (unsigned long long)w.untraced);
+    }
+    qrH_free(&h);
+    QR_FREE(v);
+    QR_FREE(t.phi);
+    qrW_free(&w);
+    return rc;
+}
+
 void qr_solution_free(qr_Solution *sol)
 {
     if (!sol) return;

@@ -261,6 +261,34 @@ QR_API int qr_solve(qr_Solution **out, const qr_Scene *scene,
                     const qr_Options *opt, qr_Error *err);
 QR_API void qr_solution_free(qr_Solution *sol);
 
+/* ---- One path, step by step ------------------------------------------- */
+
+/* What qr_trace_path tells of a path: its start, then every segment's end,
+   a hit or an escape. */
+enum { QR_PATH_START = 1, QR_PATH_HIT = 2, QR_PATH_ESCAPE = 3 };
+typedef struct qr_PathEvent {
+    int kind;
+    int segment;             /* HIT, ESCAPE: l, 0 for the ray from the emitter */
+    const double *coords;    /* START: the path's numbers v_0 .. v_{2j+3} */
+    int ncoords;
+    size_t emitter;          /* START: the emitter chosen by v_0 */
+    int32_t tri;             /* START: its triangle; HIT: the one hit */
+    size_t element;          /* HIT: the element the power is deposited on */
+    double t;                /* HIT: the distance along d */
+    double x[3];             /* START: x_0; HIT: the hit point; ESCAPE: origin */
+    double d[3];             /* the segment's direction */
+    double power[3];         /* START: w_0; HIT: the deposit; ESCAPE: lost */
+    int reflected;           /* HIT: 1 if the path goes on, with weight */
+    double after[3];         /* w * rho / rho_bar of (3.3) */
+} qr_PathEvent;
+typedef void (*qr_PathFn)(void *ud, const qr_PathEvent *ev);
+/* Traces path i of the N-path solution opt describes, alone, calling fn
+   for each step: the deposits of paths 0 .. N-1 summed are the solution's
+   phi (to its fixed-point rounding). QR_OK; QR_EINPUT for a bad scene or
+   options, i >= N, or a path the scheduler never traces; QR_ENOMEM. */
+QR_API int qr_trace_path(const qr_Scene *scene, const qr_Options *opt,
+                         uint64_t i, qr_PathFn fn, void *ud, qr_Error *err);
+
 /* Writes the element table (README, "The element table"). A regular file
    is written to a temporary file beside it and renamed into place; "-" is
    standard output. QR_OK, or QR_EIO with the message (the file is then

@@ -443,6 +443,15 @@ typedef struct qrW_Tally {
 int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
              qr_Error *err);
 void qrW_free(qrW_Walk *w);
+/* Who hears a traced path's steps (qr_trace_path). */
+typedef struct qrW_Recorder {
+    qr_PathFn fn;
+    void *ud;
+} qrW_Recorder;
+/* Traces path i alone into t, telling rec of every step: its reflections,
+   or -1 if the scheduler never traces it. h and v as for qrW_trace_range. */
+int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h, double *v,
+                  uint64_t i, const qrW_Recorder *rec);
 /* Traces paths begin .. end-1, all with j reflections, into t; h (of
    w->dims dimensions) and v (as many doubles) are the caller's scratch. */
 void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,

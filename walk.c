@@ -475,9 +475,30 @@ static void deposit(const qrW_Walk *w, int64_t sum[3], const double power[3])
         sum[c] += (int64_t)(power[c] * w->inv_unit + 0.5);
 }
 
-/* Traces one particle with j reflections on the numbers v[0 .. 2j+3]. */
-static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int j)
+/* Tells rec of an event, if there is a recorder (qr_trace_path), its
+   powers scaled back from the walk's units of 2^ke_exp (ke_scaled). */
+static void record(const qrW_Walk *w, const qrW_Recorder *rec, qr_PathEvent *ev)
 {
+    if (!rec) return;
+    for (int c = 0; c < 3; c++) {
+        ev->power[c] = ldexp(ev->power[c], w->ke_exp);
+        ev->after[c] = ldexp(ev->after[c], w->ke_exp);
+    }
+    rec->fn(rec->ud, ev);
+}
+
+/* Traces one particle with j reflections on the numbers v[0 .. 2j+3];
+   rec, if not NULL, hears every step (qr_trace_path). Inline, and called
+   with a constant NULL by trace_path, so that the walk's own copy has no
+   recording in it. */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
+                                  const double *v, int j,
+                                  const qrW_Recorder *rec)
+{
+    qr_PathEvent ev;
     const qr_Scene *s = w->scene;
     double x[3], d[3], n[3], power[3];
 
@@ -499,6 +520,18 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
     double local[3];
     cosine_local(v[2], v[3], local);
     from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);
+    if (rec) {
+        memset(&ev, 0, sizeof ev);
+        ev.kind = QR_PATH_START;
+        ev.emitter = k;
+        ev.tri = tri;
+        ev.coords = v;
+        ev.ncoords = 2 * j + 4;
+        memcpy(ev.x, x, sizeof ev.x);
+        memcpy(ev.d, d, sizeof ev.d);
+        memcpy(ev.power, power, sizeof ev.power);
+        record(w, rec, &ev);
+    }
 
     for (int l = 0;; l++) {
         qrB_Hit hit;
@@ -513,6 +546,16 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
             found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
         if (!found) {
             deposit(w, tally->escaped, power);
+            if (rec) {
+                memset(&ev, 0, sizeof ev);
+                ev.kind = QR_PATH_ESCAPE;
+                ev.segment = l;
+                ev.tri = -1;
+                memcpy(ev.x, x, sizeof ev.x);
+                memcpy(ev.d, d, sizeof ev.d);
+                memcpy(ev.power, power, sizeof ev.power);
+                record(w, rec, &ev);
+            }
             return;
         }
         /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
@@ -520,11 +563,30 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
         const qrW_Face *f = &w->face[tri];
         size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
         deposit(w, tally->phi[e], power);
-        if (l == j) return;
+        if (rec) {
+            memset(&ev, 0, sizeof ev);
+            ev.kind = QR_PATH_HIT;
+            ev.segment = l;
+            ev.tri = tri;
+            ev.element = e;
+            ev.t = hit.t;
+            for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
+            memcpy(ev.d, d, sizeof ev.d);
+            memcpy(ev.power, power, sizeof ev.power);
+        }
+        if (l == j) {
+            record(w, rec, &ev);
+            return;
+        }
 
         /* (3.3) w *= rho(x) / rho_bar: fractional absorption. */
         const double *at = w->atten[s->triangles[tri].material];
         for (int c = 0; c < 3; c++) power[c] *= at[c];
+        if (rec) {
+            ev.reflected = 1;
+            memcpy(ev.after, power, sizeof ev.after);
+            record(w, rec, &ev);
+        }
         if (power[0] == 0 && power[1] == 0 && power[2] == 0)
             return;  /* every further deposit would add zero */
 
@@ -535,6 +597,38 @@ static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int
         for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];
         to_frame(n, next, d);
     }
+}
+
+static void trace_path(const qrW_Walk *w, qrW_Tally *tally, const double *v, int j)
+{
+    trace_path_rec(w, tally, v, j, NULL);
+}
+
+/* The numbers of path i, j reflections, into v: the Halton vector of
+   index i, or outputs i * QR_MAX_DIMS + 1 .. of the drand48 stream. */
+static void path_numbers(const qrW_Walk *w, qrH_Vector *h, double *v,
+                         uint64_t i, int j)
+{
+    int dims = 2 * j + 4;
+    if (w->opt->sequence != QR_SEQ_RANDOM) {
+        qrH_seek(h, i, dims);
+        qrH_values(h, v);
+    } else {
+        uint64_t x = qrH_lcg_skip(qrH_lcg_seed(w->opt->seed), i * QR_MAX_DIMS);
+        for (int d = 0; d < dims; d++) v[d] = qrH_lcg_next(&x);
+    }
+}
+
+int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h, double *v,
+                  uint64_t i, const qrW_Recorder *rec)
+{
+    for (int r = 0; r < w->nranges; r++)
+        if (i >= w->ranges[r].begin && i < w->ranges[r].end) {
+            path_numbers(w, h, v, i, w->ranges[r].reflections);
+            trace_path_rec(w, t, v, w->ranges[r].reflections, rec);
+            return w->ranges[r].reflections;
+        }
+    return -1;  /* below the scheduler's end: never traced */
 }
 
 void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,
@@ -549,11 +643,8 @@ void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,
             qrH_step(h, v);
         }
     } else {
-        /* Path i draws outputs i*QR_MAX_DIMS+1 .. of the drand48 stream. */
-        uint64_t x0 = qrH_lcg_seed(w->opt->seed);
         for (uint64_t i = begin; i < end; i++) {
-            uint64_t x = qrH_lcg_skip(x0, i * QR_MAX_DIMS);
-            for (int d = 0; d < dims; d++) v[d] = qrH_lcg_next(&x);
+            path_numbers(w, h, v, i, j);
             trace_path(w, t, v, j);
         }
     }

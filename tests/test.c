@@ -839,6 +839,13 @@ static void test_furnace(void)
 
 /* ---- 7. Determinism and the pure-function property ------------------------------------ */
 
+static int count_lines(const char *s)
+{
+    int n = 0;
+    for (; s && *s; s++) n += *s == '\n';
+    return n;
+}
+
 /* A file's whole text, NUL-terminated, or NULL. */
 static char *slurp(const char *path)
 {
@@ -2281,6 +2288,63 @@ out:
     qr_scene_free(s);
 }
 
+/* qmcrad trace: path by path, the deposits of all N paths summed are the
+   table's phi (to the fixed-point unit of every deposit), and the escaped
+   power is the table's too; the CLI writes one JSON line a step. */
+typedef struct Deposits {
+    double (*phi)[3];
+    double escaped[3];
+    long events;
+} Deposits;
+
+static void add_deposit(void *ud, const qr_PathEvent *ev)
+{
+    Deposits *d = ud;
+    d->events++;
+    for (int c = 0; c < 3; c++) {
+        if (ev->kind == QR_PATH_HIT) d->phi[ev->element][c] += ev->power[c];
+        if (ev->kind == QR_PATH_ESCAPE) d->escaped[c] += ev->power[c];
+    }
+}
+
+static void test_trace(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.paths = 2000;
+    opt.subdiv = 2;
+    qr_Solution *sol = solved(s, &opt, "trace's solve");
+    Deposits d = {calloc(sol ? sol->nelements : 1, sizeof *d.phi), {0, 0, 0}, 0};
+    int rc = QR_OK;
+    for (uint64_t i = 0; sol && rc == QR_OK && i < opt.paths; i++)
+        rc = qr_trace_path(s, &opt, i, add_deposit, &d, &err);
+    double worst = 0;
+    for (size_t e = 0; sol && e < sol->nelements; e++)
+        for (int c = 0; c < 3; c++)
+            worst = fmax(worst, fabs(d.phi[e][c] - sol->elements[e].phi[c]) /
+                                    (sol->unit * (double)d.events));
+    CHECK(sol && rc == QR_OK && worst <= 1 &&
+          fabs(d.escaped[0] - sol->escaped[0]) <= sol->unit * (double)d.events,
+          "the traced deposits against phi: %s, off by %g units a step",
+          rc ? err.message : "", worst);
+    free(d.phi);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+    char out[8192];
+    int st = run_cmd("./qmcrad trace -n 1000 --path 7 scenes/cornell.obj", out,
+                     sizeof out);
+    CHECK(st == 0 && !strncmp(out, "{\"event\":\"start\",\"reflections\":8,"
+          "\"coords\":[0.875,0.55555555555555558,", 60) &&
+          count_lines(out) == 10 && strstr(out, "\"event\":\"hit\""),
+          "qmcrad trace: %d %.300s", st, out);
+    st = run_cmd("./qmcrad trace -n 1000 --path 1000 scenes/cornell.obj", out,
+                 sizeof out);
+    CHECK(st == 1 && strstr(out, "path 1000 of 1000: no such path"),
+          "trace past N: %d %s", st, out);
+}
+
 /* Two triangles of the unit square and one facing it, as arrays. */
 static const double sq_v[6][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0},
                                   {0, 0, 1}, {1, 1, 1}, {1, 0, 1}};
@@ -2605,12 +2669,6 @@ static void test_checked_before_the_walk(void)
     }
 }
 
-static int count_lines(const char *s)
-{
-    int n = 0;
-    for (; s && *s; s++) n += *s == '\n';
-    return n;
-}
 
 static void test_reading_bounded(void)
 {
@@ -2901,6 +2959,7 @@ int main(void)
         {"reference_bytes", test_reference_bytes},
         {"diff", test_diff},
         {"error_bars", test_error_bars},
+        {"trace", test_trace},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
         {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
