@@ -475,6 +475,21 @@ static void deposit(const qrW_Walk *w, int64_t sum[3], const double power[3])
         sum[c] += (int64_t)(power[c] * w->inv_unit + 0.5);
 }
 
+/* An event's common part: what, which segment and triangle, where, which
+   way, with what power. */
+static void event_at(qr_PathEvent *ev, int kind, int segment, int32_t tri,
+                     const double x[3], const double d[3],
+                     const double power[3])
+{
+    memset(ev, 0, sizeof *ev);
+    ev->kind = kind;
+    ev->segment = segment;
+    ev->tri = tri;
+    memcpy(ev->x, x, sizeof ev->x);
+    memcpy(ev->d, d, sizeof ev->d);
+    memcpy(ev->power, power, sizeof ev->power);
+}
+
 /* Tells rec of an event, if there is a recorder (qr_trace_path), its
    powers scaled back from the walk's units of 2^ke_exp (ke_scaled). */
 static void record(const qrW_Walk *w, const qrW_Recorder *rec, qr_PathEvent *ev)
@@ -521,15 +536,10 @@ static inline void trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
     cosine_local(v[2], v[3], local);
     from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);
     if (rec) {
-        memset(&ev, 0, sizeof ev);
-        ev.kind = QR_PATH_START;
+        event_at(&ev, QR_PATH_START, 0, tri, x, d, power);
         ev.emitter = k;
-        ev.tri = tri;
         ev.coords = v;
         ev.ncoords = 2 * j + 4;
-        memcpy(ev.x, x, sizeof ev.x);
-        memcpy(ev.d, d, sizeof ev.d);
-        memcpy(ev.power, power, sizeof ev.power);
         record(w, rec, &ev);
     }
 
@@ -547,13 +557,7 @@ static inline void trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         if (!found) {
             deposit(w, tally->escaped, power);
             if (rec) {
-                memset(&ev, 0, sizeof ev);
-                ev.kind = QR_PATH_ESCAPE;
-                ev.segment = l;
-                ev.tri = -1;
-                memcpy(ev.x, x, sizeof ev.x);
-                memcpy(ev.d, d, sizeof ev.d);
-                memcpy(ev.power, power, sizeof ev.power);
+                event_at(&ev, QR_PATH_ESCAPE, l, -1, x, d, power);
                 record(w, rec, &ev);
             }
             return;
@@ -564,15 +568,10 @@ static inline void trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
         deposit(w, tally->phi[e], power);
         if (rec) {
-            memset(&ev, 0, sizeof ev);
-            ev.kind = QR_PATH_HIT;
-            ev.segment = l;
-            ev.tri = tri;
+            event_at(&ev, QR_PATH_HIT, l, tri, x, d, power);
             ev.element = e;
             ev.t = hit.t;
             for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
-            memcpy(ev.d, d, sizeof ev.d);
-            memcpy(ev.power, power, sizeof ev.power);
         }
         if (l == j) {
             record(w, rec, &ev);
