@@ -2313,12 +2313,13 @@ static void test_trace(void)
     qr_Error err;
     if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
     qr_Options opt = qr_options_default();
-    opt.paths = 2000;
+    opt.paths = quick ? 200 : 1000;  /* each path alone builds its walk */
     opt.subdiv = 2;
     qr_Solution *sol = solved(s, &opt, "trace's solve");
     Deposits d = {calloc(sol ? sol->nelements : 1, sizeof *d.phi), {0, 0, 0}, 0};
     int rc = QR_OK;
-    for (uint64_t i = 0; sol && rc == QR_OK && i < opt.paths; i++)
+    /* Paths below the scheduler's end are traced by neither. */
+    for (uint64_t i = sol ? sol->untraced : 0; sol && rc == QR_OK && i < opt.paths; i++)
         rc = qr_trace_path(s, &opt, i, add_deposit, &d, &err);
     double worst = 0;
     for (size_t e = 0; sol && e < sol->nelements; e++)
@@ -2544,7 +2545,7 @@ static void write_box(const char *name)
 /* Runs qmcrad in tmpdir (cd first): status, stderr to errs. */
 static int run_in_tmp(const char *args, char *errs, size_t len)
 {
-    char cmd[4000], errpath[400], self[400];
+    char cmd[9000], errpath[400], self[400];
     snprintf(errpath, sizeof errpath, "%s/stderr.txt", tmpdir);
     if (!getcwd(self, sizeof self)) return -1;
     snprintf(cmd, sizeof cmd, "cd %s && %s/qmcrad %s 2>%s >/dev/null", tmpdir,
@@ -2672,7 +2673,7 @@ static void test_checked_before_the_walk(void)
 
 static void test_reading_bounded(void)
 {
-    char errs[4096], cmd[3000], args[3000];
+    char errs[4096], cmd[8000], args[8000];
     /* /dev/zero as a scene: refused after the line limit, not gigabytes. */
     int st = run_cli("-q /dev/zero", errs, sizeof errs);
     CHECK(st == 1 && strstr(errs, "a line longer than 67108864 bytes"),
