@@ -79,7 +79,13 @@ tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HD
 # First the header as C++ (if there is a C++ compiler), then the suite under
 # the sanitizers with smaller loops (and the ray caster's plain C loops
 # instead of its SSE2 ones, so both are tested), then the whole suite.
-test: qmcrad tests/run tests/run-san tests/caster examples/arrays tests/locale $(REPLAYS)
+TEST_BUILDS = qmcrad tests/run tests/run-san tests/caster examples/arrays \
+              tests/locale $(REPLAYS)
+
+# The builds on both cores (they are half of make test's time), then the
+# runs in order.
+test:
+	$(MAKE) -j2 $(TEST_BUILDS)
 	./tests/fuzz/replay_obj tests/corpus/obj
 	./tests/fuzz/replay_mtl tests/corpus/mtl
 	./tests/fuzz/replay_image tests/corpus/image
@@ -144,8 +150,15 @@ crosscheck:
 tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
 
-tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(LIB_SRC) $(LDLIBS)
+# The replays share one sanitized build of the library.
+SAN_OBJ = $(LIB_SRC:%.c=build/san/%.o)
+
+build/san/%.o: %.c $(LIB_HDR)
+	@mkdir -p build/san
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -c -o $@ $<
+
+tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c $(SAN_OBJ) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(SAN_OBJ) $(LDLIBS)
 
 fuzz: $(FUZZERS)
 	@mkdir -p tests/fuzz/work
