@@ -18,8 +18,9 @@
    files below it; qmcrad.h's types are everyone's):
 
        main.c                  the command line (public API only)
-       qmcrad.c  table.c       qr_solve and its threads; the element table
-       compare.c               two solutions' difference (qmcrad diff)
+       table.c  compare.c      the element table, written and read; two
+                               solutions' difference (qmcrad diff)
+       qmcrad.c                qr_solve, its threads, replicas, one traced path
        walk.c                  the scene's quantities, the scheduler, a path
        elements.c              the element grid of a subdivided triangle
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer
