@@ -846,6 +846,28 @@ static int count_lines(const char *s)
     return n;
 }
 
+/* A uniform PFM of 4096 x 1536 (75 MB, past the 64 MiB line limit, and
+   not one newline byte) reads back: images have no lines to limit. */
+static void test_big_uniform_image(void)
+{
+    if (quick) return;  /* 75 MB twice: too much under the sanitizers */
+    qr_Image img = {4096, 1536, NULL};
+    img.rgb = malloc((size_t)4096 * 1536 * 3 * sizeof *img.rgb);
+    if (!img.rgb) return;
+    for (size_t i = 0; i < (size_t)4096 * 1536 * 3; i++) img.rgb[i] = 1;
+    char path[400];
+    snprintf(path, sizeof path, "%s/uniform.pfm", tmpdir);
+    qr_Error err;
+    qr_Image *back = NULL;
+    int rc = qr_image_save(&img, path, 0, &err);
+    if (rc == QR_OK) rc = qr_image_load(&back, path, &err);
+    CHECK(rc == QR_OK && back && back->width == 4096 && back->rgb[12345] == 1,
+          "a uniform 4096 x 1536 PFM: %s", rc ? err.message : "");
+    qr_image_free(back);
+    free(img.rgb);
+    remove(path);
+}
+
 /* A file's whole text, NUL-terminated, or NULL. */
 static char *slurp(const char *path)
 {
@@ -2945,6 +2967,7 @@ int main(void)
         {"determinism", test_determinism},
         {"raster", test_raster},
         {"images", test_images},
+        {"big_uniform_image", test_big_uniform_image},
         {"furnace_picture", test_furnace_picture},
         {"subdivision", test_subdivision},
         {"previews", test_previews},
