@@ -555,10 +555,10 @@ static int outputs_writable(const Cli *c)
         const char *p = out[k];
         struct stat st;
         if (!p || !strcmp(p, "-")) continue;
-        int e = 0;
-        if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode)) {
+        int e = 0, exists = lstat(p, &st) == 0;
+        if (exists && S_ISDIR(st.st_mode)) {
             e = EISDIR;
-        } else if (lstat(p, &st) == 0 && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
+        } else if (exists && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
             if (access(p, W_OK) != 0) e = errno;
         } else {
             char *dir = folder_of(p);

@@ -127,6 +127,12 @@ static int trace_interval(const qrW_Walk *w, Worker *wk, int nthreads, qrW_Tally
 
 /* ---- Results ------------------------------------------------------------------ */
 
+/* (3.4) L = Le + rho E / pi with E = Phi / |A|, channel c of element e. */
+static double radiance(const qr_Element *e, int c)
+{
+    return e->le[c] + (e->area > 0 ? e->rho[c] * e->phi[c] / (PI * e->area) : 0);
+}
+
 /* The element rows from the sums, powers scaled by scale (previews). */
 static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
                           double scale)
@@ -147,9 +153,7 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
                 el->rho[c] = m->kd[c];
                 el->phi[c] = ldexp((double)sum->phi[e][c] * w->unit * scale,
                                    w->ke_exp);
-                /* (3.4) L = Le + rho E / pi with E = Phi / |A| */
-                el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] /
-                                                      (PI * el->area) : 0);
+                el->L[c] = radiance(el, c);
             }
         }
         for (int c = 0; c < 3; c++) sol->emitted[c] += PI * w->area[t] * m->ke[c];
@@ -426,9 +430,7 @@ static int solve_replicas(qr_Solution **out, const qr_Scene *s,
         for (size_t e = 0; e < sum->nelements; e++)
             for (int c = 0; c < 3; c++) {
                 qr_Element *x = &sum->elements[e];
-                /* (3.4) on the mean phi; se of the mean of R replicas */
-                x->L[c] = x->le[c] + (x->area > 0 ? x->rho[c] * x->phi[c] /
-                                                      (PI * x->area) : 0);
+                x->L[c] = radiance(x, c);  /* on the mean phi */
                 x->se_L[c] = sqrt(m2[e][c] / ((double)R * (R - 1)));
             }
         sum->paths = n;
