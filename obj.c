@@ -293,19 +293,12 @@ typedef struct MtlState {
     int current;         /* material being defined, -1 before newmtl */
 } MtlState;
 
-/* Material names by open addressing on their FNV-1a hash, so that a
-   usemtl costs O(1) whatever the count of materials. */
-static size_t name_hash(const char *s)
-{
-    uint64_t h = 14695981039346656037ull;
-    for (; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ull;
-    return (size_t)(h ^ (h >> 29));
-}
-
-/* The slot of name: where it is, or the free one where it would go. */
+/* Material names by open addressing on their hash (qrU_hash), so that a
+   usemtl costs O(1) whatever the count of materials. The slot of name:
+   where it is, or the free one where it would go. */
 static size_t material_slot(const Parser *p, const char *name)
 {
-    size_t k = name_hash(name) & (p->mhcap - 1);
+    size_t k = (size_t)qrU_hash(name, strlen(name)) & (p->mhcap - 1);
     while (p->mhash[k] &&
            strcmp(p->scene->materials[p->mhash[k] - 1].name, name))
         k = (k + 1) & (p->mhcap - 1);
@@ -651,13 +644,12 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
         qr_scene_free(s);
         return rc;
     }
-    s->ndegenerate = qrS_degenerate(s);
+    int32_t ex[2];
+    long twins = qrS_survey(s, &s->ndegenerate, ex);
     p.line = 0;  /* the counts are about the whole file */
     if (s->ndegenerate)
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",
              s->ndegenerate);
-    int32_t ex[2];
-    long twins = qrS_coincident(s, ex);
     if (twins < 0) p.oom = 1;
     if (twins > 0)
         warn(&p, "%ld triangles coincide exactly with an earlier one (the "

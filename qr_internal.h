@@ -113,6 +113,10 @@ int qrU_error(qr_Error *err, int code, const char *fmt, ...)
 double qrU_unit_normal(const double a[3], const double b[3], const double c[3],
                        double n[3]);
 
+/* FNV-1a of n bytes, its high bits folded into the low ones: for the
+   loader's and scene.c's open-addressing tables. */
+uint64_t qrU_hash(const void *data, size_t n);
+
 /* Seconds on a monotonic clock, for the timings a solution reports. */
 double qrU_seconds(void);
 
@@ -295,12 +299,11 @@ void qrS_material_init(qr_Material *m, const char *name);
    and within QR_MAX_COORD, indices in range, materials valid. QR_OK or
    QR_EINPUT with "name: what is wrong". */
 int qrS_validate(const qr_Scene *s, qr_Error *err);
-/* The count of triangles of zero area. */
-size_t qrS_degenerate(const qr_Scene *s);
-/* Triangles of non-zero area that coincide exactly with an earlier one
-   (the same three corner positions, in any order): their count and one
-   pair in ex (or -1, -1); -1: out of memory. O(n), by hashing. */
-long qrS_coincident(const qr_Scene *s, int32_t ex[2]);
+/* One pass over the triangles: *ndegenerate, the count of zero area; and
+   the return, the count of those of non-zero area that coincide exactly
+   with an earlier one (the same three corner positions, in any order),
+   one such pair in ex (or -1, -1); -1: out of memory. O(n), by hashing. */
+long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2]);
 
 /* ---- ppm.c: image files ---------------------------------------------------- */
 

@@ -58,18 +58,6 @@ void qrS_material_init(qr_Material *m, const char *name)
     m->d = 1;
 }
 
-size_t qrS_degenerate(const qr_Scene *s)
-{
-    size_t n = 0;
-    for (size_t i = 0; i < s->ntriangles; i++) {
-        const int32_t *v = s->triangles[i].v;
-        double nrm[3];
-        n += qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
-                             s->vertices[v[2]], nrm) == 0;
-    }
-    return n;
-}
-
 /* The scene's name for messages: its own, or "(scene)" if it has none or
    it is not a string. */
 static const char *name_of(const qr_Scene *s)
@@ -147,34 +135,25 @@ static void sorted_corners(const qr_Scene *s, size_t t, double c[9])
     for (int k = 0; k < 9; k++) c[k] = p[k / 3][k % 3] + 0.0;
 }
 
-static uint64_t corners_hash(const double c[9])
-{
-    uint64_t h = 14695981039346656037ull;
-    for (int k = 0; k < 9; k++) {
-        uint64_t bits;
-        memcpy(&bits, &c[k], sizeof bits);
-        h = (h ^ bits) * 1099511628211ull;
-        h ^= h >> 32;
-    }
-    return h;
-}
-
-long qrS_coincident(const qr_Scene *s, int32_t ex[2])
+long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2])
 {
     size_t cap = 64;
     while (cap < 2 * s->ntriangles) cap *= 2;
     int32_t *slot = qrU_calloc(cap, sizeof *slot);  /* triangle + 1, 0: free */
     if (!slot) return -1;
     long count = 0;
+    *ndegenerate = 0;
     ex[0] = ex[1] = -1;
     for (size_t t = 0; t < s->ntriangles; t++) {
         double c[9], d[9], nrm[3];
         const int32_t *v = s->triangles[t].v;
         if (qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
-                            s->vertices[v[2]], nrm) == 0)
+                            s->vertices[v[2]], nrm) == 0) {
+            ++*ndegenerate;
             continue;  /* never hit, never left */
+        }
         sorted_corners(s, t, c);
-        size_t k = corners_hash(c) & (cap - 1);
+        size_t k = (size_t)qrU_hash(c, sizeof c) & (cap - 1);
         for (; slot[k]; k = (k + 1) & (cap - 1)) {
             sorted_corners(s, (size_t)slot[k] - 1, d);
             if (!memcmp(c, d, sizeof c)) break;
@@ -232,7 +211,11 @@ int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
     s->nvertices = nvertices;
     s->ntriangles = ntriangles;
     s->nmaterials = nmaterials;
-    s->ndegenerate = qrS_degenerate(s);
+    int32_t ex[2];
+    if (qrS_survey(s, &s->ndegenerate, ex) < 0) {
+        qr_scene_free(s);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", view.name);
+    }
     *out = s;
     return QR_OK;
 }

@@ -86,6 +86,14 @@ double qrU_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+uint64_t qrU_hash(const void *data, size_t n)
+{
+    const unsigned char *p = data;
+    uint64_t h = 14695981039346656037ull;  /* FNV-1a */
+    for (size_t k = 0; k < n; k++) h = (h ^ p[k]) * 1099511628211ull;
+    return h ^ (h >> 29);  /* the high bits into the low ones a table uses */
+}
+
 /* ---- Memory ------------------------------------------------------------- */
 
 void *qrU_calloc(size_t n, size_t size)
@@ -269,7 +277,7 @@ static int open_temporary(qrU_Out *o, const struct stat *old)
 
 int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err)
 {
-    struct stat st, target;
+    struct stat st;
     int e = 0;
     memset(o, 0, sizeof *o);
     if (!(o->path = dup_string(path, 0)))
@@ -279,15 +287,12 @@ int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err)
         o->f = stdout;
     } else if (exists && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
         /* A link, a device, a pipe: written through, in place, never
-           replaced (README, "Pictures"). */
-        if (stat(path, &target) != 0) {
-            e = errno;
-        } else {
-            int fd = open(path, O_WRONLY | O_TRUNC | O_CLOEXEC);
-            o->f = fd < 0 ? NULL : fdopen(fd, "wb");
-            e = errno;
-            if (fd >= 0 && !o->f) close(fd);
-        }
+           replaced (README, "Pictures"); a link to nothing fails here,
+           ENOENT, as there is no O_CREAT. */
+        int fd = open(path, O_WRONLY | O_TRUNC | O_CLOEXEC);
+        o->f = fd < 0 ? NULL : fdopen(fd, "wb");
+        e = errno;
+        if (fd >= 0 && !o->f) close(fd);
     } else {
         e = open_temporary(o, exists ? &st : NULL);
     }
