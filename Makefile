@@ -22,8 +22,8 @@ FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image \
 REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image \
                 tests/fuzz/replay_cli tests/fuzz/replay_gzip
 
-LIB_SRC  = util.c inflate.c halton.c bvh.c scene.c ppm.c obj.c raster.c \
-           elements.c walk.c qmcrad.c table.c compare.c
+LIB_SRC  = util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
+           walk.c qmcrad.c table.c compare.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'

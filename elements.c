@@ -61,14 +61,23 @@ double qrE_cuts(const qr_Scene *s, const qr_Triangle *t, int subdiv,
     return k < 1 ? 1 : k;
 }
 
+/* Cell local's grid position: row j, column i, and whether it points down. */
+static void cell_of(uint32_t K, size_t local, uint32_t *i, uint32_t *j, int *down)
+{
+    *j = 0;
+    while ((size_t)(*j + 1) * (2 * K - *j - 1) <= local) ++*j;
+    size_t in_row = local - (size_t)*j * (2 * K - *j);
+    *i = (uint32_t)(in_row / 2);
+    *down = (int)(in_row % 2);
+}
+
 void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
                  double p[3][3])
 {
-    uint32_t j = 0;
-    while ((size_t)(j + 1) * (2 * K - j - 1) <= local) j++;
-    size_t in_row = local - (size_t)j * (2 * K - j);
-    uint32_t i = (uint32_t)(in_row / 2);
-    if (in_row % 2 == 0) {
+    uint32_t i, j;
+    int down;
+    cell_of(K, local, &i, &j, &down);
+    if (!down) {
         grid_point(s, t, K, i, j, p[0]);
         grid_point(s, t, K, i + 1, j, p[1]);
         grid_point(s, t, K, i, j + 1, p[2]);
@@ -76,5 +85,19 @@ void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
         grid_point(s, t, K, i + 1, j, p[0]);
         grid_point(s, t, K, i + 1, j + 1, p[1]);
         grid_point(s, t, K, i, j + 1, p[2]);
+    }
+}
+
+void qrE_bary(uint32_t K, size_t local, double b[3][2])
+{
+    uint32_t i, j;
+    int down;
+    cell_of(K, local, &i, &j, &down);
+    static const int up_cell[3][2] = {{0, 0}, {1, 0}, {0, 1}},
+                     down_cell[3][2] = {{1, 0}, {1, 1}, {0, 1}};
+    for (int k = 0; k < 3; k++) {
+        const int *o = down ? down_cell[k] : up_cell[k];
+        b[k][0] = (double)(i + (uint32_t)o[0]) / K;
+        b[k][1] = (double)(j + (uint32_t)o[1]) / K;
     }
 }

@@ -30,14 +30,14 @@
 #define MAX_TOKENS_PER_LINE 64  /* for statements other than f */
 
 /* Warnings come one per kind and file, then a count (warn_kind). */
-enum { W_UNKNOWN, W_TEXTURE, W_REDEFINED, W_KINDS };
+enum { W_UNKNOWN, W_TEXTURE, W_REDEFINED, W_MAPOPT, W_KINDS };
 
 typedef struct Parser {
     const char *file;            /* name for messages */
     int line;
     qr_Scene *scene;
     qr_Error *err;
-    size_t vcap, tcap, mcap, wlen, wcap, fcap;
+    size_t vcap, tcap, mcap, wlen, wcap, fcap, vtcap, uvcap, xcap;
     int material;                /* current usemtl, -1: the default */
     int default_material;        /* index of "(default)", -1 until used */
     long wcount[W_KINDS];        /* warnings of each kind in this file */
@@ -223,7 +223,8 @@ static int parse_numbers(Parser *p, char **tok, int ntok, double *x,
 static void warn_counts(Parser *p)
 {
     static const char *const what[W_KINDS] = {
-        "unknown statements", "textures not found", "materials defined again"};
+        "unknown statements", "textures not used", "materials defined again",
+        "texture options ignored"};
     int line = p->line;
     p->line = 0;
     for (int k = 0; k < W_KINDS; k++)
@@ -353,6 +354,160 @@ static int outside(const char *name)
     return 0;
 }
 
+/* qr_scene_load's reader (below) and its state: the scene's folder, and
+   whether the file asked for is binary (a texture: no line limit). */
+typedef struct Inside {
+    const char *root;
+    int binary;
+} Inside;
+static int read_inside(void *ud, const char *path, char **data, size_t *len);
+
+/* Reads a texture file through the scene's reader: the loader's own one
+   without its line limit (an image has no lines), any other as it is. */
+static int binary_read(MtlState *st, const char *path, char **data, size_t *len)
+{
+    if (st->read != read_inside) return st->read(st->ud, path, data, len);
+    Inside *in = st->ud;
+    in->binary = 1;
+    int e = read_inside(in, path, data, len);
+    in->binary = 0;
+    return e;
+}
+
+/* The options of a map statement before its file name (the MTL
+   specification's -blendu on, -s u v w, ...): -s, -o and -clamp are
+   honoured, the others skipped with one warning a file. Returns the index
+   of the first token of the file name, or -1 after a failure. */
+static int map_options(Parser *p, char **tok, int n, qr_TexMap *map)
+{
+    static const struct { const char *name; int args; } skipped[] = {
+        {"-blendu", 1}, {"-blendv", 1}, {"-bm", 1}, {"-boost", 1}, {"-cc", 1},
+        {"-imfchan", 1}, {"-mm", 2}, {"-t", 3}, {"-texres", 1}, {"-type", 1}};
+    int k = 1;
+    while (k < n - 1 && tok[k][0] == '-') {
+        const char *o = tok[k];
+        if (!strcmp(o, "-s") || !strcmp(o, "-o")) {
+            /* u, and v and w if given (w is for 3D textures: unused). */
+            double *dst = o[1] == 's' ? map->s : map->o;
+            int got = 0;
+            char *end;
+            while (got < 3 && k + 1 + got < n - 1) {
+                double x = strtod(tok[k + 1 + got], &end);
+                if (*end || end == tok[k + 1 + got]) break;
+                if (!isfinite(x) || fabs(x) > 1e9)
+                    return fail(p, QR_EINPUT, "%s %.40s: not a finite number "
+                                "(up to 1e9)", o, tok[k + 1 + got]), -1;
+                dst[got++] = x;
+            }
+            if (got == 0)
+                return fail(p, QR_EINPUT, "%s takes 1 to 3 numbers", o), -1;
+            k += 1 + got;
+        } else if (!strcmp(o, "-clamp")) {
+            if (strcmp(tok[k + 1], "on") && strcmp(tok[k + 1], "off"))
+                return fail(p, QR_EINPUT, "-clamp takes on or off"), -1;
+            map->clamp = !strcmp(tok[k + 1], "on");
+            k += 2;
+        } else {
+            int args = -1;
+            for (size_t i = 0; i < sizeof skipped / sizeof *skipped; i++)
+                if (!strcmp(o, skipped[i].name)) args = skipped[i].args;
+            if (args < 0)
+                return fail(p, QR_EINPUT, "unknown texture option '%.40s'", o), -1;
+            warn_kind(p, W_MAPOPT, "texture option %s ignored (qmcrad honours "
+                      "-s, -o and -clamp)", o);
+            k += 1 + args;
+        }
+    }
+    if (k > n - 1)
+        return fail(p, QR_EINPUT, "'%.40s' names no file after its options",
+                    tok[0]), -1;
+    return k;
+}
+
+/* Decodes the texture file at path into the scene's list (once a path) and
+   sets *index to 1 + its place; 0 and a warning naming the reason if it
+   cannot be used. */
+static int add_texture(Parser *p, MtlState *st, const char *path,
+                       const char *file, int emitter, int32_t *index)
+{
+    qr_Scene *s = p->scene;
+    *index = 0;
+    for (size_t k = 0; k < s->ntextures; k++)
+        if (!strcmp(s->textures[k].file, file)) {
+            char msg[200];
+            if (qrS_check_texture(&s->textures[k], emitter, msg, sizeof msg)) {
+                warn_kind(p, W_TEXTURE, "texture '%.200s': %s; the plain %s is "
+                          "used", file, msg, emitter ? "Ke" : "Kd");
+                return QR_OK;
+            }
+            *index = (int32_t)k + 1;
+            return QR_OK;
+        }
+    char *data = NULL;
+    size_t len = 0;
+    int e = outside(file) ? QR_READ_OUTSIDE : st->read ? binary_read(st, path, &data, &len) : ENOENT;
+    if (e == ENOMEM) return nomem(p);
+    const char *why = e ? read_error(e) : NULL;
+    qr_Texture t;
+    int rc = e ? QR_EINPUT : qrT_decode(&t, (unsigned char *)data, len, &why);
+    QR_FREE(data);
+    if (rc == QR_ENOMEM) return nomem(p);
+    char msg[200];
+    if (rc == QR_OK && qrS_check_texture(&t, emitter, msg, sizeof msg)) {
+        qrT_free(&t);
+        why = msg;
+        rc = QR_EINPUT;
+    }
+    if (rc != QR_OK) {
+        warn_kind(p, W_TEXTURE, "texture '%.200s': %s; the plain %s is used",
+                  file, why, emitter ? "Ke" : "Kd");
+        return QR_OK;
+    }
+    if (grow((void **)&s->textures, &p->xcap, s->ntextures, sizeof *s->textures)) {
+        qrT_free(&t);
+        return nomem(p);
+    }
+    snprintf(t.file, sizeof t.file, "%s", file);
+    s->textures[s->ntextures++] = t;
+    *index = (int32_t)s->ntextures;
+    return QR_OK;
+}
+
+/* map_Kd or map_Ke [options] file: the texture read, decoded and checked,
+   or a warning and the plain value. */
+static int texture_map(Parser *p, MtlState *st, char **tok, int n,
+                       qr_Material *m, int emitter)
+{
+    if (n < 2) return fail(p, QR_EINPUT, "'%.40s' names no file", tok[0]);
+    qr_TexMap map = {0, {0, 0, 0}, {1, 1, 1}, 0};
+    int first = map_options(p, tok, n, &map);
+    if (first < 0) return QR_EINPUT;
+    /* A name with spaces comes as several tokens: joined by one space. */
+    char file[256];
+    size_t len = 0;
+    for (int k = first; k < n; k++) {
+        size_t t = strlen(tok[k]);
+        if (len + t + (k > first) >= sizeof file)
+            return fail(p, QR_EINPUT, "texture file name too long");
+        if (k > first) file[len++] = ' ';
+        memcpy(file + len, tok[k], t + 1);
+        len += t;
+    }
+    char *path = join(st->dir, file);
+    if (!path || note_file(p, path) < 0) {
+        QR_FREE(path);
+        return nomem(p);
+    }
+    int rc = add_texture(p, st, path, file, emitter, &map.texture);
+    QR_FREE(path);
+    if (rc) return rc;
+    if (map.texture)
+        snprintf(emitter ? m->map_ke : m->map_kd, sizeof m->map_kd, "%s", file);
+    if (emitter) m->ke_map = map;
+    else m->kd_map = map;
+    return QR_OK;
+}
+
 static int mtl_line(Parser *p, char *line, void *ud)
 {
     MtlState *st = ud;
@@ -401,27 +556,14 @@ static int mtl_line(Parser *p, char *line, void *ud)
         return parse_numbers(p, tok, n, dst, 1, 0);
     } else if (!strcmp(kw, "illum")) {
         return parse_numbers(p, tok, n, v, 1, 0);
+    } else if (!strcmp(kw, "map_Kd") || !strcmp(kw, "map_Ke")) {
+        int emitter = kw[5] == 'e';
+        return texture_map(p, st, tok, n, m, emitter);
     } else if (!strncmp(kw, "map_", 4) || !strcmp(kw, "bump") ||
                !strcmp(kw, "disp") || !strcmp(kw, "decal") ||
                !strcmp(kw, "refl")) {
+        /* Maps the walk has no use for (Ks, Ns, bump, ...): accepted. */
         if (n < 2) return fail(p, QR_EINPUT, "'%.40s' names no file", kw);
-        const char *file = tok[n - 1];  /* options such as -bm 1 come first */
-        char *path = join(st->dir, file);
-        if (!path || note_file(p, path) < 0) {
-            QR_FREE(path);
-            return nomem(p);
-        }
-        int e = outside(file) ? QR_READ_OUTSIDE
-              : st->read ? st->read(st->ud, path, NULL, NULL) : ENOENT;
-        QR_FREE(path);
-        if (e == ENOMEM) return nomem(p);
-        if (e) {
-            warn_kind(p, W_TEXTURE, "texture '%.200s': %s; ignored", file,
-                      read_error(e));
-            return QR_OK;
-        }
-        if (!strcmp(kw, "map_Kd"))
-            snprintf(m->map_kd, sizeof m->map_kd, "%s", file);
     } else {
         warn_unknown(p, kw);
     }
@@ -477,34 +619,70 @@ typedef struct ObjState {
     qr_ReadFn read;
     void *ud;
     int32_t *face;     /* vertex indices of the face being read */
-    size_t fcap;
+    int32_t *uv;       /* and its texture coordinates, -1: none */
+    size_t fcap, uvcap;
 } ObjState;
 
-/* One corner "v", "v/vt", "v//vn" or "v/vt/vn" to a 0-based vertex. */
-static int parse_corner(Parser *p, const char *s, int32_t *v)
+/* OBJ index i (1-based, or negative counting back from the last of n) to
+   a 0-based one in *k: 0, or -1 if it is out of range. */
+static int obj_index(long long i, long long n, long long *k)
+{
+    *k = i > 0 ? i - 1 : n + i;
+    return errno == ERANGE || *k < 0 || *k >= n ? -1 : 0;
+}
+
+/* One corner "v", "v/vt", "v//vn" or "v/vt/vn" to a 0-based vertex and
+   texture coordinate (-1 if none). The normal is not used. */
+static int parse_corner(Parser *p, const char *s, int32_t *v, int32_t *vt)
 {
     char *end;
-    errno = 0;
-    long long i = strtoll(s, &end, 10);
-    if (end == s || (*end && *end != '/'))
-        return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
     int slashes = 0;
-    for (const char *c = end; *c; c++) {
+    for (const char *c = s; *c; c++) {
         slashes += *c == '/';
         if ((*c < '0' || *c > '9') && *c != '/' && *c != '-')
             return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
     }
-    if (slashes > 2)  /* v/vt/vn at most */
+    errno = 0;
+    long long i = strtoll(s, &end, 10), k;
+    if (end == s || (*end && *end != '/') || slashes > 2)  /* v/vt/vn at most */
         return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
-    long long nv = (long long)p->scene->nvertices;
     if (i == 0)
         return fail(p, QR_EINPUT, "vertex index 0 (OBJ indices start at 1)");
-    long long k = i > 0 ? i - 1 : nv + i;
-    if (errno == ERANGE || k < 0 || k >= nv)
+    long long nv = (long long)p->scene->nvertices;
+    if (obj_index(i, nv, &k))
         return fail(p, QR_EINPUT,
                     "vertex index %.40s out of range (%lld vertices so far)",
                     s, nv);
     *v = (int32_t)k;
+    *vt = -1;
+    if (*end == '/' && end[1] != '/' && end[1]) {
+        const char *t = end + 1;
+        long long nt = (long long)p->scene->ntexcoords;
+        errno = 0;
+        i = strtoll(t, &end, 10);
+        if (end == t || (*end && *end != '/'))
+            return fail(p, QR_EINPUT, "malformed face corner '%.40s'", s);
+        if (i == 0 || obj_index(i, nt, &k))
+            return fail(p, QR_EINPUT, "texture coordinate index in '%.40s' out "
+                        "of range (%lld vt so far)", s, nt);
+        *vt = (int32_t)k;
+    }
+    return QR_OK;
+}
+
+/* The texture coordinates of the triangles, once a face has them: the
+   array made (-1 for the triangles before) and kept as long as the
+   triangles'. */
+static int uv_reserve(Parser *p)
+{
+    qr_Scene *s = p->scene;
+    if (p->uvcap >= p->tcap) return QR_OK;
+    int32_t (*a)[3] = QR_REALLOC(s->tri_uv, p->tcap * sizeof *a);
+    if (!a) return -1;
+    for (size_t t = s->tri_uv ? p->uvcap : 0; t < p->tcap; t++)
+        a[t][0] = a[t][1] = a[t][2] = -1;
+    s->tri_uv = a;
+    p->uvcap = p->tcap;
     return QR_OK;
 }
 
@@ -512,6 +690,7 @@ static int obj_face(Parser *p, char *line, ObjState *st)
 {
     qr_Scene *s = p->scene;
     size_t n = 0;
+    int textured = 1;
     char *c = line;
     for (;;) {
         while (blank(*c)) c++;
@@ -519,10 +698,12 @@ static int obj_face(Parser *p, char *line, ObjState *st)
         char *tok = c;
         while (*c && !blank(*c)) c++;
         if (*c) *c++ = 0;
-        if (grow((void **)&st->face, &st->fcap, n, sizeof *st->face))
+        if (grow((void **)&st->face, &st->fcap, n, sizeof *st->face) ||
+            grow((void **)&st->uv, &st->uvcap, n, sizeof *st->uv))
             return nomem(p);
-        int rc = parse_corner(p, tok, &st->face[n]);
+        int rc = parse_corner(p, tok, &st->face[n], &st->uv[n]);
         if (rc) return rc;
+        textured &= st->uv[n] >= 0;
         n++;
     }
     if (n < 3)
@@ -540,14 +721,45 @@ static int obj_face(Parser *p, char *line, ObjState *st)
     }
     for (size_t k = 1; k + 1 < n; k++) {
         if (grow((void **)&s->triangles, &p->tcap, s->ntriangles,
-                 sizeof *s->triangles))
+                 sizeof *s->triangles) ||
+            ((textured || s->tri_uv) && uv_reserve(p)))
             return nomem(p);
-        qr_Triangle *t = &s->triangles[s->ntriangles++];
+        size_t at = s->ntriangles++;
+        qr_Triangle *t = &s->triangles[at];
         t->v[0] = st->face[0];
         t->v[1] = st->face[k];
         t->v[2] = st->face[k + 1];
         t->material = mat;
+        if (textured) {
+            /* A face with some corners lacking vt has none. */
+            s->tri_uv[at][0] = st->uv[0];
+            s->tri_uv[at][1] = st->uv[k];
+            s->tri_uv[at][2] = st->uv[k + 1];
+        }
     }
+    return QR_OK;
+}
+
+/* "vt u [v [w]]": v defaults to 0, w (3D textures) is not used. */
+static int obj_texcoord(Parser *p, char **tok, int n)
+{
+    qr_Scene *s = p->scene;
+    if (n < 2 || n > 4)
+        return fail(p, QR_EINPUT, "'vt' takes 1 to 3 numbers, found %d", n - 1);
+    if (s->ntexcoords >= QR_MAX_VERTICES)
+        return fail(p, QR_EINPUT, "more than %d vt", QR_MAX_VERTICES);
+    if (grow((void **)&s->texcoords, &p->vtcap, s->ntexcoords, sizeof *s->texcoords))
+        return nomem(p);
+    double uv[3] = {0, 0, 0};
+    for (int k = 1; k < n; k++) {
+        int rc = parse_number(p, tok[k], &uv[k - 1]);
+        if (rc) return rc;
+        if (fabs(uv[k - 1]) > 1e9)
+            return fail(p, QR_EINPUT, "texture coordinate %.40s beyond 1e9", tok[k]);
+    }
+    s->texcoords[s->ntexcoords][0] = uv[0];
+    s->texcoords[s->ntexcoords][1] = uv[1];
+    s->ntexcoords++;
     return QR_OK;
 }
 
@@ -596,7 +808,9 @@ static int obj_line(Parser *p, char *line, void *ud)
             int rc = load_mtl(p, st->dir, tok[k], st->read, st->ud);
             if (rc) return rc;
         }
-    } else if (!strcmp(kw, "vt") || !strcmp(kw, "vn") || !strcmp(kw, "o") ||
+    } else if (!strcmp(kw, "vt")) {
+        return obj_texcoord(p, tok, n);
+    } else if (!strcmp(kw, "vn") || !strcmp(kw, "o") ||
                !strcmp(kw, "g") || !strcmp(kw, "s") || !strcmp(kw, "l") ||
                !strcmp(kw, "p")) {
         /* accepted; nothing the walk needs */
@@ -633,12 +847,13 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     }
 
     /* Numbers are read in the "C" locale, whatever the host's. */
-    ObjState st = {dir, read, ud, NULL, 0};
+    ObjState st = {dir, read, ud, NULL, NULL, 0, 0};
     qrU_Locale loc;
     qrU_locale_begin(&loc);
     int rc = each_line(&p, obj, len, obj_line, &st);
     qrU_locale_end(&loc);
     QR_FREE(st.face);
+    QR_FREE(st.uv);
     QR_FREE(dir);
     QR_FREE(p.mhash);
     if (rc) {
@@ -651,6 +866,15 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     if (s->ndegenerate)
         warn(&p, "%zu triangles of zero area: kept in the table, never hit",
              s->ndegenerate);
+    size_t bare = 0;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        bare += (m->kd_map.texture || m->ke_map.texture) &&
+                (!s->tri_uv || s->tri_uv[t][0] < 0);
+    }
+    if (bare)
+        warn(&p, "%zu triangles of textured materials have no texture "
+             "coordinates (vt): they use the plain Kd and Ke", bare);
     if (twins < 0) p.oom = 1;
     if (twins > 0)
         warn(&p, "%ld triangles coincide exactly with an earlier one (the "
@@ -702,13 +926,15 @@ static int read_text(const char *path, int regular_only, size_t max_line,
 
 static int read_inside(void *ud, const char *path, char **data, size_t *len)
 {
-    const char *root = ud;
+    const Inside *in = ud;
+    const char *root = in->root;
     char *real = realpath(path, NULL);
     if (!real) return errno ? errno : ENOENT;
     size_t n = strlen(root);
     int inside = !strncmp(real, root, n) && (real[n] == '/' || !strcmp(root, "/"));
     free(real);  /* realpath's own malloc */
     if (!inside) return QR_READ_OUTSIDE;
+    if (in->binary) return qrU_read(path, 1, 0, data, len);
     return read_text(path, 1, QR_MAX_LINE, data, len, NULL);
 }
 
@@ -741,7 +967,8 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
         return qrU_error(err, errno == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot "
                          "resolve its folder: %s", path, strerror(errno));
     }
-    int rc = qr_scene_parse(out, path, data, len, read_inside, root, err);
+    Inside in = {root, 0};
+    int rc = qr_scene_parse(out, path, data, len, read_inside, &in, err);
     free(root);
     QR_FREE(data);
     return rc;

@@ -1,5 +1,7 @@
 /* ppm.c - image files: binary PPM (P6, 8-bit sRGB, for looking at) and PFM
-   (linear 32-bit floats, for measuring), written and read.
+   (linear 32-bit floats, for measuring), written and read; and the whole
+   PNM family read for textures (qrP_pnm_parse: P2, P3, P5, P6 of 1 to 16
+   bits, Pf and PF).
 
    PPM: "P6\n<w> <h>\n255\n", then rows top-down, 3 bytes a pixel, the
    radiance times 2^stops through the sRGB transfer curve. PFM: "PF\n<w>
@@ -91,7 +93,7 @@ int qr_image_save(const qr_Image *img, const char *path, double stops,
 }
 
 /* The next header token of a PNM/PFM file: digits or a word, skipping white
-   space and (PPM only) # comments. Returns its end or NULL. */
+   space and (PNM only) # comments. Returns its end or NULL. */
 static const char *token(const char *p, const char *end, int comments,
                          char *tok, size_t cap)
 {
@@ -120,56 +122,131 @@ static int parse_dim(const char *tok, long max, long *v)
     return !*e && !errno && *v >= 1 && *v <= max ? 0 : -1;
 }
 
-/* Parses an image from memory; name is for messages. */
-int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
-                   size_t len, qr_Error *err)
+/* The samples after the header: binary (one or two bytes big-endian a
+   sample, or little- or big-endian floats, bottom row first), or ASCII
+   decimal numbers separated by white space. NULL or the reason. */
+static const char *pnm_samples(qrP_Pnm *img, const char *p, const char *end,
+                               int ascii, int little)
+{
+    size_t w = (size_t)img->width, h = (size_t)img->height, n = w * h * (size_t)img->channels;
+    size_t size = img->is_float ? 4 : img->maxval > 255 ? 2 : 1;
+    if (!ascii && (size_t)(end - p) != n * size)
+        return "the pixel data is not the size the header gives";
+    const unsigned char *px = (const unsigned char *)p;
+    for (size_t k = 0; k < n; k++) {
+        /* PFM stores the bottom row first; the others top-down. */
+        size_t row = k / (w * (size_t)img->channels), col = k % (w * (size_t)img->channels);
+        float *dst = img->v + (img->is_float ? h - 1 - row : row) * w * (size_t)img->channels + col;
+        if (img->is_float) {
+            *dst = get_float(px + 4 * k, little);
+            continue;
+        }
+        unsigned long s;
+        if (ascii) {
+            char tok[16], *e;
+            if (!(p = token(p, end, 1, tok, sizeof tok))) return "the samples end early";
+            s = strtoul(tok, &e, 10);
+            if (*e || tok[0] == '-') return "a sample is not a number";
+        } else {
+            s = size == 2 ? (unsigned long)px[2 * k] << 8 | px[2 * k + 1] : px[k];
+        }
+        if (s > img->maxval) return "a sample is above the maximum value";
+        *dst = (float)s;
+    }
+    char rest[2];
+    if (ascii && token(p, end, 1, rest, sizeof rest)) return "more samples than the header gives";
+    return NULL;
+}
+
+int qrP_pnm_parse(const unsigned char *data, size_t len, qrP_Pnm *img,
+                  const char **why)
 {
     const char *p = (const char *)data, *end = p + len;
     char magic[8], ws[32], hs[32], ms[32];
     long w, h;
-    *out = NULL;
-    if (!(p = token(p, end, 0, magic, sizeof magic)) ||
-        (strcmp(magic, "P6") && strcmp(magic, "PF")))
-        return qrU_error(err, QR_EINPUT, "%s: not a binary PPM (P6) or PFM (PF)",
-                        name);
-    int pfm = magic[1] == 'F';
+    memset(img, 0, sizeof *img);
+    static const char *const kinds = "P2P3P5P6PfPF";
+    const char *kind = (p = token(p, end, 0, magic, sizeof magic)) && strlen(magic) == 2
+        ? strstr(kinds, magic) : NULL;
+    if (!kind || (kind - kinds) % 2) {
+        *why = "not a PNM (P2, P3, P5, P6) or PFM (Pf, PF) file";
+        return QR_EINPUT;
+    }
+    int pfm = magic[1] == 'f' || magic[1] == 'F', ascii = magic[1] == '2' || magic[1] == '3';
+    img->channels = magic[1] == '2' || magic[1] == '5' || magic[1] == 'f' ? 1 : 3;
+    img->is_float = pfm;
     if (!(p = token(p, end, !pfm, ws, sizeof ws)) ||
         !(p = token(p, end, !pfm, hs, sizeof hs)) ||
         !(p = token(p, end, !pfm, ms, sizeof ms)) ||
-        parse_dim(ws, QR_MAX_IMAGE, &w) || parse_dim(hs, QR_MAX_IMAGE, &h))
-        return qrU_error(err, QR_EINPUT, "%s: bad header (size 1 .. %d per side)",
-                        name, QR_MAX_IMAGE);
+        parse_dim(ws, QR_MAX_IMAGE, &w) || parse_dim(hs, QR_MAX_IMAGE, &h) ||
+        (double)w * (double)h > QR_MAX_TEXELS) {
+        *why = "bad header (size 1 .. QR_MAX_IMAGE per side, QR_MAX_TEXELS in all)";
+        return QR_EINPUT;
+    }
     char *e;
     qrU_Locale loc;  /* "-1.0" has a point whatever the host's locale */
     qrU_locale_begin(&loc);
     double scale = strtod(ms, &e);
     qrU_locale_end(&loc);
     if (*e || !isfinite(scale) || scale == 0 ||
-        (!pfm && (scale != floor(scale) || scale < 1 || scale > 255)))
-        return qrU_error(err, QR_EINPUT, "%s: bad %s '%s'", name,
-                        pfm ? "scale" : "maximum value (1 .. 255)", ms);
-    if (p >= end || (*p != '\n' && *p != ' ' && *p != '\t' && *p != '\r'))
-        return qrU_error(err, QR_EINPUT, "%s: no white space after the header",
-                        name);
-    p++;  /* exactly one white space byte ends the header */
-    size_t n = (size_t)w * (size_t)h, need = n * (pfm ? 12 : 3);
-    if ((size_t)(end - p) != need)
-        return qrU_error(err, QR_EINPUT, "%s: %zu bytes of pixels, %zu expected",
-                        name, (size_t)(end - p), need);
-    qr_Image *img = qrU_calloc(1, sizeof *img);
-    if (img) img->rgb = QR_MALLOC(3 * n * sizeof *img->rgb);
-    if (!img || !img->rgb) {
-        qr_image_free(img);
-        return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
+        (!pfm && (scale != floor(scale) || scale < 1 || scale > 65535))) {
+        *why = pfm ? "bad PFM scale" : "bad maximum value (1 .. 65535)";
+        return QR_EINPUT;
     }
+    if (p >= end || (*p != '\n' && *p != ' ' && *p != '\t' && *p != '\r')) {
+        *why = "no white space after the header";
+        return QR_EINPUT;
+    }
+    p++;  /* exactly one white space byte ends the header */
     img->width = (int)w;
     img->height = (int)h;
-    const unsigned char *px = (const unsigned char *)p;
-    for (size_t y = 0; y < (size_t)h; y++) {
-        float *dst = img->rgb + 3 * (size_t)w * (pfm ? (size_t)h - 1 - y : y);
-        for (size_t i = 0; i < 3 * (size_t)w; i++, px += pfm ? 4 : 1)
-            dst[i] = pfm ? get_float(px, scale < 0) : (float)(*px / scale);
+    img->maxval = pfm ? 1 : (unsigned)scale;
+    img->v = QR_MALLOC((size_t)w * (size_t)h * (size_t)img->channels * sizeof *img->v);
+    if (!img->v) {
+        *why = "out of memory";
+        return QR_ENOMEM;
     }
+    if ((*why = pnm_samples(img, p, end, ascii, scale < 0)) != NULL) {
+        qrP_pnm_free(img);
+        return QR_EINPUT;
+    }
+    return QR_OK;
+}
+
+void qrP_pnm_free(qrP_Pnm *img)
+{
+    QR_FREE(img->v);
+    memset(img, 0, sizeof *img);
+}
+
+/* Parses an image from memory; name is for messages. */
+int qr_image_parse(qr_Image **out, const char *name, const unsigned char *data,
+                   size_t len, qr_Error *err)
+{
+    qrP_Pnm pnm;
+    const char *why;
+    *out = NULL;
+    /* Only what qr_image_save writes: P6 of 8-bit samples, PF. */
+    if (len < 2 || data[0] != 'P' || (data[1] != '6' && data[1] != 'F'))
+        return qrU_error(err, QR_EINPUT, "%s: not a binary PPM (P6) or PFM (PF)",
+                         name);
+    int rc = qrP_pnm_parse(data, len, &pnm, &why);
+    if (rc == QR_OK && pnm.maxval > 255) {
+        qrP_pnm_free(&pnm);
+        why = "bad maximum value (1 .. 255)";
+        rc = QR_EINPUT;
+    }
+    if (rc != QR_OK) return qrU_error(err, rc, "%s: %s", name, why);
+    qr_Image *img = qrU_calloc(1, sizeof *img);
+    if (!img) {
+        qrP_pnm_free(&pnm);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", name);
+    }
+    img->width = pnm.width;
+    img->height = pnm.height;
+    img->rgb = pnm.v;  /* PPM as code / maxval */
+    for (size_t k = 0; !pnm.is_float && k < 3 * (size_t)pnm.width * (size_t)pnm.height; k++)
+        img->rgb[k] = (float)((double)img->rgb[k] / pnm.maxval);
     *out = img;
     return QR_OK;
 }

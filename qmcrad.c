@@ -155,14 +155,23 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
             qrE_corners(s, (int32_t)t, (uint32_t)K, e - first, el->p);
             el->area = w->area[t] / ((double)K * K);  /* congruent cells */
             for (int c = 0; c < 3; c++) {
-                el->le[c] = m->ke[c];
-                el->rho[c] = m->kd[c];
+                /* A textured element's means over it (walk.c). */
+                el->le[c] = w->el_le ? w->el_le[e][c] : m->ke[c];
+                el->rho[c] = w->el_rho ? w->el_rho[e][c] : m->kd[c];
                 el->phi[c] = ldexp((double)sum->phi[e][c] * w->unit * scale,
                                    w->ke_exp);
                 el->L[c] = radiance(el, c);
             }
         }
-        for (int c = 0; c < 3; c++) sol->emitted[c] += PI * w->area[t] * m->ke[c];
+        for (int c = 0; c < 3; c++) {
+            double le = m->ke[c];
+            if (w->el_le) {  /* the mean over the triangle of its elements' */
+                le = 0;
+                for (size_t e = first; e < first + K * K; e++) le += w->el_le[e][c];
+                le /= (double)K * K;
+            }
+            sol->emitted[c] += PI * w->area[t] * le;
+        }
     }
     for (int c = 0; c < 3; c++) {
         sol->escaped[c] = ldexp((double)sum->escaped[c] * w->unit * scale,

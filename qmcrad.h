@@ -70,7 +70,12 @@
 #define QR_MAX_UNZIPPED ((size_t)1 << 30)
 #endif
 #ifndef QR_MAX_IMAGE
-#define QR_MAX_IMAGE 16384   /* pixels per side */
+#define QR_MAX_IMAGE 16384   /* pixels per side, of a picture or a texture */
+#endif
+/* Texels of one texture: each takes 12 bytes at level 0 and 4 more in its
+   mip pyramid, so 2^25 of them about 540 MB. */
+#ifndef QR_MAX_TEXELS
+#define QR_MAX_TEXELS (1 << 25)
 #endif
 /* Samples of a picture's frame, (width * aa) * (height * aa): each takes 20
    bytes while it is drawn, so 2^26 of them 1.3 GB. */
@@ -113,6 +118,27 @@ typedef struct qr_Error {
 
 /* ---- Scenes ------------------------------------------------------------ */
 
+/* A texture image (README, "Textures"): linear RGB values and their mip
+   pyramid, level l of lw[l] x lh[l] texels, rows top-down. 8-bit files
+   are sRGB-decoded (srgb = 1); PFM and 16-bit files are as stored. */
+#define QR_TEX_LEVELS 16
+typedef struct qr_Texture {
+    char file[256];          /* as the MTL names it */
+    int width, height;       /* level 0's */
+    int levels, srgb;
+    int lw[QR_TEX_LEVELS], lh[QR_TEX_LEVELS];
+    float *level[QR_TEX_LEVELS];
+} qr_Texture;
+
+/* How a material uses a texture: at texture coordinates (u, v) the value
+   T(o[0] + s[0] u, o[1] + s[1] v) (MTL -o, -s), repeating outside [0,1]
+   unless clamp (-clamp on). */
+typedef struct qr_TexMap {
+    int32_t texture;         /* 1 + its index in scene->textures; 0: none */
+    double o[3], s[3];
+    int clamp;
+} qr_TexMap;
+
 typedef struct qr_Material {
     char name[128];
     double kd[3];        /* diffuse reflectance rho, each in [0,1] (MTL Kd) */
@@ -120,6 +146,9 @@ typedef struct qr_Material {
     double ks[3];        /* MTL Ks, Ns, Ni, d, Tr: read and kept, not used */
     double ns, ni, d, tr;
     char map_kd[256];    /* texture file named by map_Kd, "" if none */
+    char map_ke[256];    /* and by map_Ke */
+    qr_TexMap kd_map;    /* rho(x) = kd T(u, v), texels in [0,1] */
+    qr_TexMap ke_map;    /* Le(x) = ke T(u, v), texels finite, >= 0 */
 } qr_Material;
 
 typedef struct qr_Triangle {
@@ -138,6 +167,13 @@ typedef struct qr_Scene {
     qr_Triangle *triangles;
     size_t nmaterials;
     qr_Material *materials;
+    size_t ntexcoords;           /* OBJ vt: (u, v) */
+    double (*texcoords)[2];
+    int32_t (*tri_uv)[3];        /* per triangle its corners' texcoords, or
+                                    -1 (none: the plain Kd and Ke); the
+                                    array NULL if no face has any */
+    size_t ntextures;            /* the images the materials' maps name */
+    qr_Texture *textures;
     size_t ndegenerate;          /* triangles of zero area (informative) */
     char *warnings;              /* "file:line: ...\n" lines, or NULL */
     size_t nfiles;               /* the files it was read from: the OBJ, */

@@ -182,6 +182,24 @@ uint32_t qrZ_adler32(uint32_t adler, const unsigned char *p, size_t n);
 int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
              size_t *len, const char **why);
 
+/* ---- png.c: PNG images ---------------------------------------------------- */
+
+/* A PNG's pixels as stored: channels samples a pixel (1 grey, 2 grey and
+   alpha, 3 RGB, 4 RGBA; a palette image is given as RGB), each 0 ..
+   maxval (2^depth - 1; 255 for a palette), rows top-down. */
+typedef struct qrN_Png {
+    int width, height, channels;
+    unsigned maxval;
+    uint16_t *v;
+} qrN_Png;
+/* Decodes the PNG file data[0 .. len): QR_OK and *img; or QR_EINPUT (not
+   a PNG, corrupt, cut short, larger than QR_MAX_IMAGE or QR_MAX_TEXELS)
+   or QR_ENOMEM, with the reason in *why and *img empty. qrN_free releases
+   it (and takes an empty one). */
+int qrN_decode(const unsigned char *data, size_t len, qrN_Png *img,
+               const char **why);
+void qrN_free(qrN_Png *img);
+
 /* ---- halton.c: the walk's sequences -------------------------------------- */
 
 #define QRH_DIGITS 53  /* K <= 53, reached in base 2 */
@@ -319,6 +337,9 @@ int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
 int qrS_check_coord(double x, char *msg, size_t cap);
 int qrS_check_kd(const double kd[3], char *msg, size_t cap);
 int qrS_check_ke(const double ke[3], char *msg, size_t cap);
+/* A texture's texels as a map_Kd (emitter 0: in [0,1]) or map_Ke
+   (emitter 1: finite, >= 0) must be: 0, or -1 and why. */
+int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap);
 /* A new material named name with the defaults of an MTL newmtl. */
 void qrS_material_init(qr_Material *m, const char *name);
 /* Every rule of a loaded scene: counts within the limits, vertices finite
@@ -335,6 +356,59 @@ long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2]);
 
 /* The 8-bit sRGB code of a linear value (IEC 61966-2-1), clamped. */
 unsigned char qrP_srgb8(double linear);
+
+/* A PNM or PFM file's samples (P2, P5 grey and P3, P6 RGB of maxval 1 ..
+   65535, binary ones of two bytes big-endian past 255; Pf grey and PF RGB
+   floats), rows top-down: PNM samples as their codes (0 .. maxval), PFM
+   ones as stored (maxval 1). */
+typedef struct qrP_Pnm {
+    int width, height, channels, is_float;
+    unsigned maxval;
+    float *v;
+} qrP_Pnm;
+/* QR_OK and *img; QR_EINPUT (not such a file, a bad header, a size past
+   QR_MAX_IMAGE or QR_MAX_TEXELS, too few or too many samples) or
+   QR_ENOMEM with the reason in *why. qrP_pnm_free releases it. */
+int qrP_pnm_parse(const unsigned char *data, size_t len, qrP_Pnm *img,
+                  const char **why);
+void qrP_pnm_free(qrP_Pnm *img);
+
+/* ---- texture.c: texture images and their lookups ------------------------------ */
+
+/* The most cuts per side of the grid qrT_mean integrates on. */
+#define QRT_MEAN_CUTS 256
+
+/* Decodes a PNG, PNM or PFM file into *t (linear RGB, its pyramid; t->file
+   left for the caller): QR_OK; QR_EINPUT or QR_ENOMEM with the reason in
+   *why and *t empty. qrT_free releases it (and takes an empty one). */
+int qrT_decode(qr_Texture *t, const unsigned char *data, size_t len,
+               const char **why);
+void qrT_free(qr_Texture *t);
+/* The map's value at texture coordinates (u, v), bilinear on level 0. */
+void qrT_sample(const qr_Texture *t, const qr_TexMap *m, double u, double v,
+                double out[3]);
+/* The same for a footprint of texels level-0 texels across: trilinear
+   between the two levels about log2(texels). */
+void qrT_sample_lod(const qr_Texture *t, const qr_TexMap *m, double u,
+                    double v, double texels, double out[3]);
+/* The mean of the map's value over the uv triangle (texture.c: the
+   centroid rule on a grid of sub-triangles a quarter texel across). */
+void qrT_mean(const qr_Texture *t, const qr_TexMap *m, const double uv[3][2],
+              double out[3]);
+/* The least and greatest texel of level 0, per channel (NaN: lo NaN). */
+void qrT_range(const qr_Texture *t, double lo[3], double hi[3]);
+/* The texture map m puts on triangle t of s, and t's corners' (u, v) in
+   uv; NULL if m has no texture or t no texture coordinates (then the
+   plain value holds on t). */
+const qr_Texture *qrT_map(const qr_Scene *s, size_t t, const qr_TexMap *m,
+                          double uv[3][2]);
+/* (u, v) at barycentric (b1, b2) of the uv triangle. */
+void qrT_at(const double uv[3][2], double b1, double b2, double out[2]);
+/* plain times the mean of m over element local of triangle t cut K x K
+   (qrE_bary), or plain where qrT_map gives NULL. */
+void qrT_element_mean(const qr_Scene *s, size_t t, const qr_TexMap *m,
+                      const double plain[3], uint32_t K, size_t local,
+                      double out[3]);
 
 /* ---- raster.c: the rasterizer ---------------------------------------------- */
 
@@ -396,6 +470,8 @@ static inline size_t qrE_local(uint32_t K, double b1, double b2)
    as the triangle's. */
 void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
                  double p[3][3]);
+/* The same corners as barycentric weights (b1, b2) of corners b and c. */
+void qrE_bary(uint32_t K, size_t local, double b[3][2]);
 
 /* ---- walk.c: the scene's quantities, the scheduler, one path --------------- */
 
@@ -439,6 +515,9 @@ typedef struct qrW_Walk {
     double (*atten)[3];      /* per material: rho / q, the power's factor */
     double *surv;            /* per material: q, the survival rate (paper:
                                 rho_bar everywhere, so atten is (3.3)) */
+    unsigned char *textured; /* per material: 1 if its Kd has a texture */
+    double (*el_rho)[3];     /* per element the mean rho and Le over it, */
+    double (*el_le)[3];      /* if any triangle is textured (else NULL) */
     int absorb;              /* the absorbing walk, else the paper's */
     double growth;           /* max q (rho / q)^2 (qr_Solution.growth) */
     double rho_bar;
@@ -447,6 +526,8 @@ typedef struct qrW_Walk {
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
     qrW_Guide guide;         /* the emitter of v0, by the cdf */
     double (*w0)[3];         /* P_k / (p_k N), the starting power */
+    double (*ele)[3];        /* emitter k's mean Le (in units of 2^ke_exp) */
+    unsigned char *etex;     /* 1 if emitter k's Le has a texture on it */
     double (*eframe)[2][3];  /* the frame (t, b) about emitter k's normal */
     double unit, inv_unit;   /* fixed-point quantum of the power sums, */
     int ke_exp;              /* in units of 2^ke_exp (walk.c, ke_scaled) */

@@ -56,6 +56,7 @@ void qrS_material_init(qr_Material *m, const char *name)
     snprintf(m->name, sizeof m->name, "%s", name);
     m->kd[0] = m->kd[1] = m->kd[2] = 0.5;  /* README: the default material */
     m->d = 1;
+    for (int k = 0; k < 3; k++) m->kd_map.s[k] = m->ke_map.s[k] = 1;
 }
 
 /* The scene's name for messages: its own, or "(scene)" if it has none or
@@ -66,20 +67,93 @@ static const char *name_of(const qr_Scene *s)
                                                             : "(scene)";
 }
 
+int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap)
+{
+    double lo[3], hi[3];
+    qrT_range(t, lo, hi);
+    for (int c = 0; c < 3; c++) {
+        if (!(lo[c] >= 0) || !isfinite(hi[c]) || (!emitter && hi[c] > 1)) {
+            snprintf(msg, cap, "texel values from %g to %g: a %s texture's "
+                     "must be %s", lo[c], hi[c], emitter ? "map_Ke" : "map_Kd",
+                     emitter ? "finite and >= 0" : "in [0,1] (a reflectance)");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* A map's texture index in range, its -o and -s finite; and (once per
+   texture, by checked[]) its texels within the rule of its use. */
+static int check_map(const qr_Scene *s, const qr_TexMap *m, int emitter,
+                     unsigned char *checked, char *msg, size_t cap)
+{
+    if (m->texture == 0) return 0;
+    if (m->texture < 0 || (size_t)m->texture > s->ntextures) {
+        snprintf(msg, cap, "texture %d out of range (%zu textures)",
+                 (int)m->texture - 1, s->ntextures);
+        return -1;
+    }
+    for (int k = 0; k < 3; k++)
+        if (!isfinite(m->o[k]) || !isfinite(m->s[k]) || fabs(m->o[k]) > 1e9 ||
+            fabs(m->s[k]) > 1e9) {
+            snprintf(msg, cap, "a texture map's -o or -s is not finite (or "
+                     "beyond 1e9)");
+            return -1;
+        }
+    const qr_Texture *t = &s->textures[m->texture - 1];
+    int bit = emitter ? 2 : 1;
+    if (checked[m->texture - 1] & bit) return 0;
+    checked[m->texture - 1] |= (unsigned char)bit;
+    if (t->levels < 1 || t->levels > QR_TEX_LEVELS || t->width < 1 ||
+        t->height < 1 || t->lw[0] != t->width || t->lh[0] != t->height ||
+        !t->level[0]) {
+        snprintf(msg, cap, "texture %d is not a decoded image", (int)m->texture - 1);
+        return -1;
+    }
+    return qrS_check_texture(t, emitter, msg, cap);
+}
+
+/* Texture coordinates finite and indexed in range. */
+static int check_texcoords(const qr_Scene *s, qr_Error *err)
+{
+    const char *name = name_of(s);
+    if ((s->ntexcoords && !s->texcoords) || (s->ntextures && !s->textures))
+        return qrU_error(err, QR_EINPUT, "%s: an array is NULL but its count "
+                         "is not 0", name);
+    for (size_t i = 0; i < s->ntexcoords; i++)
+        for (int k = 0; k < 2; k++)
+            if (!isfinite(s->texcoords[i][k]) || fabs(s->texcoords[i][k]) > 1e9)
+                return qrU_error(err, QR_EINPUT, "%s: texture coordinate %zu "
+                                 "is not finite (or beyond 1e9)", name, i);
+    for (size_t i = 0; s->tri_uv && i < s->ntriangles; i++)
+        for (int k = 0; k < 3; k++)
+            if (s->tri_uv[i][k] < -1 || s->tri_uv[i][k] >= (int64_t)s->ntexcoords)
+                return qrU_error(err, QR_EINPUT, "%s: triangle %zu: texture "
+                                 "coordinate index %d out of range (%zu)", name,
+                                 i, (int)s->tri_uv[i][k], s->ntexcoords);
+    return QR_OK;
+}
+
 static int check_materials(const qr_Scene *s, qr_Error *err)
 {
     char msg[200];
-    for (size_t m = 0; m < s->nmaterials; m++) {
+    unsigned char *checked = qrU_calloc(s->ntextures + 1, 1);
+    if (!checked) return qrU_error(err, QR_ENOMEM, "%s: out of memory", name_of(s));
+    int rc = QR_OK;
+    for (size_t m = 0; m < s->nmaterials && rc == QR_OK; m++) {
         const qr_Material *mt = &s->materials[m];
         if (qrS_check_kd(mt->kd, msg, sizeof msg) == 0 &&
-            qrS_check_ke(mt->ke, msg, sizeof msg) == 0)
+            qrS_check_ke(mt->ke, msg, sizeof msg) == 0 &&
+            check_map(s, &mt->kd_map, 0, checked, msg, sizeof msg) == 0 &&
+            check_map(s, &mt->ke_map, 1, checked, msg, sizeof msg) == 0)
             continue;
-        return qrU_error(err, QR_EINPUT, "%s: material %zu '%.100s': %s",
-                         name_of(s), m,
-                         memchr(mt->name, 0, sizeof mt->name) ? mt->name : "?",
-                         msg);
+        rc = qrU_error(err, QR_EINPUT, "%s: material %zu '%.100s': %s",
+                       name_of(s), m,
+                       memchr(mt->name, 0, sizeof mt->name) ? mt->name : "?",
+                       msg);
     }
-    return QR_OK;
+    QR_FREE(checked);
+    return rc;
 }
 
 int qrS_validate(const qr_Scene *s, qr_Error *err)
@@ -112,7 +186,8 @@ int qrS_validate(const qr_Scene *s, qr_Error *err)
                              "%d out of range (%zu materials)", name, i,
                              (int)t->material, s->nmaterials);
     }
-    return check_materials(s, err);
+    int rc = check_texcoords(s, err);
+    return rc == QR_OK ? check_materials(s, err) : rc;
 }
 
 /* ---- Coincident triangles ----------------------------------------------- */
@@ -207,6 +282,7 @@ int qr_scene_new(qr_Scene **out, const char *name, const double (*vertices)[3],
         s->materials[m] = materials[m];
         s->materials[m].name[sizeof s->materials[m].name - 1] = 0;
         s->materials[m].map_kd[sizeof s->materials[m].map_kd - 1] = 0;
+        s->materials[m].map_ke[sizeof s->materials[m].map_ke - 1] = 0;
     }
     s->nvertices = nvertices;
     s->ntriangles = ntriangles;
@@ -227,6 +303,10 @@ void qr_scene_free(qr_Scene *scene)
     QR_FREE(scene->triangles);
     QR_FREE(scene->materials);
     QR_FREE(scene->warnings);
+    QR_FREE(scene->texcoords);
+    QR_FREE(scene->tri_uv);
+    for (size_t k = 0; k < scene->ntextures; k++) qrT_free(&scene->textures[k]);
+    QR_FREE(scene->textures);
     for (size_t k = 0; k < scene->nfiles; k++) QR_FREE(scene->files[k]);
     QR_FREE(scene->files);
     QR_FREE(scene);

@@ -68,6 +68,11 @@ void qrW_free(qrW_Walk *w)
     QR_FREE(w->guide.cell);
     QR_FREE(w->w0);
     QR_FREE(w->eframe);
+    QR_FREE(w->textured);
+    QR_FREE(w->ele);
+    QR_FREE(w->etex);
+    QR_FREE(w->el_rho);
+    QR_FREE(w->el_le);
     memset(w, 0, sizeof *w);
 }
 
@@ -84,8 +89,11 @@ static int walk_alloc(qrW_Walk *w, qr_Error *err)
     w->emit = QR_MALLOC(nt * sizeof *w->emit);
     w->cdf = QR_MALLOC(nt * sizeof *w->cdf);
     w->w0 = QR_MALLOC(nt * sizeof *w->w0);
+    w->ele = QR_MALLOC(nt * sizeof *w->ele);
+    w->etex = QR_MALLOC(nt * sizeof *w->etex);
+    w->textured = qrU_calloc(s->nmaterials + 1, 1);
     if (!w->area || !w->face || !w->atten || !w->surv || !w->emit || !w->cdf ||
-        !w->w0)
+        !w->w0 || !w->ele || !w->etex || !w->textured)
         return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     return QR_OK;
 }
@@ -104,16 +112,21 @@ static int ke_exponent(const qr_Scene *s)
 {
     double m = 0;
     int e = 0;
-    for (size_t k = 0; k < s->nmaterials; k++)
-        for (int c = 0; c < 3; c++) m = fmax(m, s->materials[k].ke[c]);
+    for (size_t k = 0; k < s->nmaterials; k++) {
+        const qr_Material *mt = &s->materials[k];
+        double lo[3], hi[3] = {1, 1, 1};
+        if (mt->ke_map.texture) qrT_range(&s->textures[mt->ke_map.texture - 1], lo, hi);
+        for (int c = 0; c < 3; c++) m = fmax(m, mt->ke[c] * hi[c]);
+    }
     if (m > 0) frexp(m, &e);
     return e;
 }
 
 /* Each material's survival rate q and the factor rho / q of the power
    (qr_Walk): the paper's q = rho_bar everywhere, so the factor is (3.3);
-   the absorbing walk's q = max_c rho_c, so the factor is at most 1. And
-   growth, the largest q (rho_c / q)^2 of a surface of non-zero area. */
+   the absorbing walk's q = max_c rho_c, so the factor is at most 1. A
+   textured material's hold where a triangle has no texture coordinates;
+   elsewhere they are computed at each hit from rho(x) (texture_at). */
 static void walk_survival(qrW_Walk *w)
 {
     const qr_Scene *s = w->scene;
@@ -122,19 +135,55 @@ static void walk_survival(qrW_Walk *w)
         double q = w->absorb ? fmax(kd[0], fmax(kd[1], kd[2])) : w->rho_bar;
         w->surv[m] = q;
         for (int c = 0; c < 3; c++) w->atten[m][c] = q > 0 ? kd[c] / q : 0;
-    }
-    w->growth = 0;
-    for (size_t i = 0; i < s->ntriangles; i++) {
-        int32_t m = s->triangles[i].material;
-        for (int c = 0; w->area[i] > 0 && c < 3; c++)
-            w->growth = fmax(w->growth, w->surv[m] * w->atten[m][c] * w->atten[m][c]);
+        w->textured[m] = s->materials[m].kd_map.texture != 0;
     }
 }
 
+/* The greatest reflectance triangle t can have, per channel: Kd, or Kd
+   times the greatest texel of its texture. */
+static void rho_max(const qrW_Walk *w, size_t t, double r[3])
+{
+    const qr_Material *m = &w->scene->materials[w->scene->triangles[t].material];
+    double uv[3][2], lo[3], hi[3] = {1, 1, 1};
+    const qr_Texture *tex = qrT_map(w->scene, t, &m->kd_map, uv);
+    if (tex) qrT_range(tex, lo, hi);
+    for (int c = 0; c < 3; c++) r[c] = m->kd[c] * hi[c];
+}
+
+/* growth, the largest q (rho_c / q)^2 a reflection on a triangle of
+   non-zero area can have (qr_Solution.growth); *qmax, the largest survival
+   rate, and *gmax, the largest factor rho_c / q, over all triangles. */
+static void walk_extremes(qrW_Walk *w, double *qmax, double *gmax)
+{
+    w->growth = 0;
+    *qmax = 0;
+    *gmax = 1;
+    for (size_t t = 0; t < w->scene->ntriangles; t++) {
+        double r[3];
+        rho_max(w, t, r);
+        double q = w->absorb ? fmax(r[0], fmax(r[1], r[2])) : w->rho_bar;
+        *qmax = fmax(*qmax, q);
+        for (int c = 0; c < 3 && q > 0; c++) {
+            *gmax = fmax(*gmax, r[c] / q);
+            if (w->area[t] > 0) w->growth = fmax(w->growth, q * (r[c] / q) * (r[c] / q));
+        }
+    }
+}
+
+/* The mean over triangle t of its material's Kd (emitter 0) or Ke (1)
+   with the texture on it: the plain value where there is none. */
+static void tri_mean(const qrW_Walk *w, size_t t, int emitter, double out[3])
+{
+    const qr_Material *m = &w->scene->materials[w->scene->triangles[t].material];
+    qrT_element_mean(w->scene, t, emitter ? &m->ke_map : &m->kd_map,
+                     emitter ? m->ke : m->kd, 1, 0, out);
+}
+
 /* Areas and normals; rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-
-   weighted, and the survival rates (walk_survival); the emitters, with
-   the cumulative sum of |A_k| s(Le_k) in cdf (normalized by
-   walk_emitters), their total in *emitted. */
+   weighted, rho_k a textured triangle's mean reflectance, and the
+   survival rates (walk_survival); the emitters, with the cumulative sum
+   of |A_k| s(Le_k) in cdf (normalized by walk_emitters), Le_k the mean
+   over the triangle, their total in *emitted. */
 static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
 {
     const qr_Scene *s = w->scene;
@@ -143,13 +192,14 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
     for (int k = 0; k < 3; k++) lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
     *emitted = 0;
     for (size_t i = 0; i < nt; i++) {
-        const qr_Material *m = &s->materials[s->triangles[i].material];
-        double ke[3];
-        ke_scaled(w, m->ke, ke);
+        double ke[3], kd[3], le[3];
+        tri_mean(w, i, 0, kd);
+        tri_mean(w, i, 1, le);
+        ke_scaled(w, le, ke);
         w->area[i] = tri_normal(s, &s->triangles[i], w->face[i].n);
         ndegenerate += w->area[i] == 0;
         total += w->area[i];
-        reflect += w->area[i] * mean3(m->kd);
+        reflect += w->area[i] * mean3(kd);
         for (int v = 0; v < 3; v++)
             for (int k = 0; k < 3; k++) {
                 lo[k] = fmin(lo[k], s->vertices[s->triangles[i].v[v]][k]);
@@ -158,6 +208,7 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
         if (w->area[i] > 0 && mean3(ke) > 0) {
             *emitted += w->area[i] * mean3(ke);
             brightest += w->area[i] * fmax(ke[0], fmax(ke[1], ke[2]));
+            memcpy(w->ele[w->nemit], ke, sizeof ke);
             w->emit[w->nemit] = (int32_t)i;
             w->cdf[w->nemit++] = *emitted;
         }
@@ -196,8 +247,10 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
     const qr_Scene *s = w->scene;
     uint64_t n = w->opt->paths;
     for (size_t k = 0; k < w->nemit; k++) {
-        double le[3];
-        ke_scaled(w, s->materials[s->triangles[w->emit[k]].material].ke, le);
+        const double *le = w->ele[k];
+        const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
+        double uv[3][2];
+        w->etex[k] = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) != NULL;
         w->cdf[k] /= emitted;
         for (int c = 0; c < 3; c++)
             w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
@@ -208,6 +261,35 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
         return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     for (size_t k = 0; k < w->nemit; k++)
         frame_of(w->face[w->emit[k]].n, w->eframe[k][0], w->eframe[k][1]);
+    return QR_OK;
+}
+
+/* Where a triangle is textured, its elements' mean rho and Le (the table's
+   rho and le columns, and (3.4)'s): each the mean over the element's own
+   part of the uv triangle (qrT_element_mean). */
+static int walk_element_means(qrW_Walk *w, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    int any = 0;
+    for (size_t t = 0; t < s->ntriangles && !any; t++) {
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        double uv[3][2];
+        any = qrT_map(s, t, &m->kd_map, uv) || qrT_map(s, t, &m->ke_map, uv);
+    }
+    if (!any) return QR_OK;
+    w->el_rho = QR_MALLOC(w->nelements * sizeof *w->el_rho);
+    w->el_le = QR_MALLOC(w->nelements * sizeof *w->el_le);
+    if (!w->el_rho || !w->el_le)
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        uint32_t K = w->face[t].ksub;
+        for (size_t e = 0; e < (size_t)K * K; e++) {
+            size_t at = w->face[t].first + e;
+            qrT_element_mean(s, t, &m->kd_map, m->kd, K, e, w->el_rho[at]);
+            qrT_element_mean(s, t, &m->ke_map, m->ke, K, e, w->el_le[at]);
+        }
+    }
     return QR_OK;
 }
 
@@ -229,7 +311,40 @@ static int walk_elements(qrW_Walk *w, qr_Error *err)
         total += (size_t)(k * k);
     }
     w->nelements = total;
-    return QR_OK;
+    return walk_element_means(w, err);
+}
+
+/* Emitter k's Le at barycentric (b1, b2) over its mean, per channel: the
+   factor of the starting power of a path that leaves from there, so that
+   uniform start points with w_0 Le(x) / mean(Le) follow Le(x) [Kel96]
+   section 5 in the mean; 1 where the emitter has no texture. */
+static void emission_factor(const qrW_Walk *w, size_t k, double b1, double b2,
+                            double f[3])
+{
+    const qr_Scene *s = w->scene;
+    const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
+    double uv[3][2], at[2], t[3], ke[3];
+    const qr_Texture *tex = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv);
+    qrT_at((const double(*)[2])uv, b1, b2, at);
+    qrT_sample(tex, &m->ke_map, at[0], at[1], t);
+    ke_scaled(w, m->ke, ke);
+    for (int c = 0; c < 3; c++)
+        f[c] = w->ele[k][c] > 0 ? ke[c] * t[c] / w->ele[k][c] : 0;
+}
+
+/* The largest starting power of emitter k, per channel: w_0 times the
+   largest factor of emission_factor. */
+static void start_max(const qrW_Walk *w, size_t k, double most[3])
+{
+    const qr_Scene *s = w->scene;
+    const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
+    double uv[3][2], lo[3], hi[3] = {1, 1, 1}, ke[3];
+    const qr_Texture *tex = w->etex[k] ? qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) : NULL;
+    if (tex) qrT_range(tex, lo, hi);
+    ke_scaled(w, m->ke, ke);
+    for (int c = 0; c < 3; c++)
+        most[c] = !tex ? w->w0[k][c]
+                : w->ele[k][c] > 0 ? w->w0[k][c] * ke[c] * hi[c] / w->ele[k][c] : 0;
 }
 
 /* The fixed-point quantum. A path continued past reflection j carries at
@@ -240,13 +355,13 @@ static int walk_elements(qrW_Walk *w, qr_Error *err)
    of w0_max's when B allows it (it does for N < 2^30 at g < 2). */
 static void walk_unit(qrW_Walk *w)
 {
-    double g = 1, w0max = 0, bound = 0, qmax = 0;
-    for (size_t m = 0; m < w->scene->nmaterials; m++) {
-        for (int c = 0; c < 3; c++) g = fmax(g, w->atten[m][c]);
-        qmax = fmax(qmax, w->surv[m]);
+    double g, w0max = 0, bound = 0, qmax;
+    walk_extremes(w, &qmax, &g);
+    for (size_t k = 0; k < w->nemit; k++) {
+        double most[3];
+        start_max(w, k, most);
+        for (int c = 0; c < 3; c++) w0max = fmax(w0max, most[c]);
     }
-    for (size_t k = 0; k < w->nemit; k++)
-        for (int c = 0; c < 3; c++) w0max = fmax(w0max, w->w0[k][c]);
     if (w->absorb) {
         /* Powers stay at most w0 (g = 1). Path i reflects r_i times only if
            i + 1/2 < N qmax^r_i, so r_i < log(N / (i + 1/2)) / log(1/qmax),
@@ -626,6 +741,25 @@ static double number_at(const qrW_Walk *w, Numbers *nb, int d)
     return qrH_hashed(w->opt->seed, nb->index, d);
 }
 
+/* A textured hit (b1, b2) on triangle tri of material m: rho(x) = Kd
+   T(u, v), the survival rate q (the absorbing walk's max_c rho_c(x), the
+   paper's rho_bar) and the factor rho(x) / q. 0 if the triangle has no
+   texture coordinates (the plain values hold). */
+static int texture_at(const qrW_Walk *w, int32_t tri, int32_t m, double b1,
+                      double b2, double rho[3], double *q, double at[3])
+{
+    const qr_Material *mt = &w->scene->materials[m];
+    double uv[3][2], x[2], t[3];
+    const qr_Texture *tex = qrT_map(w->scene, (size_t)tri, &mt->kd_map, uv);
+    if (!tex) return 0;
+    qrT_at((const double(*)[2])uv, b1, b2, x);
+    qrT_sample(tex, &mt->kd_map, x[0], x[1], t);
+    for (int c = 0; c < 3; c++) rho[c] = mt->kd[c] * t[c];
+    *q = w->absorb ? fmax(rho[0], fmax(rho[1], rho[2])) : w->rho_bar;
+    for (int c = 0; c < 3; c++) at[c] = *q > 0 ? rho[c] / *q : 0;
+    return 1;
+}
+
 /* Traces one particle of at most j reflections on the numbers of nb;
    returns the reflections it made. rec, if not NULL, hears every step
    (qr_trace_path). Inline, and called with a constant NULL by trace_path,
@@ -662,6 +796,11 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
     double sq = sqrt(u);
     ray_origin(s, tri, sq * (1 - v[1]), sq * v[1], x);
     memcpy(power, w->w0[k], sizeof power);
+    if (w->etex[k]) {
+        double f[3];
+        emission_factor(w, k, sq * (1 - v[1]), sq * v[1], f);
+        for (int c = 0; c < 3; c++) power[c] *= f[c];
+    }
 
     /* (v_2, v_3): first direction, about the emitter's front normal (its
        frame made once, in walk_emitters). */
@@ -709,26 +848,31 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
             for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
         }
         int32_t m = s->triangles[tri].material;
+        const double *rho = s->materials[m].kd, *at = w->atten[m];
+        double q = w->surv[m], rho_x[3], at_x[3];
+        if (w->textured[m] &&
+            texture_at(w, tri, m, hit.b1, hit.b2, rho_x, &q, at_x)) {
+            rho = rho_x;  /* rho(x) = Kd T(u, v) [Kel96] section 5 */
+            at = at_x;
+        }
         if (w->absorb ? l == j : w->lost[l] != 0) {
             /* rho w goes on from here; what no later path stands for. */
             double left[3];
             double share = w->absorb ? 1 : w->lost[l];
-            for (int c = 0; c < 3; c++)
-                left[c] = share * power[c] * s->materials[m].kd[c];
+            for (int c = 0; c < 3; c++) left[c] = share * power[c] * rho[c];
             deposit(w, tally->truncated, left);
         }
         if (l == j) {
             record(w, rec, &ev);
             return l;
         }
-        budget *= w->surv[m];  /* the paper's walk has its schedule, j */
+        budget *= q;  /* the paper's walk has its schedule, j */
         if (w->absorb && !((double)i + 0.5 < budget)) {
             record(w, rec, &ev);
             return l;  /* absorbed here */
         }
 
         /* w *= rho(x) / q: (3.3) in the paper's walk, q = rho_bar. */
-        const double *at = w->atten[m];
         for (int c = 0; c < 3; c++) power[c] *= at[c];
         if (rec) {
             ev.reflected = 1;
