@@ -1999,6 +1999,314 @@ static void test_independent_tracer(void)
     qr_scene_free(s);
 }
 
+/* ---- 11b2. Textures ------------------------------------------------------------ */
+
+/* tools/mkpng.py's pattern, computed again. */
+static unsigned png_pattern(int x, int y, int c, unsigned maxval)
+{
+    return (unsigned)(x * 7 + y * 13 + c * 29 + x * y) % (maxval + 1);
+}
+
+static unsigned char *png_fixture(const char *name, size_t *n)
+{
+    char path[256], *d;
+    snprintf(path, sizeof path, "tests/png/%s", name);
+    if (qr_read_file(NULL, path, &d, n)) return NULL;
+    return (unsigned char *)d;
+}
+
+/* IEC 61966-2-1's decoding, written out here again. */
+static double srgb_linear(double s)
+{
+    return s <= 0.04045 ? s / 12.92 : pow((s + 0.055) / 1.055, 2.4);
+}
+
+static void test_png_readers(void)
+{
+    /* Every colour type and depth, plain and Adam7: the samples as the
+       encoder stored them. */
+    static const struct { int type, depth; } kinds[] = {
+        {0, 1}, {0, 2}, {0, 4}, {0, 8}, {0, 16}, {2, 8}, {2, 16}, {3, 1}, {3, 2},
+        {3, 4}, {3, 8}, {4, 8}, {4, 16}, {6, 8}, {6, 16}};
+    for (size_t k = 0; k < sizeof kinds / sizeof *kinds; k++)
+        for (int il = 0; il < 2; il++) {
+            char name[64];
+            snprintf(name, sizeof name, "c%d-d%d-i%d.png", kinds[k].type,
+                     kinds[k].depth, il);
+            size_t n;
+            unsigned char *d = png_fixture(name, &n);
+            qrN_Png img;
+            const char *why = "";
+            int rc = d ? qrN_decode(d, n, &img, &why) : -9, bad = 0;
+            int spp = kinds[k].type == 0 ? 1 : kinds[k].type == 4 ? 2
+                    : kinds[k].type == 6 ? 4 : 3;
+            unsigned maxval = (1u << kinds[k].depth) - 1;
+            int npal = kinds[k].depth >= 8 ? 200 : 1 << kinds[k].depth;
+            for (int y = 0; rc == QR_OK && y < 11; y++)
+                for (int x = 0; x < 13; x++)
+                    for (int c = 0; c < spp; c++) {
+                        unsigned want = png_pattern(x, y, c, maxval);
+                        if (kinds[k].type == 3) {
+                            int i = (x + 2 * y) % npal;
+                            want = c == 0 ? (unsigned)(i * 37) % 256
+                                 : c == 1 ? (unsigned)(i * 91 + 5) % 256
+                                 : (unsigned)(i * 53 + 11) % 256;
+                        }
+                        bad += img.v[(y * 13 + x) * img.channels + c] != want;
+                    }
+            CHECK(rc == QR_OK && img.width == 13 && img.height == 11 &&
+                  img.channels == spp && bad == 0, "%s: %d (%s), %d samples wrong",
+                  name, rc, why, bad);
+            if (rc == QR_OK) qrN_free(&img);
+            free(d);
+        }
+    static const char *const more[] = {"tiny-1x1-i1.png", "tiny-3x2-i1.png",
+                                       "stored.png", "split.png"};
+    for (int k = 0; k < 4; k++) {
+        size_t n;
+        unsigned char *d = png_fixture(more[k], &n);
+        qrN_Png img;
+        const char *why = "";
+        int rc = d ? qrN_decode(d, n, &img, &why) : -9, bad = 0;
+        unsigned maxval = k == 1 ? 65535 : 255;
+        for (int y = 0; rc == QR_OK && y < img.height; y++)
+            for (int x = 0; x < img.width; x++)
+                for (int c = 0; c < img.channels; c++)
+                    bad += img.v[(y * img.width + x) * img.channels + c] !=
+                           png_pattern(x, y, c, maxval);
+        CHECK(rc == QR_OK && bad == 0, "%s: %d (%s), %d wrong", more[k], rc, why, bad);
+        if (rc == QR_OK) qrN_free(&img);
+        free(d);
+    }
+    /* As textures: 8-bit codes sRGB-decoded, 16-bit ones and PFM as stored,
+       grey in all three channels; PNM of every kind. */
+    static const struct { const char *name; unsigned maxval; int srgb, grey; } tex[] = {
+        {"c2-d8-i1.png", 255, 1, 0}, {"c2-d16-i0.png", 65535, 0, 0},
+        {"c0-d4-i1.png", 15, 1, 1}, {"c4-d16-i1.png", 65535, 0, 1},
+        {"p2.pgm", 255, 1, 1}, {"p3.ppm", 1000, 0, 0}, {"p5.pgm", 255, 1, 1},
+        {"p6.ppm", 255, 1, 0}, {"p6-16.ppm", 65535, 0, 0}, {"rgb.pfm", 0, 0, 0},
+        {"grey-be.pfm", 0, 0, 1}};
+    for (size_t k = 0; k < sizeof tex / sizeof *tex; k++) {
+        size_t n;
+        unsigned char *d = png_fixture(tex[k].name, &n);
+        qr_Texture t;
+        const char *why = "";
+        int rc = d ? qrT_decode(&t, d, n, &why) : -9;
+        double worst = 0;
+        for (int y = 0; rc == QR_OK && y < 11; y++)
+            for (int x = 0; x < 13; x++)
+                for (int c = 0; c < 3; c++) {
+                    int sc = tex[k].grey ? 0 : c;
+                    double want = tex[k].maxval == 0
+                        ? (double)(float)(png_pattern(x, y, sc, 255) / 255.0)
+                        : png_pattern(x, y, sc, tex[k].maxval) / (double)tex[k].maxval;
+                    if (tex[k].srgb) want = srgb_linear(want);
+                    worst = fmax(worst, fabs(t.level[0][3 * (y * 13 + x) + c] - want));
+                }
+        CHECK(rc == QR_OK && t.srgb == tex[k].srgb && worst < 1e-7,
+              "texture %s: %d (%s), off by %g", tex[k].name, rc, why, worst);
+        /* The pyramid: 13 x 11, 6 x 5, 3 x 2, 1 x 1, each texel a box mean. */
+        if (rc == QR_OK) {
+            CHECK(t.levels == 4 && t.lw[1] == 6 && t.lh[1] == 5 && t.lw[3] == 1 &&
+                  t.lh[3] == 1, "%s: %d levels", tex[k].name, t.levels);
+            double box = 0;
+            for (int y = 0; y < 2; y++)
+                for (int x = 0; x < 2; x++) box += t.level[0][3 * (y * 13 + x)];
+            CHECK(fabs(t.level[1][0] - box / 4) < 1e-6, "%s: level 1 texel 0 %g, "
+                  "box mean %g", tex[k].name, t.level[1][0], box / 4);
+            qrT_free(&t);
+        }
+        free(d);
+    }
+    /* The sRGB curve at known points. */
+    CHECK(fabs(srgb_linear(128 / 255.0) - 0.2158605) < 1e-6, "srgb 128");
+
+    /* Hostile files: refused with a reason, nothing read out of bounds
+       (the sanitizer run checks), a bomb stopped at the image's size. */
+    static const struct { const char *name, *why; } badf[] = {
+        {"bad-signature.png", "signature"}, {"bad-truncated.png", "end"},
+        {"bad-crc.png", "CRC-32"}, {"bad-huge.png", "larger"},
+        {"bad-length.png", "past the end"}, {"bad-depth.png", "bit depth"},
+        {"bad-no-iend.png", "IEND"}, {"bad-critical.png", "critical"},
+        {"bad-no-plte.png", "PLTE"}, {"bad-palette-index.png", "palette index"},
+        {"bad-filter.png", "filter"}, {"bad-short-data.png", "shorter"},
+        {"bad-bomb.png", "expands past"}, {"bad-adler.png", "Adler-32"}};
+    for (size_t k = 0; k < sizeof badf / sizeof *badf; k++) {
+        size_t n;
+        unsigned char *d = png_fixture(badf[k].name, &n);
+        qrN_Png img;
+        const char *why = "";
+        int rc = d ? qrN_decode(d, n, &img, &why) : -9;
+        CHECK(rc == QR_EINPUT && why && strstr(why, badf[k].why) && !img.v,
+              "%s: %d '%s'", badf[k].name, rc, why ? why : "");
+        free(d);
+    }
+    /* Every prefix of a PNG refused. */
+    size_t n;
+    unsigned char *d = png_fixture("c6-d16-i1.png", &n);
+    int refused = 0;
+    for (size_t k = 0; d && k < n; k++) {
+        unsigned char *cut = malloc(k + 1);
+        memcpy(cut, d, k);
+        qrN_Png img;
+        const char *why;
+        refused += qrN_decode(cut, k, &img, &why) == QR_EINPUT;
+        free(cut);
+    }
+    CHECK(d && refused == (int)n, "png prefixes: %d of %zu refused", refused, n);
+    free(d);
+}
+
+/* Reads the MTL from ud (a string), everything else from the disk. */
+static int mtl_from_string(void *ud, const char *path, char **data, size_t *len)
+{
+    size_t n = strlen(path);
+    if (n < 4 || strcmp(path + n - 4, ".mtl")) return qr_read_file(NULL, path, data, len);
+    if (!data) return 0;
+    *len = strlen(ud);
+    *data = malloc(*len + 1);
+    memcpy(*data, ud, *len + 1);
+    return 0;
+}
+
+/* A closed unit box: walls and ceiling Kd 0.5, a light (Ke 4) under the
+   ceiling facing down, the floor of 4 x 4 quads. Quad (i, j) maps into
+   the middle half of square (i, 3 - j) of a 16 x 16 texture of 4 x 4
+   squares (u in [(4i + 1) / 16, (4i + 3) / 16], likewise v), so that
+   bilinear filtering is constant on it. per_quad: quad (i, j) has
+   material q<i+j odd> instead of the floor's one material. */
+static char *box_obj(int per_quad)
+{
+    size_t cap = 1 << 16, len = 0;
+    char *o = malloc(cap);
+#define OUT(...) (len += (size_t)snprintf(o + len, cap - len, __VA_ARGS__))
+    OUT("mtllib box.mtl\n");
+    for (int j = 0; j <= 4; j++)
+        for (int i = 0; i <= 4; i++) OUT("v %g 0 %g\n", i / 4.0, j / 4.0);
+    for (int j = 0; j < 4; j++)
+        for (int i = 0; i < 4; i++) {
+            double u0 = (4 * i + 1) / 16.0, u1 = (4 * i + 3) / 16.0;
+            double v0 = (4 * j + 1) / 16.0, v1 = (4 * j + 3) / 16.0;
+            OUT("vt %.17g %.17g\nvt %.17g %.17g\nvt %.17g %.17g\nvt %.17g %.17g\n",
+                u0, v0, u0, v1, u1, v1, u1, v0);
+        }
+    for (int j = 0; j < 4; j++)
+        for (int i = 0; i < 4; i++) {
+            int a = j * 5 + i + 1, t = (j * 4 + i) * 4 + 1;
+            if (per_quad) OUT("usemtl q%d\n", (i + j) % 2);
+            else OUT("usemtl floor\n");
+            OUT("f %d/%d %d/%d %d/%d %d/%d\n", a, t, a + 5, t + 1, a + 6, t + 2,
+                a + 1, t + 3);
+        }
+    /* Ceiling and walls: the box's other corners 26 .. 29 at y = 1. */
+    OUT("v 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nusemtl wall\n");
+    OUT("f 26 27 28 29\nf 1 5 27 26\nf 5 25 28 27\nf 25 21 29 28\nf 21 1 26 29\n");
+    OUT("v 0.4 0.99 0.4\nv 0.6 0.99 0.4\nv 0.6 0.99 0.6\nv 0.4 0.99 0.6\n"
+        "usemtl light\nf 30 31 32 33\n");
+#undef OUT
+    return o;
+}
+
+static qr_Solution *box_solve(const char *mtl, int per_quad, uint64_t n)
+{
+    char *obj = box_obj(per_quad);
+    qr_Scene *s = NULL;
+    qr_Solution *sol = NULL;
+    qr_Error err;
+    qr_Options opt = qr_options_default();
+    opt.paths = n;
+    opt.threads = 2;
+    if (qr_scene_parse(&s, "tests/png/box.obj", obj, strlen(obj), mtl_from_string,
+                       (void *)mtl, &err) != QR_OK ||
+        qr_solve(&sol, s, &opt, &err) != QR_OK)
+        fprintf(stderr, "box: %s\n", err.message);
+    CHECK(s && (!s->warnings || !strstr(s->warnings, "texture")),
+          "box: texture warnings: %s", s && s->warnings ? s->warnings : "");
+    qr_scene_free(s);
+    free(obj);
+    return sol;
+}
+
+static void test_textured_walk(void)
+{
+    static const char *const light_walls =
+        "newmtl wall\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 4 4 4\n";
+    char plain[512], half[512], checker[512], quads[512];
+    snprintf(plain, sizeof plain, "%snewmtl floor\nKd 0.5 0.5 0.5\n", light_walls);
+    snprintf(half, sizeof half, "%snewmtl floor\nKd 1 1 1\nmap_Kd half.pfm\n", light_walls);
+    snprintf(checker, sizeof checker, "%snewmtl floor\nKd 0.8 0.8 0.8\nmap_Kd "
+             "-s 1 1 1 -o 0 0 0 checker.png\n", light_walls);
+    snprintf(quads, sizeof quads, "%snewmtl q1\nKd 0.8 0.8 0.8\nnewmtl q0\nKd 0 0 0\n",
+             light_walls);
+    uint64_t n = quick ? 20000 : 200000;
+
+    /* A texture of the constant 0.5 on Kd 1: the table of Kd 0.5, bit for
+       bit (0.5 is exact; so are its bilinear blends and means). */
+    qr_Solution *a = box_solve(plain, 0, n), *b = box_solve(half, 0, n);
+    int same = a && b && a->nelements == b->nelements && a->rho_bar == b->rho_bar;
+    for (size_t e = 0; same && e < a->nelements; e++)
+        same = !memcmp(a->elements[e].phi, b->elements[e].phi, sizeof a->elements[e].phi) &&
+               !memcmp(a->elements[e].L, b->elements[e].L, sizeof a->elements[e].L) &&
+               !memcmp(a->elements[e].rho, b->elements[e].rho, sizeof a->elements[e].rho);
+    CHECK(same, "a constant 0.5 texture on Kd 1 differs from Kd 0.5");
+    qr_solution_free(a);
+    qr_solution_free(b);
+
+    /* A checker floor, each quad inside one square: the powers of the
+       untextured floor with Kd 0.8 or 0 per quad, within the walk's
+       tolerance (in fact the same numbers: rho(x) takes the same values). */
+    a = box_solve(quads, 1, n);
+    b = box_solve(checker, 0, n);
+    double worst = 0, total = 0;
+    for (size_t e = 0; a && b && e < a->nelements; e++) {
+        total += a->elements[e].phi[0];
+        worst = fmax(worst, fabs(a->elements[e].phi[0] - b->elements[e].phi[0]));
+    }
+    CHECK(a && b && worst <= 1e-9 * total && fabs(a->rho_bar - b->rho_bar) < 1e-15,
+          "checker floor vs per-quad Kd: phi off by %g of %g", worst, total);
+    /* The floor's elements' rho columns: 0.8 on white squares, 0 on black. */
+    int rows_ok = b != NULL;
+    for (size_t e = 0; b && e < 32; e++)
+        rows_ok &= b->elements[e].rho[0] == a->elements[e].rho[0];
+    CHECK(rows_ok, "checker floor: element rho columns");
+    qr_solution_free(a);
+    qr_solution_free(b);
+
+    /* qrT_mean against a brute-force mean over 1000^2 / 2 lattice points of
+       a triangle that straddles the checker's squares. */
+    size_t len;
+    unsigned char *d = png_fixture("checker.png", &len);
+    qr_Texture t;
+    const char *why;
+    if (d && qrT_decode(&t, d, len, &why) == QR_OK) {
+        qr_TexMap m = {1, {0, 0, 0}, {1, 1, 1}, 0};
+        const double uv[3][2] = {{0.03, 0.1}, {0.71, 0.22}, {0.3, 0.93}};
+        double mean[3], brute = 0, x[2], s[3];
+        long count = 0;
+        qrT_mean(&t, &m, uv, mean);
+        for (int j = 0; j < 1000; j++)
+            for (int i = 0; i + j < 1000; i++) {
+                qrT_at(uv, (i + 1 / 3.0) / 1000, (j + 1 / 3.0) / 1000, x);
+                qrT_sample(&t, &m, x[0], x[1], s);
+                brute += s[0];
+                count++;
+            }
+        brute /= (double)count;
+        CHECK(fabs(mean[0] - brute) < 2e-3, "texture mean %.6f, brute force %.6f",
+              mean[0], brute);
+        /* Wrapping: (u + 3, v - 2) is (u, v); clamped, (2, 2) is the corner. */
+        double p[3], q[3];
+        qrT_sample(&t, &m, 0.37, 0.61, p);
+        qrT_sample(&t, &m, 3.37, -1.39, q);
+        CHECK(fabs(p[0] - q[0]) < 1e-12, "wrap: %g vs %g", p[0], q[0]);
+        m.clamp = 1;
+        qrT_sample(&t, &m, 2, 2, p);
+        CHECK(p[0] == t.level[0][3 * 15], "clamp: %g", p[0]);
+        qrT_free(&t);
+    }
+    free(d);
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -3399,6 +3707,8 @@ int main(void)
         {"white_cavity", test_white_cavity},
         {"independent_tracer", test_independent_tracer},
         {"gzip", test_gzip},
+        {"png_readers", test_png_readers},
+        {"textured_walk", test_textured_walk},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
