@@ -93,6 +93,7 @@ typedef struct Cli {
     qr_Options opt;
     qr_RenderOptions ropt;
     const char *scene, *elements, *image;
+    const qr_Scene *loaded;  /* the scene, once read: its textures */
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
     double start, last;      /* progress */
@@ -220,12 +221,20 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
                                       ro.camera.fov);
     camera_merge(cli, &ro, &def);
+    /* Textures modulate the picture; a PPM averages what the display shows
+       (each sample clamped at the exposure's white), a PFM radiance. */
+    size_t n = strlen(cli->image);
+    ro.scene = cli->loaded;
+    ro.display = !(n >= 4 && !strcmp(cli->image + n - 4, ".pfm"));
+    ro.have_exposure = cli->have_exposure;
+    ro.exposure = cli->exposure;
     if (qr_render(&img, sol, &ro, &err) != QR_OK) {
         fprintf(stderr, "qmcrad: %s\n", err.message);
         stage = was;
         return QR_EINPUT;
     }
-    *stops = cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
+    *stops = img->display ? img->stops
+           : cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
     block_signals(1);
     int rc = qr_image_save(img, cli->image, *stops, &err);
     block_signals(0);
@@ -911,6 +920,7 @@ int main(int argc, char **argv)
         return 1;
     }
     if (!c.quiet) print_warnings(scene->warnings);
+    c.loaded = scene;
     rc = outputs_distinct(&c, (const char *const *)scene->files, scene->nfiles);
     if (!rc) rc = picture_possible(&c, scene);
     if (rc) {

@@ -430,6 +430,10 @@ typedef struct qr_Camera {
 typedef struct qr_Image {
     int width, height;
     float *rgb;              /* linear radiance, rows top-down */
+    int display;             /* 1: each pixel the mean of its samples as
+                                the display shows them, clamped to
+                                [0, 2^-stops] (qr_RenderOptions.display) */
+    double stops;            /* that exposure; 0 if display is 0 */
 } qr_Image;
 
 typedef struct qr_RenderOptions {
@@ -437,9 +441,19 @@ typedef struct qr_RenderOptions {
     int flat;                /* 1: raw element values, no Gouraud averaging */
     int aa;                  /* supersampling factor per axis, >= 1 */
     double crease;           /* degrees: normals further apart are not averaged */
+    const qr_Scene *scene;   /* the solved scene, whose textures then
+                                modulate the picture ([Kel96] section 5);
+                                NULL: each element its L */
+    int display;             /* 1: with aa > 1, samples clamped to the
+                                display's range before they are averaged
+                                (a lamp's edge a ramp, not a stair); 0:
+                                radiance averaged, for measuring (PFM) */
+    int have_exposure;       /* display's exposure in stops: exposure, or */
+    double exposure;         /* with have_exposure 0, the samples' own */
 } qr_RenderOptions;
 
-/* Gouraud shading, crease 30 degrees, no supersampling, default camera. */
+/* Gouraud shading, crease 30 degrees, no supersampling, default camera,
+   no textures, display on with the automatic exposure. */
 QR_API qr_RenderOptions qr_render_options_default(void);
 /* Looks along +z at the centre of the elements' box, y up, from just far
    enough for the box's front to fill the view (README). */
@@ -455,9 +469,13 @@ QR_API qr_Camera qr_camera_scene(const qr_Scene *scene, int width, int height,
    its own message). QR_OK or QR_EINPUT. width 0 (the default camera) is
    always fine. */
 QR_API int qr_render_check(const qr_RenderOptions *opt, qr_Error *err);
-/* Draws sol's elements. QR_OK and *out; QR_EINPUT (a size beyond
-   QR_MAX_IMAGE, a degenerate camera) or QR_ENOMEM with *out NULL. Free
-   with qr_image_free. */
+/* Draws sol's elements; with opt->scene, textured elements as the
+   Gouraud-interpolated incident term E / pi times rho(x) = Kd T(u, v)
+   plus Le(x), texels from the mip pyramid by the pixel's footprint. With
+   display and aa > 1, (*out)->stops is the exposure the samples were
+   clamped for: save with it. QR_OK and *out; QR_EINPUT (a size beyond
+   QR_MAX_IMAGE, a degenerate camera, a scene that is not sol's) or
+   QR_ENOMEM with *out NULL. Free with qr_image_free. */
 QR_API int qr_render(qr_Image **out, const qr_Solution *sol,
                      const qr_RenderOptions *opt, qr_Error *err);
 QR_API void qr_image_free(qr_Image *img);

@@ -439,6 +439,25 @@ void qrR_free(qrR_Raster *r);
 /* Draws the triangle p with corner colours col, both sides, z-tested. */
 void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
                   const float col[3][3]);
+/* What a textured element is drawn with (raster.c, shade): its corners'
+   texture coordinates, the maps on Kd and Ke (a NULL texture: the plain
+   value alone), the plain values. */
+typedef struct qrR_Shade {
+    double uv[3][2];
+    const qr_Texture *kd_tex, *ke_tex;
+    const qr_TexMap *kd_map, *ke_map;
+    double kd[3], ke[3];
+} qrR_Shade;
+/* qrR_triangle with sh: col is the incident term B, and each pixel B
+   rho(x) + Le(x) by sh's textures; sh NULL: col as it is. */
+void qrR_triangle_shaded(qrR_Raster *r, const qrR_View *v, const double p[3][3],
+                         const float col[3][3], const qrR_Shade *sh);
+/* col[3 e + k] = the colour of corner k of element e (raster.c): value[e],
+   L if value is NULL, smoothed unless flat, across elements of one
+   material and, if kind is not NULL, one kind. QR_OK or QR_ENOMEM. */
+int qrR_vertex_values(const qr_Solution *sol, int flat, double crease,
+                      const double (*value)[3], const unsigned char *kind,
+                      float (*col)[3]);
 /* col[3 e + k] = the colour of corner k of element e: L, or with flat = 0
    its smoothed mean (raster.c). QR_OK or QR_ENOMEM. */
 int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,

@@ -44,15 +44,20 @@ static int cmp_corner(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-/* col[3 e + k] = the colour of corner k of element e. */
-int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
+/* col[3 e + k] = the colour of corner k of element e: value[e] (L if
+   value is NULL), or with flat = 0 the area-weighted mean of value over the
+   elements that meet there, of the same material and kind[e] (if given),
+   with normals within the crease angle. */
+int qrR_vertex_values(const qr_Solution *sol, int flat, double crease,
+                      const double (*value)[3], const unsigned char *kind,
                       float (*col)[3])
 {
     size_t n = sol->nelements * 3;
+#define VALUE(e) (value ? value[e] : sol->elements[e].L)
     for (size_t e = 0; e < sol->nelements; e++)
         for (int k = 0; k < 3; k++)
             for (int c = 0; c < 3; c++)
-                col[3 * e + k][c] = (float)sol->elements[e].L[c];
+                col[3 * e + k][c] = (float)VALUE(e)[c];
     if (flat || n == 0) return QR_OK;
 
     Corner *cs = QR_MALLOC(n * sizeof *cs);
@@ -82,9 +87,10 @@ int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
                 const qr_Element *eb = &sol->elements[cs[b].e];
                 const double *na = nrm[cs[a].e], *nb = nrm[cs[b].e];
                 if (eb->material != ea->material ||
+                    (kind && kind[cs[a].e] != kind[cs[b].e]) ||
                     na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < cosc)
                     continue;
-                for (int c = 0; c < 3; c++) sum[c] += eb->area * eb->L[c];
+                for (int c = 0; c < 3; c++) sum[c] += eb->area * VALUE(cs[b].e)[c];
                 area += eb->area;
             }
             if (area > 0)
@@ -93,9 +99,16 @@ int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
         }
         g = h;
     }
+#undef VALUE
     QR_FREE(cs);
     QR_FREE(nrm);
     return QR_OK;
+}
+
+int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
+                      float (*col)[3])
+{
+    return qrR_vertex_values(sol, flat, crease, NULL, NULL, col);
 }
 
 /* ---- Camera ---------------------------------------------------------------- */
@@ -224,6 +237,7 @@ int qr_render_check(const qr_RenderOptions *opt, qr_Error *err)
 typedef struct CVert {
     double x, y, z;        /* camera space, z along the view */
     float c[3];
+    double t[2];           /* texture coordinates */
 } CVert;
 
 /* Clips polygon in[0..n-1] to a.x + b.y + c.z + d >= 0; returns the count.
@@ -248,6 +262,7 @@ static int clip(const CVert *in, int n, CVert *out, double a, double b, double c
             r->z = s->z + t * (o->z - s->z);
             for (int k = 0; k < 3; k++)
                 r->c[k] = (float)(s->c[k] + t * (o->c[k] - s->c[k]));
+            for (int k = 0; k < 2; k++) r->t[k] = s->t[k] + t * (o->t[k] - s->t[k]);
         }
     }
     return m;
@@ -257,6 +272,7 @@ typedef struct SVert {
     int64_t x, y;          /* fixed point, SUB per pixel */
     double iz;             /* 1/z */
     double cz[3];          /* colour / z */
+    double tz[2];          /* texture coordinates / z */
 } SVert;
 
 static int64_t edge(const SVert *a, const SVert *b, int64_t px, int64_t py)
@@ -272,7 +288,46 @@ static int64_t bias(const SVert *a, const SVert *b)
     return (dy < 0 || (dy == 0 && dx > 0)) ? 0 : -1;
 }
 
-static void fill(qrR_Raster *r, SVert v0, SVert v1, SVert v2)
+/* The texture coordinates at the point (cx, cy) of the plane of v0, v1,
+   v2, perspective-correct: (u/z, v/z) and 1/z are linear on the screen. */
+static void uv_at(const SVert *v0, const SVert *v1, const SVert *v2,
+                  int64_t area, int64_t cx, int64_t cy, double uv[2])
+{
+    double l0 = (double)edge(v1, v2, cx, cy) / (double)area,
+           l1 = (double)edge(v2, v0, cx, cy) / (double)area, l2 = 1 - l0 - l1;
+    double iz = l0 * v0->iz + l1 * v1->iz + l2 * v2->iz;
+    for (int k = 0; k < 2; k++)
+        uv[k] = (l0 * v0->tz[k] + l1 * v1->tz[k] + l2 * v2->tz[k]) / iz;
+}
+
+/* The modulating texture of a pixel ([Kel96] section 5): the interpolated
+   incident term B = E / pi times rho(x) = Kd T(u, v), plus Le(x). The
+   texel footprint, the larger of the steps in (u, v) to the next pixel
+   across and down, picks the pyramid levels. */
+static void shade(const qrR_Shade *sh, const SVert *v0, const SVert *v1,
+                  const SVert *v2, int64_t area, int64_t cx, int64_t cy,
+                  const double b[3], float out[3])
+{
+    double uv[2], ux[2], uy[2], kd[3], ke[3];
+    uv_at(v0, v1, v2, area, cx, cy, uv);
+    uv_at(v0, v1, v2, area, cx + SUB, cy, ux);
+    uv_at(v0, v1, v2, area, cx, cy + SUB, uy);
+    for (int m = 0; m < 2; m++) {
+        const qr_Texture *t = m ? sh->ke_tex : sh->kd_tex;
+        const qr_TexMap *map = m ? sh->ke_map : sh->kd_map;
+        const double *plain = m ? sh->ke : sh->kd;
+        double *dst = m ? ke : kd, tv[3] = {1, 1, 1};
+        if (t) {
+            double du = fmax(fabs(ux[0] - uv[0]), fabs(uy[0] - uv[0])) * t->width * fabs(map->s[0]),
+                   dv = fmax(fabs(ux[1] - uv[1]), fabs(uy[1] - uv[1])) * t->height * fabs(map->s[1]);
+            qrT_sample_lod(t, map, uv[0], uv[1], fmax(du, dv), tv);
+        }
+        for (int c = 0; c < 3; c++) dst[c] = plain[c] * tv[c];
+    }
+    for (int c = 0; c < 3; c++) out[c] = (float)(b[c] * kd[c] + ke[c]);
+}
+
+static void fill(qrR_Raster *r, SVert v0, SVert v1, SVert v2, const qrR_Shade *sh)
 {
     int64_t area = edge(&v0, &v1, v2.x, v2.y);
     if (area == 0) return;
@@ -312,15 +367,20 @@ static void fill(qrR_Raster *r, SVert v0, SVert v1, SVert v2)
             double iz = l0 * v0.iz + l1 * v1.iz + l2 * v2.iz;
             if (!(iz > r->depth[i])) continue;
             r->depth[i] = iz;
+            double b[3];
             for (int c = 0; c < 3; c++)
-                r->rgb[3 * i + c] = (float)((l0 * v0.cz[c] + l1 * v1.cz[c] +
-                                             l2 * v2.cz[c]) / iz);
+                b[c] = (l0 * v0.cz[c] + l1 * v1.cz[c] + l2 * v2.cz[c]) / iz;
+            if (!sh) {
+                for (int c = 0; c < 3; c++) r->rgb[3 * i + c] = (float)b[c];
+                continue;
+            }
+            shade(sh, &v0, &v1, &v2, area, cx, cy, b, &r->rgb[3 * i]);
         }
     }
 }
 
-void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
-                        const float col[3][3])
+void qrR_triangle_shaded(qrR_Raster *r, const qrR_View *v, const double p[3][3],
+                         const float col[3][3], const qrR_Shade *sh)
 {
     CVert a[9], b[9];
     for (int k = 0; k < 3; k++) {
@@ -330,6 +390,8 @@ void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
         a[k].y = dot3(d, v->u);
         a[k].z = dot3(d, v->f);
         memcpy(a[k].c, col[k], sizeof a[k].c);
+        a[k].t[0] = sh ? sh->uv[k][0] : 0;
+        a[k].t[1] = sh ? sh->uv[k][1] : 0;
     }
     /* The near plane, then the guard band's four sides: |x| <= kx z. */
     int n = clip(a, 3, b, 0, 0, 1, -v->znear);
@@ -345,8 +407,15 @@ void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
         s[k].y = llround((0.5 * v->height - v->scale * b[k].y * iz) * SUB);
         s[k].iz = iz;
         for (int c = 0; c < 3; c++) s[k].cz[c] = b[k].c[c] * iz;
+        for (int c = 0; c < 2; c++) s[k].tz[c] = b[k].t[c] * iz;
     }
-    for (int k = 1; k + 1 < n; k++) fill(r, s[0], s[k], s[k + 1]);
+    for (int k = 1; k + 1 < n; k++) fill(r, s[0], s[k], s[k + 1], sh);
+}
+
+void qrR_triangle(qrR_Raster *r, const qrR_View *v, const double p[3][3],
+                  const float col[3][3])
+{
+    qrR_triangle_shaded(r, v, p, col, NULL);
 }
 
 int qrR_init(qrR_Raster *r, int width, int height, int count)
@@ -381,23 +450,110 @@ qr_RenderOptions qr_render_options_default(void)
     memset(&o, 0, sizeof o);
     o.aa = 1;
     o.crease = 30;
+    o.display = 1;
     return o;
 }
 
-/* Each pixel of img the mean of its aa x aa samples in the frame r. */
-static void box_filter(const qrR_Raster *r, int aa, qr_Image *img)
+/* The log-average exposure (qr_auto_exposure) of n pixels of rgb. */
+static double exposure_of(const float *rgb, size_t n)
+{
+    double sum = 0;
+    size_t count = 0;
+    for (size_t i = 0; i < n; i++) {
+        const float *p = &rgb[3 * i];
+        double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+        if (y > 0) {
+            sum += log(y);
+            count++;
+        }
+    }
+    return count ? log2(0.18 / exp(sum / (double)count)) : 0;
+}
+
+/* Each pixel of img the mean of its aa x aa samples in the frame r; with
+   limit > 0, of the samples clamped to [0, limit] first (the display's
+   range at the exposure: what a pixel shows is the mean of what its
+   samples would show, so a lamp's edge is a ramp, not a stair). */
+static void box_filter(const qrR_Raster *r, int aa, double limit, qr_Image *img)
 {
     for (int y = 0; y < img->height; y++)
         for (int x = 0; x < img->width; x++)
             for (int c = 0; c < 3; c++) {
                 double s = 0;
                 for (int j = 0; j < aa; j++)
-                    for (int i = 0; i < aa; i++)
-                        s += r->rgb[3 * ((size_t)(y * aa + j) * (size_t)r->width +
-                                         (size_t)(x * aa + i)) + (size_t)c];
+                    for (int i = 0; i < aa; i++) {
+                        double v = r->rgb[3 * ((size_t)(y * aa + j) * (size_t)r->width +
+                                               (size_t)(x * aa + i)) + (size_t)c];
+                        s += limit > 0 && v > limit ? limit : v;
+                    }
                 img->rgb[3 * ((size_t)y * (size_t)img->width + (size_t)x) +
                          (size_t)c] = (float)(s / (aa * aa));
             }
+}
+
+/* Whether opt->scene is the scene sol was solved from: every element's
+   triangle and material in range and as the scene has them. */
+static int scene_matches(const qr_Scene *s, const qr_Solution *sol)
+{
+    for (size_t e = 0; e < sol->nelements; e++) {
+        const qr_Element *el = &sol->elements[e];
+        if (el->tri < 0 || (size_t)el->tri >= s->ntriangles ||
+            s->triangles[el->tri].material != el->material)
+            return 0;
+    }
+    return 1;
+}
+
+/* The textured elements' shading (qrR_Shade), their incident term B = Phi
+   / (pi A) in value (the others keep L), kind 1 for them; *any if there is
+   one. Elements are in runs of K^2 a triangle (qr_Solution). */
+static int textured_elements(const qr_Scene *s, const qr_Solution *sol,
+                             qrR_Shade **shade_out, double (**value)[3],
+                             unsigned char **kind, int *any)
+{
+    size_t n = sol->nelements + 1;
+    qrR_Shade *sh = QR_MALLOC(n * sizeof *sh);
+    double (*val)[3] = QR_MALLOC(n * sizeof *val);
+    unsigned char *kd = qrU_calloc(n, 1);
+    *any = 0;
+    if (!sh || !val || !kd) {
+        QR_FREE(sh);
+        QR_FREE(val);
+        QR_FREE(kd);
+        return QR_ENOMEM;
+    }
+    for (size_t e0 = 0, e1; e0 < sol->nelements; e0 = e1) {
+        int32_t t = sol->elements[e0].tri;
+        for (e1 = e0; e1 < sol->nelements && sol->elements[e1].tri == t; e1++) {}
+        uint32_t K = (uint32_t)llround(sqrt((double)(e1 - e0)));
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        double uv[3][2], uv2[3][2];
+        const qr_Texture *tkd = qrT_map(s, (size_t)t, &m->kd_map, uv);
+        const qr_Texture *tke = qrT_map(s, (size_t)t, &m->ke_map, uv2);
+        for (size_t e = e0; e < e1; e++) {
+            const qr_Element *el = &sol->elements[e];
+            memcpy(val[e], el->L, sizeof val[e]);
+            if (!tkd && !tke) continue;
+            double b[3][2];
+            qrE_bary(K, e - e0, b);
+            for (int k = 0; k < 3; k++)
+                qrT_at((const double(*)[2])(tkd ? uv : uv2), b[k][0], b[k][1], sh[e].uv[k]);
+            sh[e].kd_tex = tkd;
+            sh[e].ke_tex = tke;
+            sh[e].kd_map = &m->kd_map;
+            sh[e].ke_map = &m->ke_map;
+            memcpy(sh[e].kd, m->kd, sizeof sh[e].kd);
+            memcpy(sh[e].ke, m->ke, sizeof sh[e].ke);
+            for (int c = 0; c < 3; c++)
+                val[e][c] = el->area > 0 ? el->phi[c] / (3.14159265358979323846 * el->area) : 0;
+            kd[e] = 1;
+            *any = 1;
+        }
+    }
+    *shade_out = sh;
+    *value = val;
+    *kind = kd;
+    return QR_OK;
 }
 
 int qr_render(qr_Image **out, const qr_Solution *sol,
@@ -411,6 +567,9 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
     checked.camera = cam;
     int rc = qr_render_check(&checked, err);
     if (rc != QR_OK) return rc;
+    if (opt->scene && !scene_matches(opt->scene, sol))
+        return qrU_error(err, QR_EINPUT, "%s: not the scene of this solution "
+                         "(its triangles or materials differ)", opt->scene->name);
     qr_Camera big = cam;
     big.width *= aa;
     big.height *= aa;
@@ -426,31 +585,52 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
                          "up along the view, or a field of view outside 0..180)");
 
     float (*col)[3] = QR_MALLOC((3 * sol->nelements + 1) * sizeof *col);
+    qrR_Shade *sh = NULL;
+    double (*value)[3] = NULL;
+    unsigned char *kind = NULL;
+    int any = 0;
     qrR_Raster r;
+    memset(&r, 0, sizeof r);
     qr_Image *img = qrU_calloc(1, sizeof *img);
-    if (!col || !img || qrR_vertex_colours(sol, opt->flat, opt->crease, col) ||
-        qrR_init(&r, big.width, big.height, 0)) {
-        QR_FREE(col);
-        QR_FREE(img);
-        return qrU_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
-                        big.width, big.height);
+    rc = !col || !img ? QR_ENOMEM : QR_OK;
+    if (rc == QR_OK && opt->scene)
+        rc = textured_elements(opt->scene, sol, &sh, &value, &kind, &any);
+    if (rc == QR_OK)
+        rc = qrR_vertex_values(sol, opt->flat, opt->crease,
+                               any ? (const double(*)[3])value : NULL,
+                               any ? kind : NULL, col);
+    if (rc == QR_OK) rc = qrR_init(&r, big.width, big.height, 0);
+    if (rc == QR_OK) {
+        for (size_t e = 0; e < sol->nelements; e++)
+            qrR_triangle_shaded(&r, &view, (const double(*)[3])sol->elements[e].p,
+                                (const float(*)[3])col[3 * e],
+                                any && kind[e] ? &sh[e] : NULL);
+        img->width = cam.width;
+        img->height = cam.height;
+        img->rgb = qrU_calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,
+                              sizeof *img->rgb);
+        if (!img->rgb) rc = QR_ENOMEM;
     }
-    for (size_t e = 0; e < sol->nelements; e++)
-        qrR_triangle(&r, &view, (const double(*)[3])sol->elements[e].p,
-                           (const float(*)[3])col[3 * e]);
     QR_FREE(col);
-
-    /* Box-filter the aa x aa samples of each pixel. */
-    img->width = cam.width;
-    img->height = cam.height;
-    img->rgb = qrU_calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,
-                      sizeof *img->rgb);
-    if (!img->rgb) {
+    QR_FREE(sh);
+    QR_FREE(value);
+    QR_FREE(kind);
+    if (rc != QR_OK) {
         qrR_free(&r);
-        QR_FREE(img);
-        return qrU_error(err, QR_ENOMEM, "out of memory");
+        qr_image_free(img);
+        return qrU_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
+                         big.width, big.height);
     }
-    box_filter(&r, aa, img);
+    /* Box-filter the aa x aa samples of each pixel: with display, as the
+       display shows them, clamped at the exposure's white. */
+    double limit = 0;
+    if (opt->display && aa > 1) {
+        img->stops = opt->have_exposure ? opt->exposure
+                   : exposure_of(r.rgb, (size_t)r.width * (size_t)r.height);
+        img->display = 1;
+        limit = exp2(-img->stops);
+    }
+    box_filter(&r, aa, limit, img);
     qrR_free(&r);
     *out = img;
     return QR_OK;
@@ -458,15 +638,5 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
 
 double qr_auto_exposure(const qr_Image *img)
 {
-    double sum = 0;
-    size_t n = 0;
-    for (size_t i = 0; i < (size_t)img->width * (size_t)img->height; i++) {
-        const float *p = &img->rgb[3 * i];
-        double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
-        if (y > 0) {
-            sum += log(y);
-            n++;
-        }
-    }
-    return n ? log2(0.18 / exp(sum / (double)n)) : 0;
+    return exposure_of(img->rgb, (size_t)img->width * (size_t)img->height);
 }

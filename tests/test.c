@@ -930,7 +930,7 @@ static int count_lines(const char *s)
 static void test_big_uniform_image(void)
 {
     if (quick) return;  /* 75 MB twice: too much under the sanitizers */
-    qr_Image img = {4096, 1536, NULL};
+    qr_Image img = {.width = 4096, .height = 1536};
     img.rgb = malloc((size_t)4096 * 1536 * 3 * sizeof *img.rgb);
     if (!img.rgb) return;
     for (size_t i = 0; i < (size_t)4096 * 1536 * 3; i++) img.rgb[i] = 1;
@@ -1254,7 +1254,7 @@ static long file_size(const char *path)
 
 static void test_images(void)
 {
-    qr_Image img = {37, 23, NULL};
+    qr_Image img = {.width = 37, .height = 23};
     img.rgb = malloc(37 * 23 * 3 * sizeof *img.rgb);
     for (int i = 0; i < 37 * 23 * 3; i++)
         img.rgb[i] = (float)(i % 7 == 0 ? 0 : rnd() * (i % 5 == 0 ? 30 : 1.2));
@@ -2655,7 +2655,7 @@ static void test_interrupts(void)
     st = run_cli("-q -n 1e4 -o /dev/full scenes/squares.obj", errs, sizeof errs);
     CHECK(st == 1 && strstr(errs, "/dev/full: write failed"), "/dev/full "
           "picture: %d '%s'", st, errs);
-    qr_Image img = {4, 4, NULL};
+    qr_Image img = {.width = 4, .height = 4};
     img.rgb = calloc(48, sizeof *img.rgb);
     qr_Error err;
     CHECK(qr_image_save(&img, "/dev/full", 0, &err) == QR_EIO &&

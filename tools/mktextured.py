@@ -1,0 +1,56 @@
+#!/usr/bin/env python3
+"""Writes scenes/cornell-checker.obj, its MTL and scenes/checker.png: the
+Cornell box of scenes/cornell.obj with a checkered floor, the textured scene
+of the README. The PNG is made with Python's zlib and struct: 8 x 8 squares
+of 32 texels, 8-bit sRGB codes of the linear reflectances 0.75 (cream) and
+0.12 (slate blue). Run from the repository root:
+python3 tools/mktextured.py"""
+import os, struct, zlib
+
+def srgb8(x):
+    s = 12.92 * x if x <= 0.0031308 else 1.055 * x ** (1 / 2.4) - 0.055
+    return int(255 * s + 0.5)
+
+light = [srgb8(c) for c in (0.75, 0.72, 0.62)]
+dark = [srgb8(c) for c in (0.10, 0.12, 0.18)]
+N, SQ = 256, 32
+rows = b''
+for y in range(N):
+    row = bytearray([0])
+    for x in range(N):
+        row += bytes(light if (x // SQ + y // SQ) % 2 == 0 else dark)
+    rows += bytes(row)
+
+def chunk(kind, data):
+    return struct.pack('>I', len(data)) + kind + data + \
+        struct.pack('>I', zlib.crc32(kind + data) & 0xffffffff)
+
+png = b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', N, N, 8, 2, 0, 0, 0)) + \
+    chunk(b'IDAT', zlib.compress(rows, 9)) + chunk(b'IEND', b'')
+open('scenes/checker.png', 'wb').write(png)
+
+# The box with a vt per vertex (u = x / 556, v = z / 559.2: the floor's
+# extent, so the floor holds the whole texture once) and floor corners
+# v/vt; the floor's material is Kd 1 times the texture.
+out, in_floor = [], False
+for line in open('scenes/cornell.obj'):
+    line = line.rstrip('\n')
+    if line.startswith('# cornell:'):
+        line = '# cornell-checker: the Cornell box of cornell.obj, its floor textured (tools/mktextured.py)'
+    elif line.startswith('mtllib'):
+        line = 'mtllib cornell-checker.mtl'
+    elif line.startswith('v '):
+        x, y, z = map(float, line.split()[1:])
+        out.append(line)
+        line = 'vt %.7g %.7g' % (x / 556.0, z / 559.2)
+    elif line.startswith('g '):
+        in_floor = line == 'g floor'
+    elif in_floor and line == 'usemtl white':
+        line = 'usemtl floor'
+    elif in_floor and line.startswith('f '):
+        line = 'f ' + ' '.join('%s/%s' % (i, i) for i in line.split()[1:])
+    out.append(line)
+open('scenes/cornell-checker.obj', 'w').write('\n'.join(out) + '\n')
+mtl = open('scenes/cornell.mtl').read()
+mtl += '\nnewmtl floor\nKd 1 1 1\nKe 0 0 0\nmap_Kd checker.png\n'
+open('scenes/cornell-checker.mtl', 'w').write(mtl)
