@@ -122,6 +122,16 @@ experiments/converge: experiments/converge.c $(EXP_SRC) $(LIB_SRC) $(LIB_HDR)
 experiments/sequences: experiments/sequences.c $(EXP_SRC) $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -o $@ experiments/sequences.c experiments/study.c $(LIB_SRC) $(LDLIBS)
 
+experiments/figures: experiments/figures.c $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -I. -o $@ experiments/figures.c $(LIB_SRC) $(LDLIBS)
+
+# The pictures of docs/figures (the paper's figures 6 and 5, the lamp's
+# edge, the textured box) and their times in docs/figures/figures.md; PNG
+# by tools/ppm2png.py (Python 3's zlib).
+figures: experiments/figures
+	./experiments/figures --out docs/figures --scenes scenes
+	for f in docs/figures/*.ppm; do python3 tools/ppm2png.py $$f $${f%.ppm}.png && rm $$f; done
+
 experiments: experiments/converge experiments/sequences
 	./experiments/converge --out docs/experiments scenes/cornell.obj
 	./experiments/sequences --out docs/experiments --scenes scenes
@@ -176,7 +186,7 @@ fuzz: $(FUZZERS)
 
 clean:
 	rm -f qmcrad tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
-	rm -f experiments/converge experiments/sequences bench/bench cornell.elements cornell.ppm
+	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
 	rm -rf build bench/conference tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments figures bench fuzz valgrind clean

@@ -2,12 +2,15 @@
 
    The parser works on a memory buffer; files named by `mtllib` are read
    through a qr_ReadFn, so the whole loader runs without a disk in tests.
-   OBJ: v, f (v, v/vt, v//vn, v/vt/vn; negative indices count back from the
-   last vertex), polygons fanned in order (v0,v1,v2), (v0,v2,v3), ...;
-   usemtl, mtllib (relative to the OBJ's folder, several names); vt, vn, o,
-   g, s, l, p accepted and ignored. MTL: newmtl, Kd, Ke, and Ka Ks Ns Ni d Tr
-   Tf illum map_* accepted (Ks Ns Ni d Tr and map_Kd kept). Both: # comments,
-   blank lines, CRLF, statements indented by tabs or spaces.
+   OBJ: v, vt, f (v, v/vt, v//vn, v/vt/vn; negative indices count back
+   from the last vertex), polygons fanned in order (v0,v1,v2), (v0,v2,v3),
+   ...; usemtl, mtllib (relative to the OBJ's folder, several names), call
+   (another OBJ file's statements in place); vn, o, g, s, l, p accepted and
+   ignored. MTL: newmtl, Kd, Ke, map_Kd and map_Ke (options -s, -o, -clamp;
+   the texture decoded by texture.c), and Ka Ks Ns Ni d Tr Tf illum and
+   the other map_* accepted (Ks Ns Ni d Tr kept). Both: # comments, blank
+   lines, CRLF, statements indented by tabs or spaces; any file may be
+   gzipped.
 
    Every error names "file:line:" and stops the load; the scene is then
    freed and *out left NULL. Warnings (unknown statements, missing textures,
@@ -28,6 +31,7 @@
 #include "qr_internal.h"
 
 #define MAX_TOKENS_PER_LINE 64  /* for statements other than f */
+#define MAX_CALL_DEPTH 8        /* OBJ call statements nested */
 
 /* Warnings come one per kind and file, then a count (warn_kind). */
 enum { W_UNKNOWN, W_TEXTURE, W_REDEFINED, W_MAPOPT, W_KINDS };
@@ -570,43 +574,66 @@ static int mtl_line(Parser *p, char *line, void *ud)
     return QR_OK;
 }
 
+/* Reads the file name (relative to dir) that a statement names, as what
+   ("material library", "called file"): 0 with *path and *data from
+   QR_MALLOC; or the failure, reported. seen: 1 if it had been read before
+   (nothing read then), with once set. */
+static int read_named(Parser *p, const char *dir, const char *name,
+                      const char *what, qr_ReadFn read, void *ud, int once,
+                      char **path, char **data, size_t *len, int *seen)
+{
+    *data = NULL;
+    *len = 0;
+    *seen = 0;
+    if (outside(name))
+        return fail(p, QR_EINPUT, "%s '%.200s' is outside the scene's folder",
+                    what, name);
+    *path = join(dir, name);
+    int noted = *path ? note_file(p, *path) : -1;
+    if (noted < 0 || (noted == 1 && once)) {
+        QR_FREE(*path);
+        *seen = noted == 1;
+        return noted < 0 ? nomem(p) : QR_OK;
+    }
+    int e = read ? read(ud, *path, data, len) : ENOENT;
+    if (e == 0) return QR_OK;
+    int rc = e == ENOMEM ? nomem(p)
+           : e == QR_READ_OUTSIDE
+           ? fail(p, QR_EINPUT, "%s '%.200s' is outside the scene's folder",
+                  what, name)
+           : fail(p, QR_EIO, "cannot read %s '%s': %s", what, *path,
+                  read_error(e));
+    QR_FREE(*path);
+    return rc;
+}
+
+/* Parses data as the lines of file path with fn, then goes back to the
+   file and line it was named at. */
+static int parse_named(Parser *p, const char *path, const char *data,
+                       size_t len, int (*fn)(Parser *, char *, void *), void *st)
+{
+    const char *file = p->file;
+    int line = p->line;
+    p->file = path;
+    int rc = each_line(p, data, len, fn, st);
+    p->file = file;
+    p->line = line;
+    return rc;
+}
+
 /* Reads and parses the MTL file name (relative to dir), once: a second
    mtllib of the same file reads nothing. */
 static int load_mtl(Parser *p, const char *dir, const char *name,
                     qr_ReadFn read, void *ud)
 {
-    char *data = NULL;
-    size_t len = 0;
-    int e = outside(name) ? QR_READ_OUTSIDE : 0;
-    if (e) return fail(p, QR_EINPUT, "material library '%.200s' is outside the "
-                       "scene's folder", name);
-    char *path = join(dir, name);
-    int seen = path ? note_file(p, path) : -1;
-    if (seen != 0) {
-        QR_FREE(path);
-        return seen < 0 ? nomem(p) : QR_OK;
-    }
-    e = read ? read(ud, path, &data, &len) : ENOENT;
-    if (e == ENOMEM) {
-        QR_FREE(path);
-        return nomem(p);
-    }
-    if (e) {
-        int rc = e == QR_READ_OUTSIDE
-            ? fail(p, QR_EINPUT, "material library '%.200s' is outside the "
-                   "scene's folder", name)
-            : fail(p, QR_EIO, "cannot read material library '%s': %s", path,
-                   read_error(e));
-        QR_FREE(path);
-        return rc;
-    }
-    const char *obj_file = p->file;
-    int obj_line_no = p->line;
+    char *path, *data;
+    size_t len;
+    int seen;
+    int rc = read_named(p, dir, name, "material library", read, ud, 1, &path,
+                        &data, &len, &seen);
+    if (rc || seen) return rc;
     MtlState st = {dir, read, ud, -1};
-    p->file = path;
-    int rc = each_line(p, data, len, mtl_line, &st);
-    p->file = obj_file;
-    p->line = obj_line_no;
+    rc = parse_named(p, path, data, len, mtl_line, &st);
     QR_FREE(data);
     QR_FREE(path);
     return rc;
@@ -621,6 +648,7 @@ typedef struct ObjState {
     int32_t *face;     /* vertex indices of the face being read */
     int32_t *uv;       /* and its texture coordinates, -1: none */
     size_t fcap, uvcap;
+    int depth;         /* of nested calls */
 } ObjState;
 
 /* OBJ index i (1-based, or negative counting back from the last of n) to
@@ -763,6 +791,32 @@ static int obj_texcoord(Parser *p, char **tok, int n)
     return QR_OK;
 }
 
+static int obj_line(Parser *p, char *line, void *ud);
+
+/* "call file": the OBJ statements of file (gzipped or not, from the
+   scene's folder) as if they stood here, its vertices numbered on from
+   the ones before, as the OBJ specification has it; nested at most
+   MAX_CALL_DEPTH deep (a file that calls itself stops there). */
+static int obj_call(Parser *p, ObjState *st, char **tok, int n)
+{
+    if (n != 2) return fail(p, QR_EINPUT, "call takes one file name (no arguments)");
+    if (st->depth >= MAX_CALL_DEPTH)
+        return fail(p, QR_EINPUT, "calls nested more than %d deep (a file "
+                    "that calls itself?)", MAX_CALL_DEPTH);
+    char *path, *data;
+    size_t len;
+    int seen;
+    int rc = read_named(p, st->dir, tok[1], "called file", st->read, st->ud, 0,
+                        &path, &data, &len, &seen);
+    if (rc) return rc;
+    st->depth++;
+    rc = parse_named(p, path, data, len, obj_line, st);
+    st->depth--;
+    QR_FREE(data);
+    QR_FREE(path);
+    return rc;
+}
+
 static int obj_line(Parser *p, char *line, void *ud)
 {
     ObjState *st = ud;
@@ -810,6 +864,8 @@ static int obj_line(Parser *p, char *line, void *ud)
         }
     } else if (!strcmp(kw, "vt")) {
         return obj_texcoord(p, tok, n);
+    } else if (!strcmp(kw, "call")) {
+        return obj_call(p, st, tok, n);
     } else if (!strcmp(kw, "vn") || !strcmp(kw, "o") ||
                !strcmp(kw, "g") || !strcmp(kw, "s") || !strcmp(kw, "l") ||
                !strcmp(kw, "p")) {
@@ -847,7 +903,7 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     }
 
     /* Numbers are read in the "C" locale, whatever the host's. */
-    ObjState st = {dir, read, ud, NULL, NULL, 0, 0};
+    ObjState st = {dir, read, ud, NULL, NULL, 0, 0, 0};
     qrU_Locale loc;
     qrU_locale_begin(&loc);
     int rc = each_line(&p, obj, len, obj_line, &st);
