@@ -18,9 +18,9 @@ FUZZ_CC      ?= clang
 FUZZ_SECONDS ?= 60
 FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
 FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image \
-                tests/fuzz/fuzz_cli tests/fuzz/fuzz_gzip
+                tests/fuzz/fuzz_cli tests/fuzz/fuzz_gzip tests/fuzz/fuzz_png
 REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image \
-                tests/fuzz/replay_cli tests/fuzz/replay_gzip
+                tests/fuzz/replay_cli tests/fuzz/replay_gzip tests/fuzz/replay_png
 
 LIB_SRC  = util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
            walk.c qmcrad.c table.c compare.c
@@ -91,6 +91,7 @@ test:
 	./tests/fuzz/replay_image tests/corpus/image
 	./tests/fuzz/replay_cli tests/corpus/cli
 	./tests/fuzz/replay_gzip tests/corpus/gzip
+	./tests/fuzz/replay_png tests/corpus/png
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -139,19 +140,14 @@ experiments: experiments/converge experiments/sequences
 # Speed figures (docs/PERFORMANCE.md). With Embree 3 installed (Debian:
 # libembree-dev) the bench also times the same rays through rtcIntersect1.
 EMBREE  != if [ -f /usr/include/embree3/rtcore.h ]; then echo "-DQR_HAVE_EMBREE -lembree3"; fi
-CONF     = ../shared/scenes-real/conference.obj.gz
-
 bench/bench: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE) \
 	    -Wl,--wrap=qrB_intersect
 
+# The conference room of figure 6 is read from scenes/ (gzipped, lit by
+# scenes/conference-lit.obj's panels).
 bench: bench/bench
-	@mkdir -p bench/conference
-	@if [ -f $(CONF) ] && [ ! -f bench/conference/conference.obj ]; then \
-	    gzip -dc $(CONF) > bench/conference/conference.obj.tmp && \
-	    mv bench/conference/conference.obj.tmp bench/conference/conference.obj && \
-	    cp ../shared/scenes-real/conference.mtl bench/conference/; fi
-	./bench/bench bench/conference/conference.obj
+	./bench/bench scenes/conference-lit.obj
 
 # The same table bytes from gcc and clang at -O0, -O2, -O3 -march=native,
 # and from aarch64 under qemu where its tools are installed.
@@ -178,7 +174,7 @@ tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h 
 
 fuzz: $(FUZZERS)
 	@mkdir -p tests/fuzz/work
-	for f in obj mtl image cli gzip; do \
+	for f in obj mtl image cli gzip png; do \
 	    mkdir -p tests/fuzz/work/$$f && \
 	    ./tests/fuzz/fuzz_$$f -max_total_time=$(FUZZ_SECONDS) -timeout=10 \
 	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \
@@ -187,6 +183,6 @@ fuzz: $(FUZZERS)
 clean:
 	rm -f qmcrad tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
-	rm -rf build bench/conference tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
+	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
 .PHONY: all lib test check crosscheck demo experiments figures bench fuzz valgrind clean

@@ -130,8 +130,6 @@ static const char *pnm_samples(qrP_Pnm *img, const char *p, const char *end,
 {
     size_t w = (size_t)img->width, h = (size_t)img->height, n = w * h * (size_t)img->channels;
     size_t size = img->is_float ? 4 : img->maxval > 255 ? 2 : 1;
-    if (!ascii && (size_t)(end - p) != n * size)
-        return "the pixel data is not the size the header gives";
     const unsigned char *px = (const unsigned char *)p;
     for (size_t k = 0; k < n; k++) {
         /* PFM stores the bottom row first; the others top-down. */
@@ -201,6 +199,14 @@ int qrP_pnm_parse(const unsigned char *data, size_t len, qrP_Pnm *img,
     img->width = (int)w;
     img->height = (int)h;
     img->maxval = pfm ? 1 : (unsigned)scale;
+    /* The data must be there before the pixels are allocated: binary
+       samples take their size each, ASCII ones two bytes at the least. */
+    size_t n = (size_t)w * (size_t)h * (size_t)img->channels, left = (size_t)(end - p);
+    size_t size = pfm ? 4 : img->maxval > 255 ? 2 : 1;
+    if (ascii ? left < 2 * n - 1 : left != n * size) {
+        *why = "the pixel data is not the size the header gives";
+        return QR_EINPUT;
+    }
     img->v = QR_MALLOC((size_t)w * (size_t)h * (size_t)img->channels * sizeof *img->v);
     if (!img->v) {
         *why = "out of memory";

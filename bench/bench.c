@@ -2,8 +2,8 @@
 
    Scenes: the Cornell box, two procedural rooms full of icospheres (about
    10^5 and 10^6 triangles, lit by panels under the ceiling), and the
-   conference room of the paper's figure 6 from ../shared/scenes-real when it
-   is there (331k triangles as an exporter wrote them; panels added). Per
+   conference room of the paper's figure 6, scenes/conference-lit.obj (331k
+   triangles as an exporter wrote them, gzipped, and six panels). Per
    scene: BVH build time, nodes and bytes per triangle; closest-hit rays per
    second for two kinds of incoherent rays (random origins in the scene's box
    with random directions, and diffuse bounce rays: cosine directions from
@@ -191,30 +191,6 @@ static qr_Scene *procedural_room(size_t target)
         add_sphere(&b, c, r, 3, obj);
     }
     return b.s;
-}
-
-/* The conference room with 6 panels added under its ceiling (z up). */
-static qr_Scene *conference(const char *path)
-{
-    qr_Scene *s;
-    qr_Error err;
-    if (qr_scene_load(&s, path, &err) != QR_OK) {
-        fprintf(stderr, "bench: %s\n", err.message);
-        return NULL;
-    }
-    double lo[3], hi[3];
-    bench_bounds(s, lo, hi);
-    Builder b = {s, s->nvertices, s->ntriangles};
-    int32_t lamp = add_material(s, "panel", 0.8, 20);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 2; j++) {
-            double dx = (hi[0] - lo[0]) / 3, dy = (hi[1] - lo[1]) / 2;
-            double a[3] = {lo[0] + dx * (i + 0.35), lo[1] + dy * (j + 0.35),
-                           hi[2] - 0.02 * (hi[2] - lo[2])};
-            double u[3] = {0, 0.3 * dy, 0}, w[3] = {0.3 * dx, 0, 0};
-            add_quad(&b, a, u, w, lamp);  /* y x x = -z: facing down */
-        }
-    return s;
 }
 
 /* ---- Rays ------------------------------------------------------------------ */
@@ -500,7 +476,7 @@ int main(int argc, char **argv)
 {
     int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
     size_t nrays = 2000000;
-    const char *conf = argc > 1 ? argv[1] : "../shared/scenes-real/conference.obj";
+    const char *conf = argc > 1 ? argv[1] : "scenes/conference-lit.obj";
     if (threads < 1) threads = 1;
     if (threads > 64) threads = 64;
     printf("qmcrad %s bench, %d threads; %zu rays per kind\n", QR_VERSION,
@@ -523,11 +499,11 @@ int main(int argc, char **argv)
         qr_scene_free(s);
     }
     if (!wanted(argc, argv, "conference")) return 0;
-    if ((s = conference(conf)) != NULL) {
+    if (qr_scene_load(&s, conf, &err) == QR_OK) {
         bench_scene(s, nrays, 1000000, threads);
         qr_scene_free(s);
     } else {
-        printf("\n(no conference room at %s: skipped)\n", conf);
+        printf("\n(%s: skipped)\n", err.message);
     }
     return 0;
 }

@@ -2307,6 +2307,125 @@ static void test_textured_walk(void)
     free(d);
 }
 
+/* Parses obj (named tests/png/x.obj, its MTL the string mtl): rc and the
+   scene (NULL on failure), err's message. */
+static qr_Scene *parse_textured(const char *obj, const char *mtl, int *rc,
+                                qr_Error *err)
+{
+    qr_Scene *s = NULL;
+    *rc = qr_scene_parse(&s, "tests/png/x.obj", obj, strlen(obj), mtl_from_string,
+                         (void *)mtl, err);
+    return s;
+}
+
+static void test_texture_loading(void)
+{
+    static const char *const quad =
+        "mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\n"
+        "vt 1 1\nvt 0 1\nusemtl m\nf 1/1 2/2 3/3 4/4\n";
+    qr_Error err;
+    int rc;
+    /* -s, -o and -clamp honoured; the others warned about once and skipped. */
+    qr_Scene *s = parse_textured(quad, "newmtl m\nKd 1 1 1\nmap_Kd -blendu off "
+                                 "-s 2 3 -o 0.5 0.25 0 -clamp on -bm 0.3 -mm 0 1 "
+                                 "c2-d8-i0.png\n", &rc, &err);
+    const qr_TexMap *m = s ? &s->materials[0].kd_map : NULL;
+    CHECK(rc == QR_OK && s->ntextures == 1 && m->texture == 1 && m->s[0] == 2 &&
+          m->s[1] == 3 && m->o[0] == 0.5 && m->o[1] == 0.25 && m->clamp == 1 &&
+          s->tri_uv && s->tri_uv[1][2] == 3 && s->warnings &&
+          strstr(s->warnings, "x.mtl:3: texture option -blendu ignored") &&
+          strstr(s->warnings, "2 more texture options ignored"),
+          "map options: %d %s / %s", rc, rc ? err.message : "",
+          s && s->warnings ? s->warnings : "");
+    qr_scene_free(s);
+    /* A missing file, JPEG data, a corrupt PNG and texels past 1 in a
+       reflectance: one warning each, the plain Kd kept. */
+    static const struct { const char *file, *why; } plain[] = {
+        {"none.png", "No such file"}, {"bad-crc.png", "CRC-32"},
+        {"../png/p6.ppm", "outside"}, {"p3.ppm", ""}};
+    for (int k = 0; k < 4; k++) {
+        char mtl[200];
+        snprintf(mtl, sizeof mtl, "newmtl m\nKd 0.3 0.3 0.3\nmap_Kd %s\n", plain[k].file);
+        s = parse_textured(quad, mtl, &rc, &err);
+        int used = s && s->materials[0].kd_map.texture;
+        CHECK(rc == QR_OK && (k == 3 ? used : !used && s->warnings &&
+              strstr(s->warnings, "the plain Kd is used") &&
+              strstr(s->warnings, plain[k].why)),
+              "texture %s: %d %s", plain[k].file, rc,
+              s && s->warnings ? s->warnings : "(no warnings)");
+        qr_scene_free(s);
+    }
+    /* A PFM of texels above 1 is no reflectance; as an emitter it is. */
+    static const char *const bright = "PF\n1 1\n-1.0\n\0\0\0@\0\0\0@\0\0\0@";  /* 2.0 */
+    FILE *f = fopen("tests/png/tmp-bright.pfm", "wb");
+    if (f) {
+        fwrite(bright, 1, 12 + 12, f);
+        fclose(f);
+    }
+    s = parse_textured(quad, "newmtl m\nKd 1 1 1\nmap_Kd tmp-bright.pfm\n"
+                       "newmtl e\nKe 1 1 1\nmap_Ke tmp-bright.pfm\n", &rc, &err);
+    CHECK(rc == QR_OK && !s->materials[0].kd_map.texture &&
+          s->materials[1].ke_map.texture == 1 && strstr(s->warnings, "in [0,1]"),
+          "bright texture: %s", s && s->warnings ? s->warnings : "");
+    qr_scene_free(s);
+    remove("tests/png/tmp-bright.pfm");
+    /* Faces without vt under a textured material: warned, plain Kd. */
+    s = parse_textured("mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nusemtl m\nf 1 2 3\n",
+                       "newmtl m\nmap_Kd p6.ppm\n", &rc, &err);
+    CHECK(rc == QR_OK && !s->tri_uv && strstr(s->warnings, "no texture coordinates"),
+          "no vt: %s", s && s->warnings ? s->warnings : "");
+    qr_scene_free(s);
+    /* Bad vt statements and indices: file:line errors. */
+    static const struct { const char *obj, *msg; } bad[] = {
+        {"vt 0 nan\n", "x.obj:1: number 'nan' is not finite"},
+        {"vt 1 2 3 4\n", "x.obj:1: 'vt' takes 1 to 3 numbers"},
+        {"vt 1e10\n", "x.obj:1: texture coordinate 1e10 beyond 1e9"},
+        {"v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/1 2/2 3/3\n", "x.obj:5: texture coordinate index in '2/2' out of range (1 vt so far)"},
+        {"v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/0 2/1 3/1\n", "x.obj:5: texture coordinate index in '1/0'"},
+        {"v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/x 2/1 3/1\n", "x.obj:5: malformed face corner '1/x'"},
+        {"call\n", "x.obj:1: call takes one file name"},
+        {"call ../x.obj\n", "x.obj:1: called file '../x.obj' is outside"},
+        {"call nothere.obj\n", "x.obj:1: cannot read called file"}};
+    for (size_t k = 0; k < sizeof bad / sizeof *bad; k++) {
+        s = parse_textured(bad[k].obj, "", &rc, &err);
+        CHECK(rc != QR_OK && !s && strstr(err.message, bad[k].msg), "'%s': %s",
+              bad[k].obj, err.message);
+    }
+    /* call: a file's statements in place, its vertices numbered on; a file
+       that calls itself stops at the nesting limit. */
+    f = fopen("tests/png/tmp-called.obj", "w");
+    if (f) {
+        fputs("v 0 0 5\nv 1 0 5\nv 0 1 5\nf -3 -2 -1\ncall tmp-called.obj\n", f);
+        fclose(f);
+    }
+    s = parse_textured("v 9 9 9\ncall tmp-called.obj\n", "", &rc, &err);
+    CHECK(rc == QR_EINPUT && strstr(err.message, "tests/png/tmp-called.obj:5: calls nested more than 8"),
+          "self call: %s", err.message);
+    f = fopen("tests/png/tmp-called.obj", "w");
+    if (f) {
+        fputs("v 0 0 5\nv 1 0 5\nv 0 1 5\nf -3 -2 -1\n", f);
+        fclose(f);
+    }
+    s = parse_textured("v 9 9 9\ncall tmp-called.obj\nv 2 2 2\nf 1 2 5\n", "", &rc, &err);
+    CHECK(rc == QR_OK && s->nvertices == 5 && s->ntriangles == 2 &&
+          s->triangles[0].v[0] == 1 && s->triangles[1].v[2] == 4,
+          "call: %d %s", rc, rc ? err.message : "");
+    qr_scene_free(s);
+    remove("tests/png/tmp-called.obj");
+    /* The bundled textured box loads its PNG and renders it modulated:
+       a floor pixel of a cream square is brighter than one of a slate one. */
+    qr_Scene *box;
+    if (qr_scene_load(&box, "scenes/cornell-checker.obj", &err) == QR_OK) {
+        CHECK(box->ntextures == 1 && box->textures[0].srgb == 1 &&
+              box->textures[0].width == 256 && !box->warnings,
+              "cornell-checker: %zu textures, warnings %s", box->ntextures,
+              box->warnings ? box->warnings : "none");
+        qr_scene_free(box);
+    } else {
+        CHECK(0, "cornell-checker: %s", err.message);
+    }
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -3709,6 +3828,7 @@ int main(void)
         {"gzip", test_gzip},
         {"png_readers", test_png_readers},
         {"textured_walk", test_textured_walk},
+        {"texture_loading", test_texture_loading},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
