@@ -2426,6 +2426,103 @@ static void test_texture_loading(void)
     }
 }
 
+/* The picture modulated by a texture, perspective-correctly: a unit floor
+   quad whose uv are its (x, z), the 16 x 16 checker on it, seen obliquely;
+   drawn flat, a pixel is the element's B = Phi / (pi A) times Kd T(u, v).
+   Each pixel is checked against the square its centre's ray meets on the
+   floor (away from the squares' edges), which an affine (screen-linear)
+   mapping would miss by many pixels. */
+static void test_textured_picture(void)
+{
+    static const char *const obj =
+        "mtllib x.mtl\nv 0 0 0\nv 0 0 1\nv 1 0 1\nv 1 0 0\nvt 0 0\nvt 0 1\nvt 1 1\n"
+        "vt 1 0\nusemtl floor\nf 1/1 2/2 3/3 4/4\n"
+        "v 0.3 2 0.3\nv 0.7 2 0.3\nv 0.7 2 0.7\nv 0.3 2 0.7\nusemtl light\nf 5 6 7 8\n";
+    static const char *const mtl = "newmtl floor\nKd 0.8 0.8 0.8\nmap_Kd checker.png\n"
+                                   "newmtl light\nKd 0 0 0\nKe 5 5 5\n";
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(obj, mtl, &rc, &err);
+    qr_Options opt = qr_options_default();
+    opt.paths = 20000;
+    qr_Solution *sol = NULL;
+    if (rc == QR_OK) rc = qr_solve(&sol, s, &opt, &err);
+    CHECK(rc == QR_OK, "textured picture: %s", err.message);
+    if (rc != QR_OK) {
+        qr_scene_free(s);
+        return;
+    }
+    qr_RenderOptions ro = qr_render_options_default();
+    qr_Camera cam = {{0.5, 0.35, -0.25}, {0.5, 0, 0.6}, {0, 1, 0}, 60, 320, 240};
+    ro.camera = cam;
+    ro.flat = 1;
+    ro.scene = s;
+    qr_Image *img = NULL;
+    rc = qr_render(&img, sol, &ro, &err);
+    qrR_View v;
+    qrR_view_init(&v, &cam, 1e-6);
+    int checked = 0, wrong = 0;
+    for (int py = 0; rc == QR_OK && py < cam.height; py++)
+        for (int px = 0; px < cam.width; px++) {
+            double d[3];
+            for (int k = 0; k < 3; k++)
+                d[k] = v.f[k] + v.r[k] * (px + 0.5 - 0.5 * cam.width) / v.scale +
+                       v.u[k] * (0.5 * cam.height - py - 0.5) / v.scale;
+            if (!(d[1] < 0)) continue;
+            double t = -cam.eye[1] / d[1], x = cam.eye[0] + t * d[0], z = cam.eye[2] + t * d[2];
+            /* Texel units; the square's edges are at multiples of 4. */
+            double tx = x * 16, ty = (1 - z) * 16;
+            if (!(x > 0 && x < 1 && z > 0 && z < 1)) continue;
+            if (fabs(tx / 4 - floor(tx / 4 + 0.5)) * 4 < 1.5 ||
+                fabs(ty / 4 - floor(ty / 4 + 0.5)) * 4 < 1.5)
+                continue;
+            int cream = ((int)(tx / 4) + (int)(ty / 4)) % 2 == 0;
+            /* The element under the pixel: triangle 0 holds x <= z. */
+            const qr_Element *el = &sol->elements[x <= z ? 0 : 1];
+            double b = el->phi[0] / (3.14159265358979323846 * el->area);
+            double want = b * 0.8 * (cream ? 1 : 0);
+            double got = img->rgb[3 * ((size_t)py * (size_t)cam.width + (size_t)px)];
+            checked++;
+            wrong += fabs(got - want) > 1e-3 * b;
+        }
+    CHECK(rc == QR_OK && checked > 2000 && wrong == 0,
+          "textured picture: %d of %d pixels off their square", wrong, checked);
+    qr_image_free(img);
+    /* A scene that is not the solution's is refused. */
+    qr_Scene *other = NULL;
+    const char *tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+    qr_scene_parse(&other, "other", tri, strlen(tri), NULL, NULL, &err);
+    ro.scene = other;
+    CHECK(qr_render(&img, sol, &ro, &err) == QR_EINPUT && !img &&
+          strstr(err.message, "not the scene of this solution"), "other scene: %s",
+          err.message);
+    qr_scene_free(other);
+    /* --aa: samples clamped at the display's white before the mean. A
+       pixel's value never exceeds 2^-stops, and with display off it does
+       on the lamp. */
+    ro.scene = s;
+    ro.flat = 0;
+    ro.aa = 3;
+    ro.camera = (qr_Camera){{0.5, 0.5, 0.5}, {0.5, 2, 0.5}, {0, 0, 1}, 60, 40, 40};
+    ro.have_exposure = 1;
+    ro.exposure = 0;
+    qr_Image *on = NULL, *off = NULL;
+    qr_render(&on, sol, &ro, &err);
+    ro.display = 0;
+    qr_render(&off, sol, &ro, &err);
+    float top_on = 0, top_off = 0;
+    for (int i = 0; on && off && i < 3 * 40 * 40; i++) {
+        top_on = fmaxf(top_on, on->rgb[i]);
+        top_off = fmaxf(top_off, off->rgb[i]);
+    }
+    CHECK(on && off && on->display && on->stops == 0 && !off->display &&
+          top_on <= 1 && top_off > 4, "display clamp: %g vs %g", top_on, top_off);
+    qr_image_free(on);
+    qr_image_free(off);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -3829,6 +3926,7 @@ int main(void)
         {"png_readers", test_png_readers},
         {"textured_walk", test_textured_walk},
         {"texture_loading", test_texture_loading},
+        {"textured_picture", test_textured_picture},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
