@@ -4,9 +4,10 @@
    Conventions. Public names are qr_ (functions qr_noun_verb, types
    qr_Noun, macros QR_). A name shared between the library's files carries
    its module's letter after the prefix, as Lua's luaH_ marks lua_'s
-   internals: qrU_ util.c, qrZ_ inflate.c, qrH_ halton.c, qrB_ bvh.c, qrS_ scene.c,
-   qrP_ ppm.c, qrR_ raster.c, qrE_ elements.c, qrW_ walk.c (macros QRH_,
-   QRB_, ...). A name used in one file only is static and has no prefix.
+   internals: qrU_ util.c, qrZ_ inflate.c, qrN_ png.c, qrH_ halton.c, qrB_
+   bvh.c, qrE_ elements.c, qrP_ ppm.c, qrT_ texture.c, qrS_ scene.c, qrR_
+   raster.c, qrW_ walk.c (macros QRH_, QRB_, QRT_). A name used in one
+   file only is static and has no prefix.
 
    Citations. "ALGORITHM.md section N" is a section of docs/ALGORITHM.md,
    the method in the project's words; "[Kel96] 3.1" is a section of the
@@ -22,12 +23,14 @@
                                solutions' difference (qmcrad diff)
        qmcrad.c                qr_solve, its threads, replicas, one traced path
        walk.c                  the scene's quantities, the scheduler, a path
-       elements.c              the element grid of a subdivided triangle
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer
-       scene.c  ppm.c          scenes from arrays, their checks; image files
+       scene.c                 scenes from arrays, their checks
+       texture.c               textures: decoded, their pyramids, lookups
+       elements.c  ppm.c       the element grid of a subdivided triangle;
+       png.c                   image files; PNG images decoded
        halton.c  bvh.c         the sequences; the ray caster
        util.c  inflate.c       errors, normals, files, memory, the C locale;
-                               gzip data inflated (for obj.c)
+                               gzip and zlib data inflated
 
    The sections below follow that order, bottom up. */
 #ifndef QR_INTERNAL_H
@@ -182,24 +185,6 @@ uint32_t qrZ_adler32(uint32_t adler, const unsigned char *p, size_t n);
 int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
              size_t *len, const char **why);
 
-/* ---- png.c: PNG images ---------------------------------------------------- */
-
-/* A PNG's pixels as stored: channels samples a pixel (1 grey, 2 grey and
-   alpha, 3 RGB, 4 RGBA; a palette image is given as RGB), each 0 ..
-   maxval (2^depth - 1; 255 for a palette), rows top-down. */
-typedef struct qrN_Png {
-    int width, height, channels;
-    unsigned maxval;
-    uint16_t *v;
-} qrN_Png;
-/* Decodes the PNG file data[0 .. len): QR_OK and *img; or QR_EINPUT (not
-   a PNG, corrupt, cut short, larger than QR_MAX_IMAGE or QR_MAX_TEXELS)
-   or QR_ENOMEM, with the reason in *why and *img empty. qrN_free releases
-   it (and takes an empty one). */
-int qrN_decode(const unsigned char *data, size_t len, qrN_Png *img,
-               const char **why);
-void qrN_free(qrN_Png *img);
-
 /* ---- halton.c: the walk's sequences -------------------------------------- */
 
 #define QRH_DIGITS 53  /* K <= 53, reached in base 2 */
@@ -329,28 +314,23 @@ int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
                         const double d[3], double tmax, int32_t skip,
                         qrB_Hit *hit);
 
-/* ---- scene.c: what a valid scene is --------------------------------------- */
+/* ---- png.c: PNG images ---------------------------------------------------- */
 
-/* The loader's rules for one value, shared with qr_scene_new and qr_solve
-   so that a scene from arrays is held to the same ones: 0 if x obeys, else
-   -1 and why in msg ("Kd 1.5 is outside [0,1] (a reflectance)"). */
-int qrS_check_coord(double x, char *msg, size_t cap);
-int qrS_check_kd(const double kd[3], char *msg, size_t cap);
-int qrS_check_ke(const double ke[3], char *msg, size_t cap);
-/* A texture's texels as a map_Kd (emitter 0: in [0,1]) or map_Ke
-   (emitter 1: finite, >= 0) must be: 0, or -1 and why. */
-int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap);
-/* A new material named name with the defaults of an MTL newmtl. */
-void qrS_material_init(qr_Material *m, const char *name);
-/* Every rule of a loaded scene: counts within the limits, vertices finite
-   and within QR_MAX_COORD, indices in range, materials valid. QR_OK or
-   QR_EINPUT with "name: what is wrong". */
-int qrS_validate(const qr_Scene *s, qr_Error *err);
-/* One pass over the triangles: *ndegenerate, the count of zero area; and
-   the return, the count of those of non-zero area that coincide exactly
-   with an earlier one (the same three corner positions, in any order),
-   one such pair in ex (or -1, -1); -1: out of memory. O(n), by hashing. */
-long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2]);
+/* A PNG's pixels as stored: channels samples a pixel (1 grey, 2 grey and
+   alpha, 3 RGB, 4 RGBA; a palette image is given as RGB), each 0 ..
+   maxval (2^depth - 1; 255 for a palette), rows top-down. */
+typedef struct qrN_Png {
+    int width, height, channels;
+    unsigned maxval;
+    uint16_t *v;
+} qrN_Png;
+/* Decodes the PNG file data[0 .. len): QR_OK and *img; or QR_EINPUT (not
+   a PNG, corrupt, cut short, larger than QR_MAX_IMAGE or QR_MAX_TEXELS)
+   or QR_ENOMEM, with the reason in *why and *img empty. qrN_free releases
+   it (and takes an empty one). */
+int qrN_decode(const unsigned char *data, size_t len, qrN_Png *img,
+               const char **why);
+void qrN_free(qrN_Png *img);
 
 /* ---- ppm.c: image files ---------------------------------------------------- */
 
@@ -373,10 +353,40 @@ int qrP_pnm_parse(const unsigned char *data, size_t len, qrP_Pnm *img,
                   const char **why);
 void qrP_pnm_free(qrP_Pnm *img);
 
+/* ---- elements.c: a triangle cut into elements ------------------------------- */
+
+/* K, the cuts per side of triangle t, so that it has K^2 elements:
+   subdiv, or with max_edge > 0 the least K >= 1 whose element edges are
+   all at most max_edge (a double: it may exceed every limit). */
+double qrE_cuts(const qr_Scene *s, const qr_Triangle *t, int subdiv,
+                double max_edge);
+/* The element of a triangle cut K x K that holds barycentric (b1, b2), in
+   the grid's order (elements.c). Inline here: the walk calls it at every
+   hit, and a call would make it spill its doubles around it. */
+static inline size_t qrE_local(uint32_t K, double b1, double b2)
+{
+    if (K == 1) return 0;
+    double x = b1 * K, y = b2 * K;
+    long i = (long)x, j = (long)y;
+    if (i < 0) i = 0;
+    if (j < 0) j = 0;
+    if (j > (long)K - 1) j = (long)K - 1;
+    if (i > (long)K - 1 - j) i = (long)K - 1 - j;
+    int down = (x - (double)i) + (y - (double)j) >= 1 && i + j <= (long)K - 2;
+    return (size_t)(j * (2 * (long)K - j) + 2 * i + down);
+}
+/* The corners of element local of triangle t cut K x K, counter-clockwise
+   as the triangle's. */
+void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
+                 double p[3][3]);
+/* The same corners as barycentric weights (b1, b2) of corners b and c. */
+void qrE_bary(uint32_t K, size_t local, double b[3][2]);
+
 /* ---- texture.c: texture images and their lookups ------------------------------ */
 
-/* The most cuts per side of the grid qrT_mean integrates on. */
-#define QRT_MEAN_CUTS 256
+/* The most cells between texel centres qrT_mean integrates one triangle
+   on; beyond them it integrates on the coarsest pyramid level that fits. */
+#define QRT_MEAN_CELLS (1 << 20)
 
 /* Decodes a PNG, PNM or PFM file into *t (linear RGB, its pyramid; t->file
    left for the caller): QR_OK; QR_EINPUT or QR_ENOMEM with the reason in
@@ -391,8 +401,9 @@ void qrT_sample(const qr_Texture *t, const qr_TexMap *m, double u, double v,
    between the two levels about log2(texels). */
 void qrT_sample_lod(const qr_Texture *t, const qr_TexMap *m, double u,
                     double v, double texels, double out[3]);
-/* The mean of the map's value over the uv triangle (texture.c: the
-   centroid rule on a grid of sub-triangles a quarter texel across). */
+/* The mean of the map's value over the uv triangle: exact, up to
+   rounding, for triangles of up to QRT_MEAN_CELLS texel cells (texture.c);
+   larger ones on a pyramid level. */
 void qrT_mean(const qr_Texture *t, const qr_TexMap *m, const double uv[3][2],
               double out[3]);
 /* The least and greatest texel of level 0, per channel (NaN: lo NaN). */
@@ -409,6 +420,29 @@ void qrT_at(const double uv[3][2], double b1, double b2, double out[2]);
 void qrT_element_mean(const qr_Scene *s, size_t t, const qr_TexMap *m,
                       const double plain[3], uint32_t K, size_t local,
                       double out[3]);
+
+/* ---- scene.c: what a valid scene is --------------------------------------- */
+
+/* The loader's rules for one value, shared with qr_scene_new and qr_solve
+   so that a scene from arrays is held to the same ones: 0 if x obeys, else
+   -1 and why in msg ("Kd 1.5 is outside [0,1] (a reflectance)"). */
+int qrS_check_coord(double x, char *msg, size_t cap);
+int qrS_check_kd(const double kd[3], char *msg, size_t cap);
+int qrS_check_ke(const double ke[3], char *msg, size_t cap);
+/* A texture's texels as a map_Kd (emitter 0: in [0,1]) or map_Ke
+   (emitter 1: finite, >= 0) must be: 0, or -1 and why. */
+int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap);
+/* A new material named name with the defaults of an MTL newmtl. */
+void qrS_material_init(qr_Material *m, const char *name);
+/* Every rule of a loaded scene: counts within the limits, vertices finite
+   and within QR_MAX_COORD, indices in range, materials valid. QR_OK or
+   QR_EINPUT with "name: what is wrong". */
+int qrS_validate(const qr_Scene *s, qr_Error *err);
+/* One pass over the triangles: *ndegenerate, the count of zero area; and
+   the return, the count of those of non-zero area that coincide exactly
+   with an earlier one (the same three corner positions, in any order),
+   one such pair in ex (or -1, -1); -1: out of memory. O(n), by hashing. */
+long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2]);
 
 /* ---- raster.c: the rasterizer ---------------------------------------------- */
 
@@ -462,35 +496,6 @@ int qrR_vertex_values(const qr_Solution *sol, int flat, double crease,
    its smoothed mean (raster.c). QR_OK or QR_ENOMEM. */
 int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
                        float (*col)[3]);
-
-/* ---- elements.c: a triangle cut into elements ------------------------------- */
-
-/* K, the cuts per side of triangle t, so that it has K^2 elements:
-   subdiv, or with max_edge > 0 the least K >= 1 whose element edges are
-   all at most max_edge (a double: it may exceed every limit). */
-double qrE_cuts(const qr_Scene *s, const qr_Triangle *t, int subdiv,
-                double max_edge);
-/* The element of a triangle cut K x K that holds barycentric (b1, b2), in
-   the grid's order (elements.c). Inline here: the walk calls it at every
-   hit, and a call would make it spill its doubles around it. */
-static inline size_t qrE_local(uint32_t K, double b1, double b2)
-{
-    if (K == 1) return 0;
-    double x = b1 * K, y = b2 * K;
-    long i = (long)x, j = (long)y;
-    if (i < 0) i = 0;
-    if (j < 0) j = 0;
-    if (j > (long)K - 1) j = (long)K - 1;
-    if (i > (long)K - 1 - j) i = (long)K - 1 - j;
-    int down = (x - (double)i) + (y - (double)j) >= 1 && i + j <= (long)K - 2;
-    return (size_t)(j * (2 * (long)K - j) + 2 * i + down);
-}
-/* The corners of element local of triangle t cut K x K, counter-clockwise
-   as the triangle's. */
-void qrE_corners(const qr_Scene *s, int32_t t, uint32_t K, size_t local,
-                 double p[3][3]);
-/* The same corners as barycentric weights (b1, b2) of corners b and c. */
-void qrE_bary(uint32_t K, size_t local, double b[3][2]);
 
 /* ---- walk.c: the scene's quantities, the scheduler, one path --------------- */
 

@@ -20,7 +20,13 @@
    The pyramid: level l + 1 box-filters level l by two in each direction
    (integer ranges, so an odd extent's last texel joins its neighbour's
    box), down to 1 x 1. The walk reads level 0 only; the rasterizer chooses
-   two levels by a pixel's footprint and blends them (trilinear). */
+   two levels by a pixel's footprint and blends them (trilinear).
+
+   Means (qrT_mean, for rho_bar and the table's rho and Le): the integral
+   of the bilinear interpolant over the uv triangle, exactly: the triangle
+   is cut along the lines between texel centres into pieces on each of
+   which the interpolant is one bilinear polynomial, and each piece is
+   integrated by a rule exact for degree 2. */
 #include <math.h>
 #include <string.h>
 
@@ -206,49 +212,118 @@ void qrT_sample_lod(const qr_Texture *t, const qr_TexMap *m, double u,
     for (int k = 0; k < 3; k++) out[k] = lerp(a[k], b[k], f);
 }
 
-/* The longest edge of a uv triangle in level-0 texels, after the map. */
-static double uv_extent(const qr_Texture *t, const qr_TexMap *m,
-                        const double uv[3][2])
+/* ---- The mean over a triangle ------------------------------------------------ */
+
+/* A polygon of at most 10 corners in texel-centre coordinates (texel i
+   centred at x = i), where the bilinear interpolant is one bilinear
+   polynomial on each unit cell [i, i + 1] x [j, j + 1]. */
+typedef struct Poly {
+    int n;
+    double p[10][2];
+} Poly;
+
+/* The part of in where lo <= coordinate axis <= hi. */
+static void clip_band(const Poly *in, int axis_, double lo, double hi, Poly *out)
 {
-    double e = 0;
-    for (int k = 0; k < 3; k++) {
-        const double *a = uv[k], *b = uv[(k + 1) % 3];
-        double du = m->s[0] * (b[0] - a[0]) * t->width,
-               dv = m->s[1] * (b[1] - a[1]) * t->height;
-        e = fmax(e, sqrt(du * du + dv * dv));
+    Poly tmp;
+    const Poly *src = in;
+    for (int side = 0; side < 2; side++) {
+        Poly *dst = side ? out : &tmp;
+        double bound = side ? hi : lo, sgn = side ? -1 : 1;
+        dst->n = 0;
+        for (int k = 0; k < src->n; k++) {
+            const double *p = src->p[k], *q = src->p[(k + 1) % src->n];
+            double dp = sgn * (p[axis_] - bound), dq = sgn * (q[axis_] - bound);
+            if (dp >= 0) {
+                dst->p[dst->n][0] = p[0];
+                dst->p[dst->n++][1] = p[1];
+            }
+            if ((dp >= 0) != (dq >= 0)) {
+                double f = dp / (dp - dq);
+                dst->p[dst->n][0] = p[0] + f * (q[0] - p[0]);
+                dst->p[dst->n][1] = p[1] + f * (q[1] - p[1]);
+                dst->p[dst->n++][axis_] = bound;  /* exactly on the line */
+            }
+        }
+        src = dst;
     }
-    return e;
+}
+
+/* The texel value at texel-centre coordinates (x, y) of level l. */
+static void value_at(const qr_Texture *t, int l, int clamp, double x, double y,
+                     double out[3])
+{
+    qr_TexMap m = {1, {0, 0, 0}, {1, 1, 1}, clamp};
+    /* bilinear() takes (u, v): x = u w - 1/2, y = (1 - v) h - 1/2. */
+    bilinear(t, l, &m, (x + 0.5) / t->lw[l], 1 - (y + 0.5) / t->lh[l], out);
+}
+
+/* Adds the integral over the polygon (inside one cell) of the interpolant
+   minus ref, and its area: fanned into triangles, each integrated by the
+   rule of its edges' midpoints (area / 3 times the sum), which is exact
+   for polynomials of degree 2, so for a bilinear one. */
+static void integrate(const qr_Texture *t, int l, int clamp, const Poly *c,
+                      const double ref[3], double sum[3], double *area)
+{
+    for (int k = 1; k + 1 < c->n; k++) {
+        const double *a = c->p[0], *b = c->p[k], *d = c->p[k + 1];
+        double A = 0.5 * fabs((b[0] - a[0]) * (d[1] - a[1]) - (b[1] - a[1]) * (d[0] - a[0]));
+        if (A == 0) continue;
+        double f[3], g[3], h[3];
+        value_at(t, l, clamp, (a[0] + b[0]) / 2, (a[1] + b[1]) / 2, f);
+        value_at(t, l, clamp, (b[0] + d[0]) / 2, (b[1] + d[1]) / 2, g);
+        value_at(t, l, clamp, (d[0] + a[0]) / 2, (d[1] + a[1]) / 2, h);
+        for (int ch = 0; ch < 3; ch++)
+            sum[ch] += A * ((f[ch] - ref[ch]) + (g[ch] - ref[ch]) + (h[ch] - ref[ch])) / 3;
+        *area += A;
+    }
 }
 
 void qrT_mean(const qr_Texture *t, const qr_TexMap *m, const double uv[3][2],
               double out[3])
 {
-    /* The centroid rule on a grid of M x M congruent sub-triangles (the
-       element grid of elements.c), a quarter texel across at most; past
-       QRT_MEAN_CUTS cuts, on the pyramid level whose texels are the size
-       of a sub-triangle, which holds the box means of level 0. */
-    double extent = uv_extent(t, m, uv), cuts = ceil(4 * extent);
+    /* The corners in texel-centre coordinates of level l: the coarsest
+       level whose cells under the triangle's box number QRT_MEAN_CELLS at
+       most is level 0 for all but triangles over millions of texels. */
     int l = 0;
-    if (!(cuts >= 1)) cuts = 1;  /* also NaN */
-    while (cuts > QRT_MEAN_CUTS && l + 1 < t->levels) {
-        cuts = ceil(cuts / 2);
-        l++;
+    Poly tri = {3, {{0}}};
+    double lo[2], hi[2];
+    for (;; l++) {
+        for (int k = 0; k < 3; k++) {
+            tri.p[k][0] = (m->o[0] + m->s[0] * uv[k][0]) * t->lw[l] - 0.5;
+            tri.p[k][1] = (1 - (m->o[1] + m->s[1] * uv[k][1])) * t->lh[l] - 0.5;
+        }
+        for (int a = 0; a < 2; a++) {
+            lo[a] = fmin(tri.p[0][a], fmin(tri.p[1][a], tri.p[2][a]));
+            hi[a] = fmax(tri.p[0][a], fmax(tri.p[1][a], tri.p[2][a]));
+        }
+        double cells = (floor(hi[0]) - floor(lo[0]) + 1) * (floor(hi[1]) - floor(lo[1]) + 1);
+        if (cells <= QRT_MEAN_CELLS || l + 1 == t->levels) break;
     }
-    if (cuts > QRT_MEAN_CUTS) cuts = QRT_MEAN_CUTS;
-    int K = (int)cuts;
-    double sum[3] = {0, 0, 0}, s[3];
-    for (int j = 0; j < K; j++)
-        for (int i = 0; i + j < K; i++)
-            for (int down = 0; down < 2 && (down == 0 || i + j + 1 < K); down++) {
-                /* The centroid in barycentric units of 1/K. */
-                double b1 = (i + (down ? 2.0 : 1.0) / 3) / K,
-                       b2 = (j + (down ? 2.0 : 1.0) / 3) / K;
-                double u = uv[0][0] + b1 * (uv[1][0] - uv[0][0]) + b2 * (uv[2][0] - uv[0][0]);
-                double v = uv[0][1] + b1 * (uv[1][1] - uv[0][1]) + b2 * (uv[2][1] - uv[0][1]);
-                bilinear(t, l, m, u, v, s);
-                for (int c = 0; c < 3; c++) sum[c] += s[c];
-            }
-    for (int c = 0; c < 3; c++) out[c] = sum[c] / ((double)K * K);
+    /* The value at the centroid is subtracted and added back, so that a
+       texture of constant value gives that value exactly. */
+    double ref[3], sum[3] = {0, 0, 0}, area = 0;
+    value_at(t, l, m->clamp, (tri.p[0][0] + tri.p[1][0] + tri.p[2][0]) / 3,
+             (tri.p[0][1] + tri.p[1][1] + tri.p[2][1]) / 3, ref);
+    /* Past every level's budget the level is the last, 1 x 1: constant. */
+    double cells = (floor(hi[0]) - floor(lo[0]) + 1) * (floor(hi[1]) - floor(lo[1]) + 1);
+    for (double j = floor(lo[1]); cells <= QRT_MEAN_CELLS && j <= hi[1]; j++) {
+        Poly row, cell;
+        clip_band(&tri, 1, j, j + 1, &row);
+        if (row.n < 3) continue;
+        double rlo = row.p[0][0], rhi = row.p[0][0];
+        for (int k = 1; k < row.n; k++) {
+            rlo = fmin(rlo, row.p[k][0]);
+            rhi = fmax(rhi, row.p[k][0]);
+        }
+        for (double i = floor(rlo); i <= rhi; i++) {
+            clip_band(&row, 0, i, i + 1, &cell);
+            if (cell.n >= 3) integrate(t, l, m->clamp, &cell, ref, sum, &area);
+        }
+    }
+    /* A triangle of no extent in uv (its corners on one point or line)
+       reads the value at its centroid. */
+    for (int c = 0; c < 3; c++) out[c] = area > 0 ? ref[c] + sum[c] / area : ref[c];
 }
 
 void qrT_range(const qr_Texture *t, double lo[3], double hi[3])

@@ -2272,8 +2272,8 @@ static void test_textured_walk(void)
     qr_solution_free(a);
     qr_solution_free(b);
 
-    /* qrT_mean against a brute-force mean over 1000^2 / 2 lattice points of
-       a triangle that straddles the checker's squares. */
+    /* qrT_mean, exact, against a brute-force mean over 10^6 points of a
+       triangle that straddles the checker's squares. */
     size_t len;
     unsigned char *d = png_fixture("checker.png", &len);
     qr_Texture t;
@@ -2284,15 +2284,19 @@ static void test_textured_walk(void)
         double mean[3], brute = 0, x[2], s[3];
         long count = 0;
         qrT_mean(&t, &m, uv, mean);
+        /* The centroids of the 1000^2 cells of the element grid, up and
+           down ones. */
         for (int j = 0; j < 1000; j++)
-            for (int i = 0; i + j < 1000; i++) {
-                qrT_at(uv, (i + 1 / 3.0) / 1000, (j + 1 / 3.0) / 1000, x);
-                qrT_sample(&t, &m, x[0], x[1], s);
-                brute += s[0];
-                count++;
-            }
+            for (int i = 0; i + j < 1000; i++)
+                for (int down = 0; down < 2 && (!down || i + j + 1 < 1000); down++) {
+                    double f = down ? 2 / 3.0 : 1 / 3.0;
+                    qrT_at(uv, (i + f) / 1000, (j + f) / 1000, x);
+                    qrT_sample(&t, &m, x[0], x[1], s);
+                    brute += s[0];
+                    count++;
+                }
         brute /= (double)count;
-        CHECK(fabs(mean[0] - brute) < 2e-3, "texture mean %.6f, brute force %.6f",
+        CHECK(fabs(mean[0] - brute) < 1e-5, "texture mean %.8f, brute force %.8f",
               mean[0], brute);
         /* Wrapping: (u + 3, v - 2) is (u, v); clamped, (2, 2) is the corner. */
         double p[3], q[3];
