@@ -208,7 +208,8 @@ QR_API int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err);
 QR_API int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
                           size_t len, qr_ReadFn read, void *ud, qr_Error *err);
 /* A scene from arrays, which are copied (the caller keeps its own): the
-   vertices, triangles (0-based vertex and material indices) and materials.
+   vertices, triangles (0-based vertex and material indices) and materials,
+   without textures (a material's kd_map and ke_map must name none).
    The loader's rules apply (README, "Scenes"): QR_OK and *out, or QR_EINPUT
    ("name: triangle 5: vertex index 9 out of range (8 vertices)") or
    QR_ENOMEM with *out NULL. Free with qr_scene_free. */
