@@ -48,6 +48,8 @@ typedef struct Parser {
     int oom;                     /* a warning could not be stored */
     int32_t *mhash;              /* material index + 1 by name, 0: free */
     size_t mhcap;                /* a power of two, at least 2 nmaterials */
+    char **unusable;             /* textures refused, each read once */
+    size_t nunusable, ucap;
 } Parser;
 
 /* ---- Small helpers ------------------------------------------------------ */
@@ -447,6 +449,12 @@ static int add_texture(Parser *p, MtlState *st, const char *path,
             *index = (int32_t)k + 1;
             return QR_OK;
         }
+    for (size_t k = 0; k < p->nunusable; k++)
+        if (!strcmp(p->unusable[k], file)) {
+            warn_kind(p, W_TEXTURE, "texture '%.200s': not usable (above); the "
+                      "plain %s is used", file, emitter ? "Ke" : "Kd");
+            return QR_OK;
+        }
     char *data = NULL;
     size_t len = 0;
     int e = outside(file) ? QR_READ_OUTSIDE : st->read ? binary_read(st, path, &data, &len) : ENOENT;
@@ -465,6 +473,17 @@ static int add_texture(Parser *p, MtlState *st, const char *path,
     if (rc != QR_OK) {
         warn_kind(p, W_TEXTURE, "texture '%.200s': %s; the plain %s is used",
                   file, why, emitter ? "Ke" : "Kd");
+        /* Remembered, so that the next material naming it reads nothing;
+           a texel range wrong for one use may suit the other, so only
+           files that do not decode. */
+        if (why == msg) return QR_OK;
+        char *copy = join("", file);
+        if (!copy || grow((void **)&p->unusable, &p->ucap, p->nunusable,
+                          sizeof *p->unusable)) {
+            QR_FREE(copy);
+            return nomem(p);
+        }
+        p->unusable[p->nunusable++] = copy;
         return QR_OK;
     }
     if (grow((void **)&s->textures, &p->xcap, s->ntextures, sizeof *s->textures)) {
@@ -912,6 +931,8 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     QR_FREE(st.uv);
     QR_FREE(dir);
     QR_FREE(p.mhash);
+    for (size_t k = 0; k < p.nunusable; k++) QR_FREE(p.unusable[k]);
+    QR_FREE(p.unusable);
     if (rc) {
         qr_scene_free(s);
         return rc;

@@ -11,7 +11,7 @@ set -u
 cd "$(dirname "$0")/.."
 want=$(cat tests/cornell-1e5.sha256)
 want_default=$(cat tests/cornell-1e5-default.sha256)
-src="main.c util.c inflate.c halton.c bvh.c scene.c ppm.c obj.c raster.c elements.c walk.c qmcrad.c table.c compare.c"
+src="main.c util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c walk.c qmcrad.c table.c compare.c"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 bad=0 ran=0
@@ -25,12 +25,16 @@ check() {  # name, then the command that runs the build's qmcrad
     got_random=$("$@" -q -n 1e5 --seq random --seed 3 --elements - scenes/cornell.obj 2>/dev/null |
           grep -v '_seconds\|^# threads' | sha256sum | cut -d' ' -f1)
     [ -n "${want_random:-}" ] || want_random=$got_random
+    # a textured scene (a PNG decoded, sRGB by pow, exact means): likewise
+    got_tex=$("$@" -q -n 1e5 --elements - scenes/cornell-checker.obj 2>/dev/null |
+          grep -v '_seconds\|^# threads' | sha256sum | cut -d' ' -f1)
+    [ -n "${want_tex:-}" ] || want_tex=$got_tex
     ran=$((ran + 1))
     if [ "$got" = "$want" ] && [ "$got_default" = "$want_default" ] &&
-       [ "$got_random" = "$want_random" ]; then
+       [ "$got_random" = "$want_random" ] && [ "$got_tex" = "$want_tex" ]; then
         echo "same   $name"
     else
-        echo "DIFFER $name: $got $got_default $got_random"; bad=$((bad + 1))
+        echo "DIFFER $name: $got $got_default $got_random $got_tex"; bad=$((bad + 1))
     fi
 }
 for cc in gcc clang; do

@@ -1601,7 +1601,8 @@ static void obj_box(Obj *o, const char *mat, const double lo[3],
 static int mem_read(void *ud, const char *path, char **data, size_t *len)
 {
     const char *mtl = ud;
-    (void)path;
+    size_t n = strlen(path);
+    if (n > 4 && !strcmp(path + n - 4, ".png")) return ENOENT;  /* no textures */
     if (!data) return 0;
     *len = strlen(mtl);
     *data = malloc(*len + 1);
