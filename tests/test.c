@@ -2528,6 +2528,85 @@ static void test_textured_picture(void)
     qr_scene_free(s);
 }
 
+/* A 4 x 1 PFM of 1, 1, 0.25, 0.25 (exact in binary), for the emitters. */
+static void write_ramp(const char *path)
+{
+    FILE *f = fopen(path, "wb");
+    float v[12] = {1, 1, 1, 1, 1, 1, 0.25f, 0.25f, 0.25f, 0.25f, 0.25f, 0.25f};
+    if (!f) return;
+    fputs("PF\n4 1\n-1.0\n", f);
+    fwrite(v, sizeof v, 1, f);  /* little-endian hosts only, as the PFM test */
+    fclose(f);
+}
+
+/* Textured emitters: Le(x) = Ke T(u, v), the start weight w_0 Le(x) /
+   mean(Le). (a) Two lamp quads each inside a constant part of the texture
+   give the powers of untextured lamps of Ke 4 and 1, bit for bit (the
+   weight's factor is exactly 1 there). (b) One lamp across the whole ramp
+   in a closed black box: emitted = pi A Ke 0.625 (the ramp's exact mean:
+   1 up to u = 3/8, then linear to 0.25 at 5/8, clamped), and the power
+   that arrives, the starting weights summed, is that within 10^-3. */
+static void test_textured_emitter(void)
+{
+    write_ramp("tests/png/tmp-ramp.pfm");
+    const char *two =
+        "mtllib x.mtl\nv 0 0 0\nv 2 0 0\nv 2 0 1\nv 0 0 1\nusemtl black\nf 1 4 3 2\n"
+        "v 0.2 1 0.2\nv 0.8 1 0.2\nv 0.8 1 0.8\nv 0.2 1 0.8\n"
+        "v 1.2 1 0.2\nv 1.8 1 0.2\nv 1.8 1 0.8\nv 1.2 1 0.8\n"
+        "vt 0.05 0.5\nvt 0.3 0.5\nvt 0.3 0.5\nvt 0.05 0.5\n"
+        "vt 0.7 0.5\nvt 0.95 0.5\nvt 0.95 0.5\nvt 0.7 0.5\n"
+        "usemtl %s\nf 5/1 6/2 7/3 8/4\nusemtl %s\nf 9/5 10/6 11/7 12/8\n";
+    char obj[1024];
+    qr_Error err;
+    int rc;
+    snprintf(obj, sizeof obj, two, "lamp", "lamp");
+    qr_Scene *a = parse_textured(obj, "newmtl black\nKd 0 0 0\nnewmtl lamp\nKd 0 0 0\n"
+                                 "Ke 4 4 4\nmap_Ke -clamp on tmp-ramp.pfm\n", &rc, &err);
+    snprintf(obj, sizeof obj, two, "left", "right");
+    qr_Scene *b = parse_textured(obj, "newmtl black\nKd 0 0 0\nnewmtl left\nKd 0 0 0\n"
+                                 "Ke 4 4 4\nnewmtl right\nKd 0 0 0\nKe 1 1 1\n", &rc, &err);
+    qr_Options opt = qr_options_default();
+    opt.paths = 50000;
+    qr_Solution *sa = NULL, *sb = NULL;
+    if (a && b && qr_solve(&sa, a, &opt, &err) == QR_OK)
+        qr_solve(&sb, b, &opt, &err);
+    int same = sa && sb && sa->nelements == sb->nelements &&
+               !memcmp(sa->emitted, sb->emitted, sizeof sa->emitted);
+    for (size_t e = 0; same && e < sa->nelements; e++)
+        same = !memcmp(sa->elements[e].phi, sb->elements[e].phi, sizeof sa->elements[e].phi) &&
+               !memcmp(sa->elements[e].le, sb->elements[e].le, sizeof sa->elements[e].le);
+    CHECK(same, "two lamps on a texture's constant parts differ from Ke 4 and 1");
+    qr_solution_free(sa);
+    qr_solution_free(sb);
+    qr_scene_free(a);
+    qr_scene_free(b);
+
+    /* (b): a closed black box around a lamp across the whole ramp. */
+    const char *box =
+        "mtllib x.mtl\nv -1 -1 -1\nv 2 -1 -1\nv 2 2 -1\nv -1 2 -1\nv -1 -1 2\nv 2 -1 2\n"
+        "v 2 2 2\nv -1 2 2\nusemtl black\nf 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\n"
+        "f 3 7 8 4\nf 4 8 5 1\nv 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nvt 0 0.5\nvt 1 0.5\n"
+        "vt 1 0.5\nvt 0 0.5\nusemtl lamp\nf 9/1 10/2 11/3 12/4\n";
+    a = parse_textured(box, "newmtl black\nKd 0 0 0\nnewmtl lamp\nKd 0 0 0\nKe 4 4 4\n"
+                       "map_Ke -clamp on tmp-ramp.pfm\n", &rc, &err);
+    opt.paths = quick ? 20000 : 200000;
+    if (a && qr_solve(&sa, a, &opt, &err) == QR_OK) {
+        double arrived = 0, want = 3.14159265358979323846 * 4 * 0.625;
+        for (size_t e = 0; e < sa->nelements; e++) arrived += sa->elements[e].phi[0];
+        printf("ramp lamp: arrived / emitted - 1 = %.2e at N = %llu\n",
+               arrived / want - 1, (unsigned long long)opt.paths);
+        CHECK(fabs(sa->emitted[0] - want) < 1e-12 * want &&
+              fabs(arrived - want) < 1e-3 * want && sa->escaped[0] == 0,
+              "ramp lamp: emitted %.9g (exact %.9g), arrived %.9g", sa->emitted[0],
+              want, arrived);
+        qr_solution_free(sa);
+    } else {
+        CHECK(0, "ramp lamp: %s", err.message);
+    }
+    qr_scene_free(a);
+    remove("tests/png/tmp-ramp.pfm");
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -3932,6 +4011,7 @@ int main(void)
         {"textured_walk", test_textured_walk},
         {"texture_loading", test_texture_loading},
         {"textured_picture", test_textured_picture},
+        {"textured_emitter", test_textured_emitter},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
