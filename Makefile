@@ -28,6 +28,8 @@ LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'
 EXP_SRC  = experiments/study.c experiments/study.h
+LIB_OBJ  = $(LIB_SRC:%.c=build/%.o)
+SAN_OBJ  = $(LIB_SRC:%.c=build/san/%.o)
 
 all: qmcrad
 
@@ -35,8 +37,6 @@ all: qmcrad
 # symbols are the public qr_ ones (everything else compiled with hidden
 # visibility, then made local), in libqmcrad.a. Needs GNU binutils' ld -r
 # and objcopy; elsewhere, compile the .c files with the program instead.
-LIB_OBJ = $(LIB_SRC:%.c=build/%.o)
-
 build/%.o: %.c $(LIB_HDR)
 	@mkdir -p build
 	$(CC) $(ALL_CFLAGS) -fvisibility=hidden -c -o $@ $<
@@ -66,19 +66,22 @@ examples/arrays: examples/arrays.c qmcrad.h libqmcrad.a
 tests/caster: tests/caster.c bvh.c util.c $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm
 
-qmcrad: main.c $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_SRC) $(LDLIBS)
+# The program links the library's objects (those of libqmcrad.a).
+qmcrad: main.c $(LIB_OBJ) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_OBJ) $(LDLIBS)
 
 tests/run: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) $(TEST_DEF) -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
 
-tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -I. -Iexperiments -o $@ $(TEST_SRC) $(LIB_SRC) $(LDLIBS)
+tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(SAN_OBJ) $(LIB_HDR)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -I. -Iexperiments -o $@ $(TEST_SRC) $(SAN_OBJ) $(LDLIBS)
 
 # The tests drive ./qmcrad too, for exit statuses and the table format.
 # First the header as C++ (if there is a C++ compiler), then the suite under
 # the sanitizers with smaller loops (and the ray caster's plain C loops
-# instead of its SSE2 ones, so both are tested), then the whole suite.
+# instead of its SSE2 ones, so both are tested) beside the whole suite, one
+# on each core; the sanitizers' output is printed first, so the last line
+# is the whole suite's "N passed, N failed".
 TEST_BUILDS = qmcrad tests/run tests/run-san tests/caster examples/arrays \
               tests/locale $(REPLAYS)
 
@@ -95,8 +98,11 @@ test:
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
-	QR_TEST_QUICK=1 ./tests/run-san
-	./tests/run
+	@echo "QR_TEST_QUICK=1 ./tests/run-san & ./tests/run (side by side; their output follows)"
+	@QR_TEST_QUICK=1 ./tests/run-san > tests/san.log 2>&1 & san=$$!; \
+	    ./tests/run > tests/full.log 2>&1; full=$$?; wait $$san; s=$$?; \
+	    cat tests/san.log tests/full.log; rm -f tests/san.log tests/full.log; \
+	    [ $$s -eq 0 ] && [ $$full -eq 0 ]
 
 # The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.
 check: qmcrad tests/run-san
@@ -162,15 +168,15 @@ crosscheck:
 tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
 
-# The replays share one sanitized build of the library.
-SAN_OBJ = $(LIB_SRC:%.c=build/san/%.o)
-
-build/san/%.o: %.c $(LIB_HDR)
+# The replays and tests/run-san share one sanitized build of the library,
+# with the tests' allocator (which fails only when a test asks) and the ray
+# caster's plain C loops (SAN_OBJ, at the top).
+build/san/%.o: %.c $(LIB_HDR) tests/alloc.h
 	@mkdir -p build/san
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -c -o $@ $<
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -c -o $@ $<
 
 tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c $(SAN_OBJ) $(LIB_HDR)
-	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) -I. -o $@ $< tests/fuzz/replay.c $(SAN_OBJ) $(LDLIBS)
+	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -I. -o $@ $< tests/fuzz/replay.c tests/alloc.c $(SAN_OBJ) $(LDLIBS)
 
 fuzz: $(FUZZERS)
 	@mkdir -p tests/fuzz/work

@@ -2162,7 +2162,14 @@ static void test_png_readers(void)
 static int mtl_from_string(void *ud, const char *path, char **data, size_t *len)
 {
     size_t n = strlen(path);
-    if (n < 4 || strcmp(path + n - 4, ".mtl")) return qr_read_file(NULL, path, data, len);
+    if (n < 4 || strcmp(path + n - 4, ".mtl")) {
+        /* A file of the test's own folder, else a fixture of tests/png. */
+        int e = qr_read_file(NULL, path, data, len);
+        const char *base = strrchr(path, '/');
+        char fixture[512];
+        snprintf(fixture, sizeof fixture, "tests/png/%s", base ? base + 1 : path);
+        return e == ENOENT ? qr_read_file(NULL, fixture, data, len) : e;
+    }
     if (!data) return 0;
     *len = strlen(ud);
     *data = malloc(*len + 1);
@@ -2312,13 +2319,23 @@ static void test_textured_walk(void)
     free(d);
 }
 
-/* Parses obj (named tests/png/x.obj, its MTL the string mtl): rc and the
-   scene (NULL on failure), err's message. */
+/* The path of name in the test's temporary folder (one of four buffers). */
+static const char *in_tmp(const char *name)
+{
+    static char buf[4][512];
+    static int k;
+    k = (k + 1) % 4;
+    snprintf(buf[k], sizeof buf[k], "%s/%s", tmpdir, name);
+    return buf[k];
+}
+
+/* Parses obj as the scene x.obj of the temporary folder, its MTL the string
+   mtl, its other files from there or else tests/png's fixtures. */
 static qr_Scene *parse_textured(const char *obj, const char *mtl, int *rc,
                                 qr_Error *err)
 {
     qr_Scene *s = NULL;
-    *rc = qr_scene_parse(&s, "tests/png/x.obj", obj, strlen(obj), mtl_from_string,
+    *rc = qr_scene_parse(&s, in_tmp("x.obj"), obj, strlen(obj), mtl_from_string,
                          (void *)mtl, err);
     return s;
 }
@@ -2362,7 +2379,7 @@ static void test_texture_loading(void)
     }
     /* A PFM of texels above 1 is no reflectance; as an emitter it is. */
     static const char *const bright = "PF\n1 1\n-1.0\n\0\0\0@\0\0\0@\0\0\0@";  /* 2.0 */
-    FILE *f = fopen("tests/png/tmp-bright.pfm", "wb");
+    FILE *f = fopen(in_tmp("tmp-bright.pfm"), "wb");
     if (f) {
         fwrite(bright, 1, 12 + 12, f);
         fclose(f);
@@ -2373,7 +2390,7 @@ static void test_texture_loading(void)
           s->materials[1].ke_map.texture == 1 && strstr(s->warnings, "in [0,1]"),
           "bright texture: %s", s && s->warnings ? s->warnings : "");
     qr_scene_free(s);
-    remove("tests/png/tmp-bright.pfm");
+    remove(in_tmp("tmp-bright.pfm"));
     /* Faces without vt under a textured material: warned, plain Kd. */
     s = parse_textured("mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nusemtl m\nf 1 2 3\n",
                        "newmtl m\nmap_Kd p6.ppm\n", &rc, &err);
@@ -2398,15 +2415,15 @@ static void test_texture_loading(void)
     }
     /* call: a file's statements in place, its vertices numbered on; a file
        that calls itself stops at the nesting limit. */
-    f = fopen("tests/png/tmp-called.obj", "w");
+    f = fopen(in_tmp("tmp-called.obj"), "w");
     if (f) {
         fputs("v 0 0 5\nv 1 0 5\nv 0 1 5\nf -3 -2 -1\ncall tmp-called.obj\n", f);
         fclose(f);
     }
     s = parse_textured("v 9 9 9\ncall tmp-called.obj\n", "", &rc, &err);
-    CHECK(rc == QR_EINPUT && strstr(err.message, "tests/png/tmp-called.obj:5: calls nested more than 8"),
+    CHECK(rc == QR_EINPUT && strstr(err.message, "/tmp-called.obj:5: calls nested more than 8"),
           "self call: %s", err.message);
-    f = fopen("tests/png/tmp-called.obj", "w");
+    f = fopen(in_tmp("tmp-called.obj"), "w");
     if (f) {
         fputs("v 0 0 5\nv 1 0 5\nv 0 1 5\nf -3 -2 -1\n", f);
         fclose(f);
@@ -2416,7 +2433,7 @@ static void test_texture_loading(void)
           s->triangles[0].v[0] == 1 && s->triangles[1].v[2] == 4,
           "call: %d %s", rc, rc ? err.message : "");
     qr_scene_free(s);
-    remove("tests/png/tmp-called.obj");
+    remove(in_tmp("tmp-called.obj"));
     /* The bundled textured box loads its PNG and renders it modulated:
        a floor pixel of a cream square is brighter than one of a slate one. */
     qr_Scene *box;
@@ -2548,7 +2565,7 @@ static void write_ramp(const char *path)
    that arrives, the starting weights summed, is that within 10^-3. */
 static void test_textured_emitter(void)
 {
-    write_ramp("tests/png/tmp-ramp.pfm");
+    write_ramp(in_tmp("tmp-ramp.pfm"));
     const char *two =
         "mtllib x.mtl\nv 0 0 0\nv 2 0 0\nv 2 0 1\nv 0 0 1\nusemtl black\nf 1 4 3 2\n"
         "v 0.2 1 0.2\nv 0.8 1 0.2\nv 0.8 1 0.8\nv 0.2 1 0.8\n"
@@ -2604,7 +2621,7 @@ static void test_textured_emitter(void)
         CHECK(0, "ramp lamp: %s", err.message);
     }
     qr_scene_free(a);
-    remove("tests/png/tmp-ramp.pfm");
+    remove(in_tmp("tmp-ramp.pfm"));
 }
 
 /* ---- 11c. gzip files --------------------------------------------------------- */
