@@ -23,7 +23,7 @@ REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_im
                 tests/fuzz/replay_cli tests/fuzz/replay_gzip tests/fuzz/replay_png
 
 LIB_SRC  = util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
-           walk.c qmcrad.c table.c compare.c
+           mesh.c walk.c qmcrad.c table.c compare.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'
@@ -95,6 +95,9 @@ test:
 	./tests/fuzz/replay_cli tests/corpus/cli
 	./tests/fuzz/replay_gzip tests/corpus/gzip
 	./tests/fuzz/replay_png tests/corpus/png
+	@if command -v npm >/dev/null 2>&1 && [ ! -d build/node_modules/gltf-validator ]; then \
+	    timeout 120 $(MAKE) -s validator >/dev/null 2>&1 || \
+	    echo "no gltf-validator from npm: the glTF files get structural checks only"; fi
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -186,9 +189,15 @@ fuzz: $(FUZZERS)
 	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \
 	        tests/fuzz/work/$$f tests/corpus/$$f || exit 1; done
 
+# The Khronos glTF validator from the npm registry, for the tests' glTF
+# check (without it they check the files' structure themselves).
+validator:
+	@mkdir -p build
+	cd build && npm install --no-save --silent gltf-validator@2.0.0-dev.3.10
+
 clean:
 	rm -f qmcrad tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments figures bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments figures validator bench fuzz valgrind clean

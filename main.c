@@ -60,12 +60,19 @@ static const char *usage_text =
     "  -j T              threads (default: the online CPUs); the results are\n"
     "                    the same bytes for every T\n"
     "\n"
+    ;
+/* The rest of --help (a string of over 4095 bytes is past what C requires
+   a compiler to take). */
+static const char *usage_text2 =
     "Outputs:\n"
     "  --elements FILE   the element table ('-': stdout)\n"
     "                    (outputs are refused if they are an input; a\n"
     "                    link or a device is written through, in place)\n"
     "  -o FILE           the picture: 8-bit sRGB PPM, or linear, unscaled\n"
-    "                    radiance as PFM if FILE ends in .pfm\n"
+    "                    radiance as PFM if FILE ends in .pfm; or the solved\n"
+    "                    mesh for a 3D viewer if it ends in .ply (binary PLY)\n"
+    "                    or .gltf / .glb (glTF 2.0), vertex colours at the\n"
+    "                    exposure and the radiance as floats\n"
     "  --preview-every K trace paths N-1 down to 0 and rewrite the picture\n"
     "                    every K paths (the paper's figure 5)\n"
     "\n"
@@ -222,6 +229,16 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     const char *was = stage;
     if (was) stage = "rendering the picture";
     qr_RenderOptions ro = cli->ropt;
+    if (qr_mesh_format(cli->image)) {
+        /* A mesh for a 3D viewer: no camera, the solution's own exposure. */
+        *stops = cli->have_exposure ? cli->exposure : qr_solution_exposure(sol);
+        block_signals(1);
+        int rc = qr_mesh_save(sol, cli->image, &ro, *stops, &err);
+        block_signals(0);
+        stage = was;
+        if (rc != QR_OK) fprintf(stderr, "%s\n", err.message);
+        return rc;
+    }
     qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
                                       ro.camera.fov);
     camera_merge(cli, &ro, &def);
@@ -446,6 +463,7 @@ static int show_help(Cli *c, const char *v)
     (void)c;
     (void)v;
     fputs(usage_text, stdout);
+    fputs(usage_text2, stdout);
     return -1;
 }
 
@@ -610,7 +628,7 @@ static int outputs_writable(const Cli *c)
 /* 2 if the picture asked for could not be drawn: its size, its camera. */
 static int picture_possible(const Cli *c, const qr_Scene *scene)
 {
-    if (!c->image) return 0;
+    if (!c->image || qr_mesh_format(c->image)) return 0;
     qr_RenderOptions ro = c->ropt;
     qr_Camera def = qr_camera_scene(scene, ro.camera.width, ro.camera.height,
                                     ro.camera.fov);
@@ -936,7 +954,10 @@ int main(int argc, char **argv)
     if (status == 0) status = write_outputs(&c, sol, &stops);
     if (status == 0 && !c.quiet) {
         print_summary(&c, scene, sol, now() - t0);
-        if (c.image)
+        if (c.image && qr_mesh_format(c.image))
+            fprintf(stderr, "qmcrad: wrote %s (%zu triangles, exposure %+.2f "
+                    "stops)\n", c.image, sol->nelements, stops);
+        else if (c.image)
             fprintf(stderr, "qmcrad: wrote %s (%dx%d, exposure %+.2f stops)\n",
                     c.image, c.ropt.camera.width, c.ropt.camera.height, stops);
     }

@@ -497,6 +497,26 @@ QR_API int qr_image_load(qr_Image **out, const char *path, qr_Error *err);
 QR_API int qr_image_parse(qr_Image **out, const char *name,
                           const unsigned char *data, size_t len, qr_Error *err);
 
+/* ---- Meshes a 3D viewer opens -------------------------------------------- */
+
+enum { QR_MESH_PLY = 1, QR_MESH_GLTF = 2, QR_MESH_GLB = 3 };
+/* The mesh format a file name asks for by its ending (.ply, .gltf, .glb),
+   or 0. */
+QR_API int qr_mesh_format(const char *path);
+/* The exposure that maps the area-weighted log-average luminance of the
+   elements' L to 0.18 (qr_auto_exposure's rule, on the solution). */
+QR_API double qr_solution_exposure(const qr_Solution *sol);
+/* Writes sol's elements as a mesh (README, "Meshes"): binary PLY with
+   8-bit sRGB vertex colours, or glTF 2.0 (.gltf with the data in a data
+   URI, .glb binary) with COLOR_0; the colours are the rasterizer's vertex
+   colours (opt's flat and crease) times 2^stops, clamped, and the radiance
+   is kept beside them as floats. Written to a temporary file and renamed.
+   QR_OK, or QR_EINPUT (not a mesh file name, a non-finite stops), QR_EIO
+   or QR_ENOMEM with the message. */
+QR_API int qr_mesh_save(const qr_Solution *sol, const char *path,
+                        const qr_RenderOptions *opt, double stops,
+                        qr_Error *err);
+
 /* ---- Building blocks, exposed for tests and reuse ---------------------- */
 
 /* The paper's scheduler ([Kel96] 3.1, docs/ALGORITHM.md section 4): path

@@ -23,6 +23,7 @@
                                solutions' difference (qmcrad diff)
        qmcrad.c                qr_solve, its threads, replicas, one traced path
        walk.c                  the scene's quantities, the scheduler, a path
+       mesh.c                  a solution as PLY or glTF, for 3D viewers
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer
        scene.c                 scenes from arrays, their checks
        texture.c               textures: decoded, their pyramids, lookups

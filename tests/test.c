@@ -2624,6 +2624,130 @@ static void test_textured_emitter(void)
     remove(in_tmp("tmp-ramp.pfm"));
 }
 
+/* ---- 11b3. Meshes for viewers ---------------------------------------------------- */
+
+static uint32_t le32_at(const unsigned char *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static float lef32_at(const unsigned char *p)
+{
+    uint32_t v = le32_at(p);
+    float f;
+    memcpy(&f, &v, 4);
+    return f;
+}
+
+/* Whether the n bytes at d hold the string s. */
+static int holds(const char *d, size_t n, const char *s)
+{
+    size_t m = strlen(s);
+    for (size_t i = 0; i + m <= n; i++)
+        if (!memcmp(d + i, s, m)) return 1;
+    return 0;
+}
+
+/* The solved Cornell box as PLY, .gltf and .glb, read back: PLY's header
+   and every vertex (its corner, its 8-bit colour = the sRGB code of the
+   rasterizer's vertex colour times 2^stops, its radiance) and face; the
+   GLB's chunks, its JSON's counts and the positions in its buffer; the
+   .gltf's JSON and base64. Where node and the Khronos validator are
+   installed (`make validator`), both glTF files pass it with no error and
+   no warning. */
+static void test_meshes(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Solution *sol = solve(s, 20000, QR_SEQ_HALTON_SCRAMBLED);
+    qr_scene_free(s);
+    if (!sol) return;
+    qr_RenderOptions ro = qr_render_options_default();
+    double stops = qr_solution_exposure(sol);
+    float (*col)[3] = malloc(3 * sol->nelements * sizeof *col);
+    qrR_vertex_colours(sol, 0, ro.crease, col);
+    const char *names[3] = {"m.ply", "m.gltf", "m.glb"};
+    for (int k = 0; k < 3; k++) {
+        const char *path = in_tmp(names[k]);
+        int rc = qr_mesh_save(sol, path, &ro, stops, &err);
+        char *d = NULL;
+        size_t n = 0;
+        CHECK(rc == QR_OK && qr_read_file(NULL, path, &d, &n) == 0, "%s: %s", names[k],
+              rc ? err.message : "unreadable");
+        if (!d) continue;
+        size_t nv = 3 * sol->nelements;
+        if (k == 0) {
+            const char *end = strstr(d, "end_header\n");
+            char want[64];
+            snprintf(want, sizeof want, "element vertex %zu\n", nv);
+            int bad = !end || !strstr(d, want) ||
+                      !strstr(d, "format binary_little_endian 1.0\n");
+            const unsigned char *p = end ? (const unsigned char *)end + 11 : NULL;
+            size_t body = p ? n - (size_t)(p - (const unsigned char *)d) : 0;
+            bad += body != nv * 27 + sol->nelements * 13;
+            for (size_t v = 0; !bad && v < nv; v++, p += 27)
+                for (int c = 0; c < 3; c++) {
+                    bad += lef32_at(p + 4 * c) != (float)sol->elements[v / 3].p[v % 3][c];
+                    bad += p[12 + c] != qrP_srgb8(fmin(1, col[v][c] * exp2(stops)));
+                    bad += lef32_at(p + 15 + 4 * c) != col[v][c];
+                }
+            for (size_t e = 0; !bad && e < sol->nelements; e++, p += 13)
+                bad += p[0] != 3 || le32_at(p + 1) != 3 * e || le32_at(p + 9) != 3 * e + 2;
+            CHECK(!bad, "PLY read back: %d differences", bad);
+        } else {
+            char want[80];
+            snprintf(want, sizeof want, "\"count\":%zu,\"type\":\"VEC3\",\"min\"", nv);
+            const unsigned char *u = (const unsigned char *)d;
+            int glb = k == 2, bad = 0;
+            if (glb) {
+                uint32_t jlen = le32_at(u + 12);
+                bad += le32_at(u) != 0x46546C67 || le32_at(u + 4) != 2 ||
+                       le32_at(u + 8) != n || le32_at(u + 16) != 0x4E4F534A ||
+                       jlen % 4 != 0 || 20 + jlen + 8 > n;
+                const unsigned char *b = u + 20 + jlen;
+                bad += !bad && (le32_at(b + 4) != 0x004E4942 || le32_at(b) != 36 * nv ||
+                                n != 20 + jlen + 8 + 36 * nv);
+                for (size_t v = 0; !bad && v < nv; v++)
+                    for (int c = 0; c < 3; c++) {
+                        bad += lef32_at(b + 8 + 12 * v + 4 * (size_t)c) !=
+                               (float)sol->elements[v / 3].p[v % 3][c];
+                        bad += lef32_at(b + 8 + 12 * nv + 12 * v + 4 * (size_t)c) !=
+                               (float)fmin(1, col[v][c] * exp2(stops));
+                    }
+            } else {
+                bad += !strstr(d, "base64,") || d[n - 1] != '\n' || strncmp(d + n - 5, "\"}]}\n", 5);
+            }
+            bad += !holds(d, n, want) || !holds(d, n, "\"COLOR_0\":1") ||
+                   !holds(d, n, "\"version\":\"2.0\"");
+            CHECK(!bad, "%s read back: %d differences", names[k], bad);
+            char cmd[1200];
+            snprintf(cmd, sizeof cmd, "NODE_PATH=build/node_modules node -e "
+                     "\"require('gltf-validator')\" >/dev/null 2>&1");
+            if (system(cmd) == 0) {
+                snprintf(cmd, sizeof cmd, "NODE_PATH=build/node_modules node "
+                         "tests/gltf-validate.js '%s'", path);
+                CHECK(system(cmd) == 0, "%s: the Khronos validator found errors or warnings", names[k]);
+            } else if (k == 1) {
+                printf("meshes: no gltf-validator (make validator installs it): "
+                       "structural checks only\n");
+            }
+        }
+        free(d);
+    }
+    /* Not a mesh name; a failed write keeps nothing. */
+    CHECK(qr_mesh_save(sol, in_tmp("m.obj"), &ro, stops, &err) == QR_EINPUT &&
+          strstr(err.message, "not a mesh file name"), "m.obj: %s", err.message);
+    const char *full = in_tmp("full.ply");
+    if (symlink("/dev/full", full) == 0) {
+        CHECK(qr_mesh_save(sol, full, &ro, 0, &err) == QR_EIO, "full.ply: %s",
+              err.message);
+        unlink(full);
+    }
+    free(col);
+    qr_solution_free(sol);
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -4029,6 +4153,7 @@ int main(void)
         {"texture_loading", test_texture_loading},
         {"textured_picture", test_textured_picture},
         {"textured_emitter", test_textured_emitter},
+        {"meshes", test_meshes},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
