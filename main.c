@@ -50,6 +50,10 @@ static const char *usage_text =
     "                    paper: the paper's scheduler, every path's length\n"
     "                    fixed by rho_bar (light needing more reflections\n"
     "                    is lost, reported as truncated)\n"
+    "  --no-specular     ignore Ks: the diffuse-only walk (by default a\n"
+    "                    material with Ks reflects specularly too, a mirror\n"
+    "                    with illum 3 or 5, else a glossy Phong lobe of Ns;\n"
+    "                    [Kel96] 3.2; the table's L is the diffuse part)\n"
     "  --replicas R      R randomized solves (seeds S .. S+R-1, about N/R\n"
     "                    paths each, of a seeded sequence):\n"
     "                    their mean, and per element the standard error of\n"
@@ -457,6 +461,13 @@ static int set_flat(Cli *c, const char *v)
     return 0;
 }
 
+static int set_no_specular(Cli *c, const char *v)
+{
+    (void)v;
+    c->opt.no_specular = 1;
+    return 0;
+}
+
 /* --help and --version answer at once and end the run (status 0). */
 static int show_help(Cli *c, const char *v)
 {
@@ -484,7 +495,7 @@ typedef struct Option {
 static const Option options[] = {
     {"-n", 1, set_paths},           {"--seq", 1, set_sequence},
     {"--seed", 1, set_seed},        {"--subdiv", 1, set_subdiv},
-    {"--walk", 1, set_walk},
+    {"--walk", 1, set_walk},        {"--no-specular", 0, set_no_specular},
     {"--replicas", 1, set_replicas},
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},

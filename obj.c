@@ -569,7 +569,9 @@ static int mtl_line(Parser *p, char *line, void *ud)
         if (qrS_check_ke(m->ke, msg, sizeof msg))
             return fail(p, QR_EINPUT, "%s", msg);
     } else if (!strcmp(kw, "Ks")) {
-        return parse_numbers(p, tok, n, m->ks, 3, 1);
+        if ((rc = parse_numbers(p, tok, n, m->ks, 3, 1))) return rc;
+        if (qrS_check_ks(m->ks, msg, sizeof msg))
+            return fail(p, QR_EINPUT, "%s", msg);
     } else if (!strcmp(kw, "Ka") || !strcmp(kw, "Tf")) {
         return parse_numbers(p, tok, n, v, 3, 1);
     } else if (!strcmp(kw, "Ns") || !strcmp(kw, "Ni") || !strcmp(kw, "d") ||
@@ -578,7 +580,10 @@ static int mtl_line(Parser *p, char *line, void *ud)
                     : kw[0] == 'd' ? &m->d : &m->tr;
         return parse_numbers(p, tok, n, dst, 1, 0);
     } else if (!strcmp(kw, "illum")) {
-        return parse_numbers(p, tok, n, v, 1, 0);
+        if ((rc = parse_numbers(p, tok, n, v, 1, 0))) return rc;
+        if (v[0] != floor(v[0]) || v[0] < 0 || v[0] > 10)
+            return fail(p, QR_EINPUT, "illum %.40s is not a model 0 .. 10", tok[1]);
+        m->illum = (int)v[0];
     } else if (!strcmp(kw, "map_Kd") || !strcmp(kw, "map_Ke")) {
         int emitter = kw[5] == 'e';
         return texture_map(p, st, tok, n, m, emitter);
@@ -952,6 +957,15 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     if (bare)
         warn(&p, "%zu triangles of textured materials have no texture "
              "coordinates (vt): they use the plain Kd and Ke", bare);
+    for (size_t k = 0; k < s->nmaterials; k++) {
+        double lobe, scale;
+        const qr_Material *m = &s->materials[k];
+        if (qrS_specular(m, &lobe, &scale) && scale < 1)
+            warn(&p, "material '%.60s': Kd + Ks %s= %.4g is above 1: the "
+                 "walk with specular reflection scales both by %.4g", m->name,
+                 lobe > 1 ? "(with the glossy lobe's (Ns + 2) / (Ns + 1)) " : "",
+                 1 / scale, scale);
+    }
     if (twins < 0) p.oom = 1;
     if (twins > 0)
         warn(&p, "%ld triangles coincide exactly with an earlier one (the "

@@ -32,7 +32,10 @@
             intersection, JCGT 2(1), 2013 (bvh.c).
    [Ize13]  T. Ize, Robust BVH ray traversal, JCGT 2(2), 2013 (bvh.c).
    [Wal07]  I. Wald, On fast construction of SAH-based bounding volume
-            hierarchies, IEEE RT 2007 (bvh.c). */
+            hierarchies, IEEE RT 2007 (bvh.c).
+   [LW94]   E. P. Lafortune, Y. D. Willems, Using the modified Phong
+            reflectance model for physically based rendering, report
+            CW 197, KU Leuven, 1994 (walk.c: the glossy lobe). */
 /* sysconf: POSIX, not C11. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
@@ -286,6 +289,7 @@ static void solution_header(qr_Solution *sol, const qrW_Walk *w, int nthreads)
     sol->max_reflections = w->absorb || w->nranges == 0 ? 0 : w->nranges - 1;
     sol->threads = nthreads;
     sol->rho_bar = w->rho_bar;
+    sol->specular = w->spec != NULL;
     sol->walk = opt->walk;
     sol->growth = w->growth;
     sol->unit = ldexp(w->unit, w->ke_exp);

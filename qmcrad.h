@@ -143,8 +143,12 @@ typedef struct qr_Material {
     char name[128];
     double kd[3];        /* diffuse reflectance rho, each in [0,1] (MTL Kd) */
     double ke[3];        /* emitted radiance Le, each >= 0 (MTL Ke) */
-    double ks[3];        /* MTL Ks, Ns, Ni, d, Tr: read and kept, not used */
-    double ns, ni, d, tr;
+    double ks[3];        /* specular reflectance rho_s (MTL Ks) */
+    double ns;           /* its Phong exponent (MTL Ns) */
+    double ni, d, tr;    /* MTL Ni, d, Tr: read and kept, not used */
+    int illum;           /* MTL illum; -1 if the MTL has none. With Ks > 0:
+                            3 and 5 a mirror, 0 and 1 no specular part,
+                            any other (or none) a glossy Phong lobe */
     char map_kd[256];    /* texture file named by map_Kd, "" if none */
     char map_ke[256];    /* and by map_Ke */
     qr_TexMap kd_map;    /* rho(x) = kd T(u, v), texels in [0,1] */
@@ -301,6 +305,8 @@ typedef struct qr_Options {
                                 paths, their mean and its standard error
                                 (a seeded sequence only); 0, 1: one */
     qr_Walk walk;            /* QR_WALK_ABSORB (0, the default) or _PAPER */
+    int no_specular;         /* 1: Ks ignored, the diffuse-only walk of
+                                earlier versions, byte for byte */
 } qr_Options;
 
 typedef struct qr_Element {
@@ -332,6 +338,9 @@ struct qr_Solution {
                                 continuation; emitted = absorbed + escaped +
                                 truncated, absorbed = sum (1 - rho) phi */
     qr_Walk walk;
+    int specular;            /* 1 if some material reflected specularly
+                                ([Kel96] 3.2; the table's L is then the
+                                diffuse radiance alone) */
     double growth;           /* max over surfaces and channels of q (rho /
                                 q)^2, what one reflection can multiply a
                                 path's expected squared power by; above 1

@@ -429,10 +429,19 @@ void qrT_element_mean(const qr_Scene *s, size_t t, const qr_TexMap *m,
    -1 and why in msg ("Kd 1.5 is outside [0,1] (a reflectance)"). */
 int qrS_check_coord(double x, char *msg, size_t cap);
 int qrS_check_kd(const double kd[3], char *msg, size_t cap);
+int qrS_check_ks(const double ks[3], char *msg, size_t cap);
 int qrS_check_ke(const double ke[3], char *msg, size_t cap);
 /* A texture's texels as a map_Kd (emitter 0: in [0,1]) or map_Ke
    (emitter 1: finite, >= 0) must be: 0, or -1 and why. */
 int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap);
+/* How material m reflects specularly ([Kel96] 3.2, README "Specular"):
+   QRS_DIFFUSE (no Ks, or illum 0 or 1), QRS_MIRROR (illum 3, 5) or
+   QRS_GLOSSY (a normalized Phong lobe of exponent Ns); *lobe_max the most
+   the lobe's sampling weight (n + 2) / (n + 1) cos can be (1 for a
+   mirror), and *scale the factor that brings lobe_max max Ks + max Kd down
+   to 1 (1 if it is not above), which the walk applies to Kd and Ks. */
+enum { QRS_DIFFUSE = 0, QRS_MIRROR = 1, QRS_GLOSSY = 2 };
+int qrS_specular(const qr_Material *m, double *lobe_max, double *scale);
 /* A new material named name with the defaults of an MTL newmtl. */
 void qrS_material_init(qr_Material *m, const char *name);
 /* Every rule of a loaded scene: counts within the limits, vertices finite
@@ -527,6 +536,17 @@ typedef struct qrW_Face {
     uint32_t first, ksub;    /* cut into ksub^2 elements, first .. */
 } qrW_Face;
 
+/* A material's specular part as the walk uses it ([Kel96] 3.2, walk.c):
+   at a hit, with the probability ps the specular branch (QRS_MIRROR or
+   QRS_GLOSSY of exponent n), else the diffuse one; q = lobe_max max Ks +
+   max Kd <= 1 is the surface's survival rate (the absorbing walk's index
+   test, the paper walk's roulette on a specular segment). */
+#define QRW_SPEC_CAP 64   /* specular segments of one path of the paper's walk */
+typedef struct qrW_Spec {
+    int kind;
+    double n, ps, q, max_ks, max_kd;
+} qrW_Spec;
+
 /* The scene as the walk sees it, read-only while tracing: per triangle its
    area, unit front normal and elements; per material rho / rho_bar; the
    emitters' cumulative distribution; the scheduler's ranges. */
@@ -541,6 +561,10 @@ typedef struct qrW_Walk {
     double *surv;            /* per material: q, the survival rate (paper:
                                 rho_bar everywhere, so atten is (3.3)) */
     unsigned char *textured; /* per material: 1 if its Kd has a texture */
+    qrW_Spec *spec;          /* per material its specular part, or NULL
+                                (none, or --no-specular) */
+    qr_Scene scaled;         /* the scene with the Kd and Ks the walk uses,
+                                when a material had to be scaled (walk.c) */
     double (*el_rho)[3];     /* per element the mean rho and Le over it, */
     double (*el_le)[3];      /* if any triangle is textured (else NULL) */
     int absorb;              /* the absorbing walk, else the paper's */
@@ -596,6 +620,14 @@ typedef struct qrW_Recorder {
     void *ud;
     int ncoords;             /* the numbers the path uses; 0: 2j + 4 */
 } qrW_Recorder;
+/* The specular direction at a hit (walk.c): the mirror image r of the
+   unit direction d about the unit normal n (on the side d came from), or
+   for a glossy lobe a direction about r of density (n + 1) / (2 pi)
+   cos^n alpha [LW94], from (u1, u2) in [0,1)^2. Returns the cosine of the
+   new direction with n (<= 0: below the surface, absorbed). The sample's
+   weight is Ks times 1 (mirror) or (n + 2) / (n + 1) times that cosine. */
+double qrW_specular_dir(const qrW_Spec *sp, const double d[3],
+                        const double n[3], double u1, double u2, double out[3]);
 /* The doubles qrW_trace_one's v must hold: every number a path can use. */
 int qrW_numbers_max(const qrW_Walk *w);
 /* Traces path i alone into t, telling rec of every step: its reflections,

@@ -28,14 +28,26 @@ int qrS_check_coord(double x, char *msg, size_t cap)
     return -1;
 }
 
-int qrS_check_kd(const double kd[3], char *msg, size_t cap)
+/* A reflectance, Kd or Ks (what names it in the message), in [0,1]. */
+static int check_reflectance(const double r[3], const char *what, char *msg,
+                             size_t cap)
 {
     for (int k = 0; k < 3; k++)
-        if (!(kd[k] >= 0 && kd[k] <= 1)) {  /* NaN too */
-            snprintf(msg, cap, "Kd %g is outside [0,1] (a reflectance)", kd[k]);
+        if (!(r[k] >= 0 && r[k] <= 1)) {  /* NaN too */
+            snprintf(msg, cap, "%s %g is outside [0,1] (a reflectance)", what, r[k]);
             return -1;
         }
     return 0;
+}
+
+int qrS_check_kd(const double kd[3], char *msg, size_t cap)
+{
+    return check_reflectance(kd, "Kd", msg, cap);
+}
+
+int qrS_check_ks(const double ks[3], char *msg, size_t cap)
+{
+    return check_reflectance(ks, "Ks", msg, cap);
 }
 
 int qrS_check_ke(const double ke[3], char *msg, size_t cap)
@@ -56,6 +68,7 @@ void qrS_material_init(qr_Material *m, const char *name)
     snprintf(m->name, sizeof m->name, "%s", name);
     m->kd[0] = m->kd[1] = m->kd[2] = 0.5;  /* README: the default material */
     m->d = 1;
+    m->illum = -1;
     for (int k = 0; k < 3; k++) m->kd_map.s[k] = m->ke_map.s[k] = 1;
 }
 
@@ -65,6 +78,19 @@ static const char *name_of(const qr_Scene *s)
 {
     return s->name[0] && memchr(s->name, 0, sizeof s->name) ? s->name
                                                             : "(scene)";
+}
+
+int qrS_specular(const qr_Material *m, double *lobe_max, double *scale)
+{
+    double ks = fmax(m->ks[0], fmax(m->ks[1], m->ks[2])),
+           kd = fmax(m->kd[0], fmax(m->kd[1], m->kd[2]));
+    int kind = !(ks > 0) || m->illum == 0 || m->illum == 1 ? QRS_DIFFUSE
+             : m->illum == 3 || m->illum == 5 ? QRS_MIRROR : QRS_GLOSSY;
+    double n = m->ns > 0 ? m->ns : 0;
+    *lobe_max = kind == QRS_GLOSSY ? (n + 2) / (n + 1) : 1;
+    double total = kind ? *lobe_max * ks + kd : kd;
+    *scale = total > 1 ? 1 / total : 1;
+    return kind;
 }
 
 int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap)
@@ -143,6 +169,7 @@ static int check_materials(const qr_Scene *s, qr_Error *err)
     for (size_t m = 0; m < s->nmaterials && rc == QR_OK; m++) {
         const qr_Material *mt = &s->materials[m];
         if (qrS_check_kd(mt->kd, msg, sizeof msg) == 0 &&
+            qrS_check_ks(mt->ks, msg, sizeof msg) == 0 &&
             qrS_check_ke(mt->ke, msg, sizeof msg) == 0 &&
             check_map(s, &mt->kd_map, 0, checked, msg, sizeof msg) == 0 &&
             check_map(s, &mt->ke_map, 1, checked, msg, sizeof msg) == 0)

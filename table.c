@@ -41,6 +41,7 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     if (qr_sequence_seeded(sol->sequence))
         fprintf(f, "# seed: %llu\n", (unsigned long long)sol->seed);
     fprintf(f, "# walk: %s\n", qr_walk_name(sol->walk));
+    if (sol->specular) fprintf(f, "# specular: on\n");  /* else as before */
     fprintf(f, "# rho_bar: %.9g\n", sol->rho_bar);
     fprintf(f, "# rays: %llu\n", (unsigned long long)sol->rays);
     fprintf(f, "# trace_seconds: %.3f\n", sol->trace_seconds);
@@ -158,6 +159,10 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
     } else if (KEY("# walk")) {
         while (*v == ' ') v++;
         if (qr_walk_parse(v, &sol->walk)) return bad(r, "unknown walk");
+    } else if (KEY("# specular")) {
+        while (*v == ' ') v++;
+        if (strcmp(v, "on")) return bad(r, "specular is 'on' or absent");
+        sol->specular = 1;
     }
 #undef KEY
     return QR_OK;

@@ -69,6 +69,8 @@ void qrW_free(qrW_Walk *w)
     QR_FREE(w->w0);
     QR_FREE(w->eframe);
     QR_FREE(w->textured);
+    QR_FREE(w->spec);
+    QR_FREE(w->scaled.materials);
     QR_FREE(w->ele);
     QR_FREE(w->etex);
     QR_FREE(w->el_rho);
@@ -162,6 +164,16 @@ static void walk_extremes(qrW_Walk *w, double *qmax, double *gmax)
         double r[3];
         rho_max(w, t, r);
         double q = w->absorb ? fmax(r[0], fmax(r[1], r[2])) : w->rho_bar;
+        const qrW_Spec *sp = w->spec ? &w->spec[w->scene->triangles[t].material] : NULL;
+        if (sp && sp->kind) {
+            /* Specular factors are at most 1; the diffuse branch's rho' /
+               q (absorbing: rho / max Kd, q the surface's) or rho' /
+               rho_bar. */
+            for (int c = 0; c < 3; c++)
+                r[c] = sp->max_kd > 0 ? (w->absorb ? r[c] / sp->max_kd * sp->q
+                                                    : r[c] / (1 - sp->ps)) : 0;
+            if (w->absorb) q = sp->q;
+        }
         *qmax = fmax(*qmax, q);
         for (int c = 0; c < 3 && q > 0; c++) {
             *gmax = fmax(*gmax, r[c] / q);
@@ -195,6 +207,9 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
         double ke[3], kd[3], le[3];
         tri_mean(w, i, 0, kd);
         tri_mean(w, i, 1, le);
+        const qrW_Spec *sp = w->spec ? &w->spec[s->triangles[i].material] : NULL;
+        if (sp && sp->kind)  /* the diffuse branch's rho' = rho / (1 - ps) */
+            for (int c = 0; c < 3; c++) kd[c] = sp->ps < 1 ? kd[c] / (1 - sp->ps) : 0;
         ke_scaled(w, le, ke);
         w->area[i] = tri_normal(s, &s->triangles[i], w->face[i].n);
         ndegenerate += w->area[i] == 0;
@@ -377,6 +392,9 @@ static void walk_unit(qrW_Walk *w)
             for (int l = 0; l <= w->ranges[r].reflections; l++) sum += pow(g, l);
             bound += count * sum;
         }
+        /* Specular segments carry at most the power before them, and there
+           are at most QRW_SPEC_CAP of them a path. */
+        if (w->spec) bound *= 1 + QRW_SPEC_CAP;
     }
     int s = (int)floor(62 - log2(fmax(bound, 1)));
     if (s > 52) s = 52;
@@ -461,6 +479,55 @@ static int walk_schedule(qrW_Walk *w, qr_Error *err)
     return QR_OK;
 }
 
+/* ---- Specular reflection ([Kel96] 3.2) ------------------------------------- */
+
+/* Each material's specular part (qrW_Spec), and where a material's Kd and
+   Ks must be scaled (qrS_specular: lobe_max max Ks + max Kd above 1), the
+   walk's own copy of the scene with them scaled, which it then reads
+   instead. Nothing is made when no material has a specular part. */
+static int walk_specular(qrW_Walk *w, qr_Error *err)
+{
+    const qr_Scene *s = w->scene;
+    int any = 0, scaled = 0;
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        double lobe, scale;
+        int kind = qrS_specular(&s->materials[m], &lobe, &scale);
+        any |= kind != QRS_DIFFUSE;
+        scaled |= kind != QRS_DIFFUSE && scale < 1;
+    }
+    if (!any) return QR_OK;
+    w->spec = qrU_calloc(s->nmaterials + 1, sizeof *w->spec);
+    if (scaled) {
+        w->scaled = *s;
+        w->scaled.materials = QR_MALLOC(s->nmaterials * sizeof *s->materials);
+        if (w->scaled.materials)
+            memcpy(w->scaled.materials, s->materials, s->nmaterials * sizeof *s->materials);
+    }
+    if (!w->spec || (scaled && !w->scaled.materials))
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        double lobe, scale;
+        qrW_Spec *sp = &w->spec[m];
+        sp->kind = qrS_specular(&s->materials[m], &lobe, &scale);
+        if (sp->kind == QRS_DIFFUSE) continue;
+        if (scaled) {
+            qr_Material *mt = &w->scaled.materials[m];
+            for (int c = 0; c < 3; c++) {
+                mt->kd[c] *= scale;
+                mt->ks[c] *= scale;
+            }
+        }
+        const qr_Material *mt = scaled ? &w->scaled.materials[m] : &s->materials[m];
+        sp->n = mt->ns > 0 ? mt->ns : 0;
+        sp->max_ks = fmax(mt->ks[0], fmax(mt->ks[1], mt->ks[2]));
+        sp->max_kd = fmax(mt->kd[0], fmax(mt->kd[1], mt->kd[2]));
+        sp->q = fmin(1, lobe * sp->max_ks + sp->max_kd);
+        sp->ps = lobe * sp->max_ks / (lobe * sp->max_ks + sp->max_kd);
+    }
+    if (scaled) w->scene = &w->scaled;
+    return QR_OK;
+}
+
 int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
              qr_Error *err)
 {
@@ -471,6 +538,7 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
     w->absorb = opt->walk == QR_WALK_ABSORB;
     w->ke_exp = ke_exponent(s);
     int rc = walk_alloc(w, err);
+    if (rc == QR_OK && !opt->no_specular) rc = walk_specular(w, err);
     if (rc == QR_OK) rc = walk_reflectance(w, &emitted, err);
     if (rc == QR_OK) rc = walk_emitters(w, emitted, err);
     if (rc == QR_OK) rc = walk_elements(w, err);
@@ -741,6 +809,29 @@ static double number_at(const qrW_Walk *w, Numbers *nb, int d)
     return qrH_hashed(w->opt->seed, nb->index, d);
 }
 
+/* Number k of the specular decisions of path index's segment seg: a hash
+   of them, so a pure function of the path as the Halton numbers are. */
+static double spec_number(const qrW_Walk *w, uint64_t index, int seg, int k)
+{
+    return qrH_hashed(w->opt->seed ^ 0x5bd1e9955bd1e995ull, index, 4 * seg + k);
+}
+
+double qrW_specular_dir(const qrW_Spec *sp, const double d[3],
+                        const double n[3], double u1, double u2, double out[3])
+{
+    double dn = d[0] * n[0] + d[1] * n[1] + d[2] * n[2], r[3];
+    for (int c = 0; c < 3; c++) r[c] = d[c] - 2 * dn * n[c];
+    if (sp->kind == QRS_MIRROR) {
+        memcpy(out, r, sizeof r);
+        return -dn;
+    }
+    double ca = pow(u1, 1 / (sp->n + 1)), sa = sqrt(fmax(0, 1 - ca * ca)), cp, sp_;
+    qrW_turn(u2, &cp, &sp_);
+    double l[3] = {sa * cp, sa * sp_, ca};
+    to_frame(r, l, out);
+    return out[0] * n[0] + out[1] * n[1] + out[2] * n[2];
+}
+
 /* A textured hit (b1, b2) on triangle tri of material m: rho(x) = Kd
    T(u, v), the survival rate q (the absorbing walk's max_c rho_c(x), the
    paper's rho_bar) and the factor rho(x) / q. 0 if the triangle has no
@@ -815,7 +906,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         record(w, rec, &ev);
     }
 
-    for (int l = 0;; l++) {
+    for (int l = 0, seg = 0;; seg++) {  /* l: diffuse reflections; seg: rays */
         qrB_Hit hit;
         /* The next direction in its frame needs no hit: computed before
            the cast, it runs alongside the cast's first steps instead of
@@ -831,7 +922,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         if (!found) {
             deposit(w, tally->escaped, power);
             if (rec) {
-                event_at(&ev, QR_PATH_ESCAPE, l, -1, x, d, power);
+                event_at(&ev, QR_PATH_ESCAPE, seg, -1, x, d, power);
                 record(w, rec, &ev);
             }
             return l;
@@ -842,18 +933,81 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
         deposit(w, tally->phi[e], power);
         if (rec) {
-            event_at(&ev, QR_PATH_HIT, l, tri, x, d, power);
+            event_at(&ev, QR_PATH_HIT, seg, tri, x, d, power);
             ev.element = e;
             ev.t = hit.t;
             for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
         }
         int32_t m = s->triangles[tri].material;
+        const qrW_Spec *sp = w->spec && w->spec[m].kind ? &w->spec[m] : NULL;
+        double sgn = d[0] * f->n[0] + d[1] * f->n[1] + d[2] * f->n[2] > 0 ? -1 : 1;
+        for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];  /* toward d's side */
+        if (sp) {
+            /* [Kel96] 3.2: a random decision between the specular and the
+               diffuse reflection; a specular segment lengthens the path,
+               takes no number of the sequence and is no reflection of the
+               schedule. The absorbing walk's survival by the index comes
+               first, with the surface's whole reflectance q. */
+            const double *kd = s->materials[m].kd, *ks = s->materials[m].ks;
+            if (seg + 1 >= QR_MAX_REFLECTIONS || (w->absorb && l == j) ||
+                (!w->absorb && seg - l >= QRW_SPEC_CAP)) {
+                double left[3];
+                for (int c = 0; c < 3; c++) left[c] = power[c] * (kd[c] + ks[c]);
+                deposit(w, tally->truncated, left);
+                record(w, rec, &ev);
+                return l;
+            }
+            if (w->absorb) {
+                budget *= sp->q;
+                if (!((double)i + 0.5 < budget)) {
+                    record(w, rec, &ev);
+                    return l;  /* absorbed here */
+                }
+            }
+            if (spec_number(w, nb->index, seg, 0) < sp->ps) {
+                /* The paper's walk: a roulette of rate q for the segment. */
+                double dir[3], cs = 0;
+                if (w->absorb || spec_number(w, nb->index, seg, 1) < sp->q)
+                    cs = qrW_specular_dir(sp, d, n, spec_number(w, nb->index, seg, 2),
+                                      spec_number(w, nb->index, seg, 3), dir);
+                if (!(cs > 0)) {  /* absorbed, or the lobe below the surface */
+                    record(w, rec, &ev);
+                    return l;
+                }
+                /* w *= Ks (lobe_max cos) / (q ps): Ks / max Ks (times cos
+                   for a lobe), at most 1. */
+                double g = sp->kind == QRS_GLOSSY ? cs : 1;
+                for (int c = 0; c < 3; c++) power[c] *= ks[c] / sp->max_ks * g;
+                if (rec) {
+                    ev.reflected = 1;
+                    memcpy(ev.after, power, sizeof ev.after);
+                    record(w, rec, &ev);
+                }
+                if (power[0] == 0 && power[1] == 0 && power[2] == 0) return l;
+                ray_origin(s, tri, hit.b1, hit.b2, x);
+                memcpy(d, dir, sizeof dir);
+                continue;
+            }
+        }
         const double *rho = s->materials[m].kd, *at = w->atten[m];
         double q = w->surv[m], rho_x[3], at_x[3];
         if (w->textured[m] &&
             texture_at(w, tri, m, hit.b1, hit.b2, rho_x, &q, at_x)) {
             rho = rho_x;  /* rho(x) = Kd T(u, v) [Kel96] section 5 */
             at = at_x;
+        }
+        double rho_s[3], at_s[3];
+        if (sp) {
+            /* The diffuse branch, of probability 1 - ps: the absorbing
+               walk's survival is decided (q 1 here), w *= rho / max Kd;
+               the paper's, rho' = rho / (1 - ps) and w *= rho' / rho_bar. */
+            for (int c = 0; c < 3; c++) {
+                rho_s[c] = w->absorb ? rho[c] : rho[c] / (1 - sp->ps);
+                at_s[c] = w->absorb ? rho[c] / sp->max_kd : rho_s[c] / w->rho_bar;
+            }
+            rho = rho_s;
+            at = at_s;
+            q = w->absorb ? 1 : w->rho_bar;
         }
         if (w->absorb ? l == j : w->lost[l] != 0) {
             /* rho w goes on from here; what no later path stands for. */
@@ -891,9 +1045,8 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         /* Reflect into the hemisphere the particle came from, with
            (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
         ray_origin(s, tri, hit.b1, hit.b2, x);
-        double sgn = d[0] * f->n[0] + d[1] * f->n[1] + d[2] * f->n[2] > 0 ? -1 : 1;
-        for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];
         to_frame(n, next, d);
+        l++;
     }
 }
 

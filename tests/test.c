@@ -2748,6 +2748,168 @@ static void test_meshes(void)
     qr_solution_free(sol);
 }
 
+/* ---- 11b4. Specular reflection ([Kel96] 3.2) -------------------------------------- */
+
+static char *file_text(const char *path)
+{
+    char *d;
+    size_t n;
+    return qr_read_file(NULL, path, &d, &n) ? NULL : d;
+}
+
+/* (a) The mirror furnace: scenes/furnace.obj's closed room, every surface
+   Le = 1, Kd = 0.3 and a mirror Ks = 0.4 (illum 3). The radiance is Le / (1
+   - 0.3 - 0.4) everywhere, so the table's diffuse L = Le + Kd Le / 0.3 = 2
+   on every element; both walks. (d) --no-specular gives the table of the
+   same room without Ks, bit for bit. */
+static void test_mirror_furnace(void)
+{
+    char *obj = file_text("scenes/furnace.obj");
+    if (!obj) {
+        CHECK(0, "scenes/furnace.obj");
+        return;
+    }
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(obj, "newmtl glow\nKd 0.3 0.3 0.3\nKs 0.4 0.4 0.4\n"
+                                 "illum 3\nKe 1 1 1\n", &rc, &err);
+    qr_Scene *plain = parse_textured(obj, "newmtl glow\nKd 0.3 0.3 0.3\nKe 1 1 1\n",
+                                     &rc, &err);
+    for (int walk = 0; s && walk < 2; walk++) {
+        qr_Options opt = qr_options_default();
+        opt.walk = (qr_Walk)walk;
+        opt.paths = quick ? 200000 : 1000000;
+        qr_Solution *sol = NULL;
+        if (qr_solve(&sol, s, &opt, &err) != QR_OK) {
+            CHECK(0, "mirror furnace: %s", err.message);
+            continue;
+        }
+        double mean = 0, worst = 0;
+        for (size_t e = 0; e < sol->nelements; e++) {
+            mean += sol->elements[e].L[0] / (double)sol->nelements;
+            worst = fmax(worst, fabs(sol->elements[e].L[0] / 2 - 1));
+        }
+        printf("mirror furnace, %s walk, N = %llu: mean L %.6f (exact 2), worst "
+               "element %.2f%%\n", qr_walk_name(opt.walk),
+               (unsigned long long)opt.paths, mean, 100 * worst);
+        CHECK(sol->specular && fabs(mean / 2 - 1) < 1e-3 && worst < (quick ? 0.06 : 0.04),
+              "mirror furnace (%s): mean %.6f, worst %.4f", qr_walk_name(opt.walk),
+              mean, worst);
+        qr_solution_free(sol);
+    }
+    qr_Options opt = qr_options_default();
+    opt.paths = 100000;
+    qr_Solution *a = NULL, *b = NULL;
+    opt.no_specular = 1;
+    if (s && plain && qr_solve(&a, s, &opt, &err) == QR_OK) {
+        opt.no_specular = 0;
+        qr_solve(&b, plain, &opt, &err);
+    }
+    int same = a && b && !a->specular && !b->specular && a->rays == b->rays &&
+               a->rho_bar == b->rho_bar;
+    for (size_t e = 0; same && e < a->nelements; e++)
+        same = !memcmp(a->elements[e].phi, b->elements[e].phi, sizeof a->elements[e].phi) &&
+               !memcmp(a->elements[e].L, b->elements[e].L, sizeof a->elements[e].L);
+    CHECK(same, "--no-specular differs from the room without Ks");
+    qr_solution_free(a);
+    qr_solution_free(b);
+    qr_scene_free(s);
+    qr_scene_free(plain);
+    free(obj);
+}
+
+/* (b) A form factor seen in a mirror: an emitting unit square and a black
+   one side by side (gap 0.5) at y = 1, both facing down onto a mirror floor
+   (Ks 0.9, illum 3) at y = 0; the receiver sees the emitter only in the
+   mirror, so its power is 0.9 P F, F the form factor from the emitter's
+   image (y = -1, facing up) to the receiver: parallel unit squares at
+   distance 2, offset 1.5. F by the midpoint rule in four dimensions. */
+static void test_mirror_form_factor(void)
+{
+    const char *obj =
+        "mtllib x.mtl\nusemtl lamp\nv 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nf 1 2 3 4\n"
+        "usemtl black\nv 1.5 1 0\nv 2.5 1 0\nv 2.5 1 1\nv 1.5 1 1\nf 5 6 7 8\n"
+        "usemtl mirror\nv -20 0 -20\nv -20 0 20\nv 20 0 20\nv 20 0 -20\nf 9 10 11 12\n";
+    const char *mtl = "newmtl lamp\nKd 0 0 0\nKe 1 1 1\nnewmtl black\nKd 0 0 0\n"
+                      "newmtl mirror\nKd 0 0 0\nKs 0.9 0.9 0.9\nillum 3\n";
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(obj, mtl, &rc, &err);
+    qr_Options opt = qr_options_default();
+    opt.paths = quick ? 200000 : 1000000;
+    qr_Solution *sol = NULL;
+    if (!s || qr_solve(&sol, s, &opt, &err) != QR_OK) {
+        CHECK(0, "mirror form factor: %s", err.message);
+        qr_scene_free(s);
+        return;
+    }
+    int K = 40;
+    double F = 0;
+    for (int a = 0; a < K; a++)
+        for (int b = 0; b < K; b++)
+            for (int c = 0; c < K; c++)
+                for (int d = 0; d < K; d++) {
+                    double dx = 1.5 + (c + 0.5) / K - (a + 0.5) / K,
+                           dz = (d + 0.5) / K - (b + 0.5) / K, h = 2;
+                    double r2 = dx * dx + dz * dz + h * h;
+                    F += h * h / (3.14159265358979323846 * r2 * r2);
+                }
+    F /= (double)K * K * K * K;
+    double want = 0.9 * 3.14159265358979323846 * F;
+    double got = sol->elements[2].phi[0] + sol->elements[3].phi[0];
+    printf("mirror form factor: F = %.6f; receiver phi %.6f, 0.9 pi F = %.6f "
+           "(%+.3f%%), N = %llu\n", F, got, want, 100 * (got / want - 1),
+           (unsigned long long)opt.paths);
+    CHECK(fabs(got / want - 1) < (quick ? 0.03 : 0.01), "mirror form factor: %g "
+          "vs %g", got, want);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+}
+
+/* (c) The glossy lobe's sampling: for incidence angles 0 to 80 degrees
+   and exponents 1, 10, 40, the mean sample weight (n + 2) / (n + 1) cos
+   over a 400 x 400 lattice of (u1, u2) against the lobe's albedo
+   integrated independently in spherical coordinates, the integral of
+   (n + 2) / (2 pi) cos^n alpha cos theta over the upper hemisphere. At
+   normal incidence that is 1 exactly. */
+static void test_glossy_lobe(void)
+{
+    static const double ns[3] = {1, 10, 40}, deg[4] = {0, 30, 60, 80};
+    double worst = 0;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 4; b++) {
+            double n = ns[a], ti = deg[b] * 3.14159265358979323846 / 180;
+            qrW_Spec sp = {QRS_GLOSSY, n, 1, 1, 1, 0};
+            double d[3] = {sin(ti), -cos(ti), 0}, nrm[3] = {0, 1, 0}, r[3] = {sin(ti), cos(ti), 0};
+            double mean = 0, out[3];
+            int L = 400;
+            for (int i = 0; i < L; i++)
+                for (int j = 0; j < L; j++) {
+                    double cs = qrW_specular_dir(&sp, d, nrm, (i + 0.5) / L, (j + 0.5) / L, out);
+                    if (cs > 0) mean += (n + 2) / (n + 1) * cs;
+                }
+            mean /= (double)L * L;
+            double albedo = 0;
+            int T = 600, P = 1200;
+            for (int i = 0; i < T; i++)
+                for (int j = 0; j < P; j++) {
+                    double th = (i + 0.5) / T * 3.14159265358979323846 / 2,
+                           ph = (j + 0.5) / P * 2 * 3.14159265358979323846;
+                    double w[3] = {sin(th) * cos(ph), cos(th), sin(th) * sin(ph)};
+                    double ca = w[0] * r[0] + w[1] * r[1] + w[2] * r[2];
+                    if (ca > 0)
+                        albedo += (n + 2) / (2 * 3.14159265358979323846) * pow(ca, n) *
+                                  cos(th) * sin(th);
+                }
+            albedo *= (3.14159265358979323846 / 2 / T) * (2 * 3.14159265358979323846 / P);
+            worst = fmax(worst, fabs(mean - albedo));
+            if (b == 0) CHECK(fabs(albedo - 1) < 2e-3, "lobe %g: albedo at 0 %g", n, albedo);
+            CHECK(fabs(mean - albedo) < 3e-3, "lobe n %g at %g deg: sampled %.5f, "
+                  "integrated %.5f", n, deg[b], mean, albedo);
+        }
+    printf("glossy lobe: sampled albedo within %.1e of the integrated one\n", worst);
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -4154,6 +4316,9 @@ int main(void)
         {"textured_picture", test_textured_picture},
         {"textured_emitter", test_textured_emitter},
         {"meshes", test_meshes},
+        {"mirror_furnace", test_mirror_furnace},
+        {"mirror_form_factor", test_mirror_form_factor},
+        {"glossy_lobe", test_glossy_lobe},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
