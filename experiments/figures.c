@@ -8,7 +8,9 @@
    - the lamp's edge at --aa 3, samples averaged as radiance (before) and
      as the display shows them (after, qr_RenderOptions.display), cut out
      and enlarged 6 times;
-   - the textured Cornell box (scenes/cornell-checker.obj).
+   - the textured Cornell box (scenes/cornell-checker.obj);
+   - glossy blocks and a mirror floor (scenes/cornell-specular.obj), with
+     and without --no-specular, at one exposure.
 
    Writes PPM files; the Makefile turns them into PNG (tools/ppm2png.py). */
 #include <math.h>
@@ -40,16 +42,23 @@ static qr_Scene *load(const char *path)
     return s;
 }
 
-static qr_Solution *solve(const qr_Scene *s, uint64_t n, double *seconds)
+static qr_Solution *solve_opt(const qr_Scene *s, uint64_t n, int no_specular,
+                              double *seconds)
 {
     qr_Solution *sol;
     qr_Error err;
     qr_Options opt = qr_options_default();
     opt.paths = n;
+    opt.no_specular = no_specular;
     double t0 = qrU_seconds();
     if (qr_solve(&sol, s, &opt, &err) != QR_OK) die(err.message);
     *seconds = qrU_seconds() - t0;
     return sol;
+}
+
+static qr_Solution *solve(const qr_Scene *s, uint64_t n, double *seconds)
+{
+    return solve_opt(s, n, 0, seconds);
 }
 
 /* Renders sol from cam (aa, display, the exposure: NaN for automatic) and
@@ -228,6 +237,29 @@ static void lamp_and_texture(const char *scenes)
     qr_scene_free(s);
 }
 
+/* ---- Specular surfaces ([Kel96] 3.2) --------------------------------------------- */
+
+static void specular(const char *scenes)
+{
+    char path[512];
+    double ts, tr, ts2;
+    snprintf(path, sizeof path, "%s/cornell-specular.obj", scenes);
+    fprintf(md, "\n## Glossy blocks and a mirror floor\n\n");
+    qr_Scene *s = load(path);
+    qr_Camera cam = camera(278, 273, -800, 278, 273, 0, 39.3, 512, 512);
+    qr_Solution *sol = solve(s, 4000000, &ts);
+    double stops = picture(sol, s, &cam, 3, 1, NAN, "cornell-specular", &tr);
+    qr_Solution *diffuse = solve_opt(s, 4000000, 1, &ts2);
+    picture(diffuse, s, &cam, 3, 1, stops, "cornell-specular-off", NULL);
+    fprintf(md, "\n4 x 10^6 paths, 512x512 at --aa 3, both at exposure %+.2f: "
+                "`cornell-specular.png` (solve %.2f s) and the same scene with "
+                "`--no-specular` (`cornell-specular-off.png`, %.2f s).\n",
+            stops, ts, ts2);
+    qr_solution_free(sol);
+    qr_solution_free(diffuse);
+    qr_scene_free(s);
+}
+
 int main(int argc, char **argv)
 {
     const char *scenes = "scenes";
@@ -247,6 +279,7 @@ int main(int argc, char **argv)
     figure6(scenes);
     figure5(scenes);
     lamp_and_texture(scenes);
+    specular(scenes);
     fclose(md);
     return 0;
 }

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Writes scenes/cornell-checker.obj, its MTL and scenes/checker.png: the
 Cornell box of scenes/cornell.obj with a checkered floor, the textured scene
-of the README. The PNG is made with Python's zlib and struct: 8 x 8 squares
+of the README; and scenes/cornell-specular.obj and its MTL: the box with
+glossy blocks (Ks 0.25, Ns 30) and a mirror floor (illum 3, Ks 0.6), the
+specular scene of the README. The PNG is made with Python's zlib and struct: 8 x 8 squares
 of 32 texels, 8-bit sRGB codes of the linear reflectances 0.75 (cream) and
 0.12 (slate blue). Run from the repository root:
 python3 tools/mktextured.py"""
@@ -54,3 +56,24 @@ open('scenes/cornell-checker.obj', 'w').write('\n'.join(out) + '\n')
 mtl = open('scenes/cornell.mtl').read()
 mtl += '\nnewmtl floor\nKd 1 1 1\nKe 0 0 0\nmap_Kd checker.png\n'
 open('scenes/cornell-checker.mtl', 'w').write(mtl)
+
+# The specular box: the blocks glossy, the floor a mirror.
+out, group = [], None
+for line in open('scenes/cornell.obj'):
+    line = line.rstrip('\n')
+    if line.startswith('# cornell:'):
+        line = '# cornell-specular: the Cornell box of cornell.obj, glossy blocks and a mirror floor (tools/mktextured.py)'
+    elif line.startswith('mtllib'):
+        line = 'mtllib cornell-specular.mtl'
+    elif line.startswith('g '):
+        group = line[2:]
+    elif line == 'usemtl white' and group == 'floor':
+        line = 'usemtl mirror'
+    elif line == 'usemtl white' and group in ('short_block', 'tall_block'):
+        line = 'usemtl glossy'
+    out.append(line)
+open('scenes/cornell-specular.obj', 'w').write('\n'.join(out) + '\n')
+mtl += ''
+open('scenes/cornell-specular.mtl', 'w').write(open('scenes/cornell.mtl').read() +
+    '\nnewmtl glossy\nKd 0.5 0.49 0.47\nKs 0.25 0.25 0.25\nNs 30\nillum 2\n'
+    '\nnewmtl mirror\nKd 0.2 0.2 0.2\nKs 0.6 0.6 0.6\nillum 3\n')
