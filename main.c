@@ -77,6 +77,9 @@ static const char *usage_text2 =
     "                    mesh for a 3D viewer if it ends in .ply (binary PLY)\n"
     "                    or .gltf / .glb (glTF 2.0), vertex colours at the\n"
     "                    exposure and the radiance as floats\n"
+    "  --particles FILE  the particle cloud: every deposit (where, whence,\n"
+    "                    power, path, reflection), 76 bytes each, in path\n"
+    "                    order (traced again on one thread after the solve)\n"
     "  --preview-every K trace paths N-1 down to 0 and rewrite the picture\n"
     "                    every K paths (the paper's figure 5)\n"
     "\n"
@@ -107,7 +110,7 @@ static const char *usage_text2 =
 typedef struct Cli {
     qr_Options opt;
     qr_RenderOptions ropt;
-    const char *scene, *elements, *image;
+    const char *scene, *elements, *image, *particles;
     const qr_Scene *loaded;  /* the scene, once read: its textures */
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
@@ -461,6 +464,12 @@ static int set_flat(Cli *c, const char *v)
     return 0;
 }
 
+static int set_particles(Cli *c, const char *v)
+{
+    c->particles = v;
+    return 0;
+}
+
 static int set_no_specular(Cli *c, const char *v)
 {
     (void)v;
@@ -499,6 +508,7 @@ static const Option options[] = {
     {"--replicas", 1, set_replicas},
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},
+    {"--particles", 1, set_particles},
     {"--preview-every", 1, set_preview}, {"--size", 1, set_size},
     {"--eye", 1, set_eye},          {"--at", 1, set_at},
     {"--up", 1, set_up},            {"--fov", 1, set_fov},
@@ -588,8 +598,9 @@ static int same_file(const char *a, const char *b)
 /* 2 (usage) if an output is one of the inputs or the other output. */
 static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
 {
-    const char *out[2] = {c->elements, c->image};
-    for (int k = 0; k < 2; k++) {
+    const char *out[3] = {c->elements, c->image, c->particles};
+    static const char *const flag[3] = {"--elements", "-o", "--particles"};
+    for (int k = 0; k < 3; k++) {
         if (!out[k] || !strcmp(out[k], "-")) continue;
         for (size_t i = 0; i < n; i++)
             if (same_file(out[k], inputs[i])) {
@@ -598,11 +609,18 @@ static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
                 return 2;
             }
     }
-    if (out[0] && out[1] && strcmp(out[0], "-") && same_file(out[0], out[1])) {
-        fprintf(stderr, "qmcrad: --elements '%s' and -o '%s' are the same file\n",
-                out[0], out[1]);
-        return 2;
-    }
+    for (int a = 0; a < 3; a++)
+        for (int b = a + 1; b < 3; b++)
+            if (out[a] && out[b] && (strcmp(out[a], "-") ? same_file(out[a], out[b])
+                                                         : !strcmp(out[b], "-"))) {
+                if (!strcmp(out[a], "-"))
+                    fprintf(stderr, "qmcrad: %s - and %s - would both write to "
+                            "standard output\n", flag[b], flag[a]);
+                else
+                    fprintf(stderr, "qmcrad: %s '%s' and %s '%s' are the same "
+                            "file\n", flag[a], out[a], flag[b], out[b]);
+                return 2;
+            }
     return 0;
 }
 
@@ -610,8 +628,8 @@ static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
    exist or is not writable, a link or device that is not writable. */
 static int outputs_writable(const Cli *c)
 {
-    const char *out[2] = {c->elements, c->image};
-    for (int k = 0; k < 2; k++) {
+    const char *out[3] = {c->elements, c->image, c->particles};
+    for (int k = 0; k < 3; k++) {
         const char *p = out[k];
         struct stat st;
         if (!p || !strcmp(p, "-")) continue;
@@ -758,6 +776,20 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
         return 1;
     }
     if (c->image && render_and_save(c, sol, stops) != QR_OK) return 1;
+    if (c->particles) {
+        /* The cloud is traced again, in path order: it can take a while. */
+        stage = "writing the particle cloud";
+        qr_Options po = c->opt;
+        po.progress = NULL;
+        double t0 = now();
+        if (qr_particles_save(c->loaded, &po, c->particles, &err) != QR_OK) {
+            fprintf(stderr, "%s\n", err.message);
+            return 1;
+        }
+        if (!c->quiet)
+            fprintf(stderr, "qmcrad: wrote the particle cloud %s in %.2f s\n",
+                    c->particles, now() - t0);
+    }
     if (interrupted) {
         fprintf(stderr, "qmcrad: interrupted by signal %d after the outputs "
                         "were written complete\n", (int)interrupted);

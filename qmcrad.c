@@ -488,8 +488,26 @@ int qr_solve(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
                               : solve_one(out, s, opt, err);
 }
 
-int qr_trace_path(const qr_Scene *s, const qr_Options *opt, uint64_t i,
-                  qr_PathFn fn, void *ud, qr_Error *err)
+/* The path's index into every event (qr_trace_paths). */
+typedef struct Indexed {
+    qr_PathFn fn;
+    void *ud;
+    uint64_t path;
+} Indexed;
+
+static void indexed(void *ud, const qr_PathEvent *ev)
+{
+    Indexed *x = ud;
+    qr_PathEvent e = *ev;
+    e.path = x->path;
+    x->fn(x->ud, &e);
+}
+
+/* Paths begin .. end-1 one by one; with strict, a path never traced is an
+   error, else skipped. */
+static int trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
+                       uint64_t end, int strict, int coords, qr_PathFn fn, void *ud,
+                       qr_Error *err)
 {
     qrW_Walk w;
     qrW_Tally t = {0}, scratch = {0};
@@ -497,21 +515,33 @@ int qr_trace_path(const qr_Scene *s, const qr_Options *opt, uint64_t i,
     int rc;
     if ((rc = qrS_validate(s, err)) != QR_OK) return rc;
     if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
-    if (i >= opt->paths)
-        return qrU_error(err, QR_EINPUT, "path %llu of %llu: no such path",
-                         (unsigned long long)i, (unsigned long long)opt->paths);
+    if (end > opt->paths || begin > end)
+        return qrU_error(err, QR_EINPUT, "paths %llu .. %llu of %llu: no such paths",
+                         (unsigned long long)begin, (unsigned long long)end,
+                         (unsigned long long)opt->paths);
     if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
     double *v = QR_MALLOC((size_t)qrW_numbers_max(&w) * sizeof *v);
     t.phi = qrU_calloc(w.nelements + 1, sizeof *t.phi);
     scratch.phi = qrU_calloc(w.nelements + 1, sizeof *scratch.phi);
-    if (!v || !t.phi || !scratch.phi || qrH_init(&h, &w.halton, w.dims)) {
+    if (!v || !t.phi || !scratch.phi || qrH_init(&h, &w.halton, w.dims))
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-    } else {
-        qrW_Recorder rec = {fn, ud, 0};
-        if (qrW_trace_one(&w, &t, &scratch, &h, v, i, &rec) < 0)
+    Indexed x = {fn, ud, 0};
+    qrW_Recorder rec = {indexed, &x, coords ? 0 : -1};
+    for (uint64_t i = begin; rc == QR_OK && i < end; i++) {
+        x.path = i;
+        if (qrW_trace_one(&w, &t, &scratch, &h, v, i, &rec) < 0 && strict)
             rc = qrU_error(err, QR_EINPUT, "%s: path %llu is one of the %llu "
                            "the scheduler never traces", s->name,
                            (unsigned long long)i, (unsigned long long)w.untraced);
+        /* The tallies are scratch here: keep their sums from growing. */
+        if ((i - begin) % 4096 == 4095) {
+            memset(t.phi, 0, w.nelements * sizeof *t.phi);
+            memset(scratch.phi, 0, w.nelements * sizeof *scratch.phi);
+            if (opt->progress && opt->progress(opt->progress_ud, i + 1 - begin, end - begin))
+                rc = qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu "
+                               "paths", s->name, (unsigned long long)(i + 1 - begin),
+                               (unsigned long long)(end - begin));
+        }
     }
     qrH_free(&h);
     QR_FREE(v);
@@ -519,6 +549,21 @@ int qr_trace_path(const qr_Scene *s, const qr_Options *opt, uint64_t i,
     QR_FREE(scratch.phi);
     qrW_free(&w);
     return rc;
+}
+
+int qr_trace_path(const qr_Scene *s, const qr_Options *opt, uint64_t i,
+                  qr_PathFn fn, void *ud, qr_Error *err)
+{
+    if (i >= opt->paths)
+        return qrU_error(err, QR_EINPUT, "path %llu of %llu: no such path",
+                         (unsigned long long)i, (unsigned long long)opt->paths);
+    return trace_paths(s, opt, i, i + 1, 1, 1, fn, ud, err);
+}
+
+int qr_trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
+                   uint64_t end, qr_PathFn fn, void *ud, qr_Error *err)
+{
+    return trace_paths(s, opt, begin, end, 0, 0, fn, ud, err);
 }
 
 void qr_solution_free(qr_Solution *sol)

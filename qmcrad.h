@@ -382,6 +382,7 @@ typedef struct qr_PathEvent {
     double power[3];         /* START: w_0; HIT: the deposit; ESCAPE: lost */
     int reflected;           /* HIT: 1 if the path goes on, with weight */
     double after[3];         /* w rho / q (paper: w rho / rho_bar, (3.3)) */
+    uint64_t path;           /* the path's index i */
 } qr_PathEvent;
 typedef void (*qr_PathFn)(void *ud, const qr_PathEvent *ev);
 /* Traces path i of the N-path solution opt describes, alone, calling fn
@@ -390,7 +391,23 @@ typedef void (*qr_PathFn)(void *ud, const qr_PathEvent *ev);
    options, i >= N, or a path the scheduler never traces; QR_ENOMEM. */
 QR_API int qr_trace_path(const qr_Scene *scene, const qr_Options *opt,
                          uint64_t i, qr_PathFn fn, void *ud, qr_Error *err);
+/* The same for paths begin .. end-1 in order, on one walk (one BVH), the
+   paths the scheduler never traces skipped: the particle cloud of [Kel96]
+   section 5 (qmcrad --particles), the same events whatever the threads of
+   a solve, but START's ncoords 0 (its numbers are not told). QR_OK;
+   QR_EINPUT (a bad scene or options, end > N, begin > end), QR_ENOMEM,
+   or QR_ESTOPPED if opt->progress asked to stop (it is called every 4096
+   paths). */
+QR_API int qr_trace_paths(const qr_Scene *scene, const qr_Options *opt,
+                          uint64_t begin, uint64_t end, qr_PathFn fn, void *ud,
+                          qr_Error *err);
 
+/* Writes the particle cloud of the N-path solve opt describes (README,
+   "The particle cloud"): every deposit in path order, traced again on one
+   thread (qr_trace_paths), so the same bytes for any opt->threads. Written
+   like the table. QR_OK, or the error of qr_trace_paths or QR_EIO. */
+QR_API int qr_particles_save(const qr_Scene *scene, const qr_Options *opt,
+                             const char *path, qr_Error *err);
 /* Writes the element table (README, "The element table"). A regular file
    is written to a temporary file beside it and renamed into place; "-" is
    standard output. QR_OK, or QR_EIO with the message (the file is then

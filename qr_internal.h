@@ -168,6 +168,9 @@ int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err);
 /* Closes and commits; QR_EIO if any write, the close or the rename failed
    (the temporary file is then removed, the target left as it was). */
 int qrU_out_close(qrU_Out *o, qr_Error *err);
+/* Closes without committing: the temporary file is removed (a file
+   written in place keeps what was written). */
+void qrU_out_abort(qrU_Out *o);
 
 /* ---- inflate.c: gzip files ------------------------------------------------ */
 
@@ -618,7 +621,9 @@ void qrW_free(qrW_Walk *w);
 typedef struct qrW_Recorder {
     qr_PathFn fn;
     void *ud;
-    int ncoords;             /* the numbers the path uses; 0: 2j + 4 */
+    int ncoords;             /* the numbers the path uses; 0: 2j + 4;
+                                -1: not told (START has none), so the
+                                absorbing walk traces the path once */
 } qrW_Recorder;
 /* The specular direction at a hit (walk.c): the mirror image r of the
    unit direction d about the unit normal n (on the side d came from), or

@@ -308,6 +308,17 @@ int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err)
     return QR_OK;
 }
 
+void qrU_out_abort(qrU_Out *o)
+{
+    qrU_locale_end(&o->locale);
+    if (o->f != stdout) fclose(o->f);
+    o->f = NULL;
+    if (o->tmp) unlink(o->tmp);
+    QR_FREE(o->path);
+    QR_FREE(o->tmp);
+    o->path = o->tmp = NULL;
+}
+
 int qrU_out_close(qrU_Out *o, qr_Error *err)
 {
     qrU_locale_end(&o->locale);

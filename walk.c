@@ -902,7 +902,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         event_at(&ev, QR_PATH_START, 0, tri, x, d, power);
         ev.emitter = k;
         ev.coords = v;
-        ev.ncoords = rec->ncoords > 0 ? rec->ncoords : 2 * j + 4;
+        ev.ncoords = rec->ncoords > 0 ? rec->ncoords : rec->ncoords < 0 ? 0 : 2 * j + 4;
         record(w, rec, &ev);
     }
 
@@ -1094,6 +1094,11 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
         if (!w->absorb) {
             Numbers nb = {v, 2 * j + 4, index, path_numbers(w, h, v, i, 2 * j + 4)};
             made = trace_path_rec(w, t, &nb, j, i, rec);
+        } else if (rec && rec->ncoords < 0) {
+            /* Its numbers not told (the particle cloud): traced once, the
+               deeper numbers computed as needed, as in the bulk walk. */
+            Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
+            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec);
         } else {
             /* Every number it may use, then the path once unheard, to
                learn how many it uses, then heard. */

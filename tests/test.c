@@ -2910,6 +2910,72 @@ static void test_glossy_lobe(void)
     printf("glossy lobe: sampled albedo within %.1e of the integrated one\n", worst);
 }
 
+/* The particle cloud (qmcrad --particles): the same bytes at -j 1 and -j
+   2; its header's count the records'; the power of its records summed per
+   triangle the table's phi, to half the fixed-point unit a deposit; the
+   Python reader agrees (where python3 is); an output clash refused. */
+static void test_particles(void)
+{
+    char cmd[1600];
+    const char *p1 = in_tmp("p1.bin"), *p2 = in_tmp("p2.bin"), *tab = in_tmp("p.el");
+    snprintf(cmd, sizeof cmd, "./qmcrad -q -n 20000 -j 1 --elements '%s' --particles '%s' "
+             "scenes/cornell.obj && ./qmcrad -q -n 20000 -j 2 --particles '%s' "
+             "scenes/cornell.obj", tab, p1, p2);
+    CHECK(system(cmd) == 0, "particles: %s", cmd);
+    char *a = NULL, *b = NULL;
+    size_t na = 0, nb = 0;
+    qr_read_file(NULL, p1, &a, &na);
+    qr_read_file(NULL, p2, &b, &nb);
+    CHECK(a && b && na == nb && !memcmp(a, b, na), "particles: -j 1 and -j 2 differ");
+    qr_Solution *sol = NULL;
+    qr_Error err;
+    const char *end = a ? strstr(a, "\nend\n") : NULL, *cnt = a ? strstr(a, "particles: ") : NULL;
+    if (end && cnt && qr_solution_load(&sol, tab, &err) == QR_OK) {
+        const unsigned char *r = (const unsigned char *)end + 5;
+        size_t count = (na - (size_t)(r - (const unsigned char *)a)) / 76;
+        CHECK(strtoull(cnt + 11, NULL, 10) == count && count > 20000 &&
+              (na - (size_t)(r - (const unsigned char *)a)) % 76 == 0,
+              "particles: header count %s vs %zu records", cnt + 11, count);
+        double (*sum)[3] = calloc(sol->nelements, sizeof *sum);
+        size_t *hits = calloc(sol->nelements, sizeof *hits), bad = 0;
+        for (size_t k = 0; k < count; k++, r += 76) {
+            uint32_t tri = le32_at(r + 68);
+            if (tri >= sol->nelements) { bad++; continue; }
+            for (int c = 0; c < 3; c++) {
+                double v;
+                uint64_t bits = (uint64_t)le32_at(r + 36 + 8 * c) |
+                                (uint64_t)le32_at(r + 40 + 8 * c) << 32;
+                memcpy(&v, &bits, 8);
+                sum[tri][c] += v;
+            }
+            hits[tri]++;
+        }
+        for (size_t e = 0; e < sol->nelements; e++)
+            for (int c = 0; c < 3; c++)
+                bad += fabs(sum[e][c] - sol->elements[e].phi[c]) >
+                       hits[e] * sol->unit * 0.5 + fabs(sol->elements[e].phi[c]) * 1e-8;
+        CHECK(bad == 0, "particles: %zu triangles' sums differ from phi", bad);
+        free(sum);
+        free(hits);
+        qr_solution_free(sol);
+    } else {
+        CHECK(0, "particles: no header or table");
+    }
+    free(a);
+    free(b);
+    if (system("python3 -c 'import struct' >/dev/null 2>&1") == 0) {
+        snprintf(cmd, sizeof cmd, "python3 tools/particles.py '%s' --check '%s' >/dev/null", p1, tab);
+        CHECK(system(cmd) == 0, "particles: tools/particles.py --check fails");
+    }
+    snprintf(cmd, sizeof cmd, "./qmcrad -q -n 10 --elements '%s' --particles '%s' "
+             "scenes/cornell.obj 2>/dev/null", tab, tab);
+    int rc = system(cmd);
+    CHECK(WIFEXITED(rc) && WEXITSTATUS(rc) == 2, "particles = elements accepted");
+    remove(p1);
+    remove(p2);
+    remove(tab);
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -4319,6 +4385,7 @@ int main(void)
         {"mirror_furnace", test_mirror_furnace},
         {"mirror_form_factor", test_mirror_form_factor},
         {"glossy_lobe", test_glossy_lobe},
+        {"particles", test_particles},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
