@@ -20,7 +20,8 @@
 
        main.c                  the command line (public API only)
        table.c  compare.c      the element table, written and read; two
-                               solutions' difference (qmcrad diff)
+       particles.c             solutions' difference (qmcrad diff); the
+                               particle cloud
        qmcrad.c                qr_solve, its threads, replicas, one traced path
        walk.c                  the scene's quantities, the scheduler, a path
        mesh.c                  a solution as PLY or glTF, for 3D viewers
