@@ -2866,6 +2866,105 @@ static void test_mirror_form_factor(void)
     qr_scene_free(s);
 }
 
+/* The glossy furnace, solved independently. Inside a sphere every chord
+   meets both ends at the same angle to the normal, so with Le = 1 on every
+   surface the radiance at every point depends on the polar angle alone and
+   L(theta_o) = Le + int f(w_i, w_o) L(theta_i) cos theta_i dw_i, one
+   dimension: discretized in theta (64 bins) and the azimuth (256), the
+   kernel of f = Kd / pi + the normalized Phong lobe Ks (n + 2) / (2 pi)
+   cos^n alpha (alpha from the mirror direction, cut at the horizon), and
+   iterated to its fixed point. The table's L is the diffuse part, Le + Kd
+   E / pi with E = int L cos. The walk on a 5120-triangle icosphere (its
+   facets bend the chords a little) against it. */
+static void glossy_furnace(double n, qr_Walk walk);
+
+static double glossy_sphere_reference(double kd, double ks, double n)
+{
+    enum { T = 64, P = 256 };
+    static double K[T][T], L[T], Ln[T];
+    const double pi = 3.14159265358979323846, dt = pi / 2 / T, dp = 2 * pi / P;
+    for (int o = 0; o < T; o++) {
+        double to = (o + 0.5) * dt;
+        for (int i = 0; i < T; i++) {
+            double ti = (i + 0.5) * dt, sum = 0;
+            for (int p = 0; p < P; p++) {
+                double ph = (p + 0.5) * dp;
+                double ca = cos(ti) * cos(to) - sin(ti) * sin(to) * cos(ph);
+                sum += kd / pi + (ca > 0 ? ks * (n + 2) / (2 * pi) * pow(ca, n) : 0);
+            }
+            K[o][i] = sum * dp * cos(ti) * sin(ti) * dt;
+        }
+    }
+    for (int o = 0; o < T; o++) L[o] = 1;
+    for (int it = 0; it < 400; it++) {
+        for (int o = 0; o < T; o++) {
+            Ln[o] = 1;
+            for (int i = 0; i < T; i++) Ln[o] += K[o][i] * L[i];
+        }
+        memcpy(L, Ln, sizeof L);
+    }
+    double E = 0;
+    for (int i = 0; i < T; i++) {
+        double ti = (i + 0.5) * dt;
+        E += L[i] * cos(ti) * sin(ti) * dt * 2 * pi;
+    }
+    return 1 + kd * E / pi;
+}
+
+static void test_glossy_furnace(void)
+{
+    static const struct { double n; qr_Walk walk; } cases[] = {
+        {10, QR_WALK_ABSORB}, {10, QR_WALK_PAPER}, {1, QR_WALK_ABSORB}, {40, QR_WALK_ABSORB}};
+    for (size_t k = 0; k < sizeof cases / sizeof *cases; k++)
+        glossy_furnace(cases[k].n, cases[k].walk);
+}
+
+static void glossy_furnace(double n, qr_Walk walk)
+{
+    const double kd = 0.3, ks = 0.3;
+    double want = glossy_sphere_reference(kd, ks, n);
+    qr_Scene *s = study_sphere(quick ? 3 : 4);
+    if (!s) {
+        CHECK(0, "glossy furnace: no sphere");
+        return;
+    }
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        qr_Material *mt = &s->materials[m];
+        for (int c = 0; c < 3; c++) {
+            mt->kd[c] = kd;
+            mt->ks[c] = ks;
+            mt->ke[c] = 1;
+        }
+        mt->ns = n;
+        mt->illum = 2;
+    }
+    qr_Options opt = qr_options_default();
+    opt.paths = quick ? 200000 : 1000000;
+    opt.walk = walk;
+    qr_Solution *sol = NULL;
+    qr_Error err;
+    if (qr_solve(&sol, s, &opt, &err) == QR_OK) {
+        double mean = 0, area = 0, worst = 0;
+        for (size_t e = 0; e < sol->nelements; e++) {
+            mean += sol->elements[e].area * sol->elements[e].L[0];
+            area += sol->elements[e].area;
+            worst = fmax(worst, fabs(sol->elements[e].L[0] / want - 1));
+        }
+        mean /= area;
+        printf("glossy furnace (sphere of %zu, Kd %.1f, Ks %.1f, Ns %.0f, %s walk), N = "
+               "%llu: mean L %.5f, the angular solution %.5f (%+.3f%%), worst element "
+               "%.2f%% (the naive Le / (1 - Kd - Ks) would give %.5f)\n",
+               sol->nelements, kd, ks, n, qr_walk_name(walk), (unsigned long long)opt.paths, mean, want,
+               100 * (mean / want - 1), 100 * worst, 1 + kd / (1 - kd - ks));
+        CHECK(sol->specular && fabs(mean / want - 1) < 3e-3, "glossy furnace: mean "
+              "%.5f against %.5f", mean, want);
+        qr_solution_free(sol);
+    } else {
+        CHECK(0, "glossy furnace: %s", err.message);
+    }
+    qr_scene_free(s);
+}
+
 /* (c) The glossy lobe's sampling: for incidence angles 0 to 80 degrees
    and exponents 1, 10, 40, the mean sample weight (n + 2) / (n + 1) cos
    over a 400 x 400 lattice of (u1, u2) against the lobe's albedo
@@ -4385,6 +4484,7 @@ int main(void)
         {"mirror_furnace", test_mirror_furnace},
         {"mirror_form_factor", test_mirror_form_factor},
         {"glossy_lobe", test_glossy_lobe},
+        {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
