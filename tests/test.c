@@ -2915,7 +2915,8 @@ static void test_glossy_furnace(void)
 {
     static const struct { double n; qr_Walk walk; } cases[] = {
         {10, QR_WALK_ABSORB}, {10, QR_WALK_PAPER}, {1, QR_WALK_ABSORB}, {40, QR_WALK_ABSORB}};
-    for (size_t k = 0; k < sizeof cases / sizeof *cases; k++)
+    /* The sanitizer run (quick) takes the first two. */
+    for (size_t k = 0; k < (quick ? 2 : sizeof cases / sizeof *cases); k++)
         glossy_furnace(cases[k].n, cases[k].walk);
 }
 
@@ -3238,6 +3239,9 @@ static void test_study(void)
     study_sizes(4, 5, 5, n);
     CHECK(n[0] == 10000 && n[2] == 31623 && n[4] == 100000, "study sizes");
     for (int q = 0; q < 6; q++) {
+        /* The sanitizer run (quick) takes halton, one scrambled and one
+           random seed: the others run the same code. */
+        if (quick && (q == 2 || q >= 4)) continue;
         qr_Sequence seq = q < 3 ? (qr_Sequence)(q == 0 ? QR_SEQ_HALTON : q + 1)
                                 : QR_SEQ_RANDOM;
         double wrms[5], rms[5];
