@@ -118,7 +118,7 @@ typedef struct qr_Error {
 
 /* ---- Scenes ------------------------------------------------------------ */
 
-/* A texture image (README, "Textures"): linear RGB values and their mip
+/* A texture image (docs/FORMATS.md, "Textures"): linear RGB values and their mip
    pyramid, level l of lw[l] x lh[l] texels, rows top-down. 8-bit files
    are sRGB-decoded (srgb = 1); PFM and 16-bit files are as stored. */
 #define QR_TEX_LEVELS 16
@@ -214,7 +214,7 @@ QR_API int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
 /* A scene from arrays, which are copied (the caller keeps its own): the
    vertices, triangles (0-based vertex and material indices) and materials,
    without textures (a material's kd_map and ke_map must name none).
-   The loader's rules apply (README, "Scenes"): QR_OK and *out, or QR_EINPUT
+   The loader's rules apply (docs/FORMATS.md, "Scenes"): QR_OK and *out, or QR_EINPUT
    ("name: triangle 5: vertex index 9 out of range (8 vertices)") or
    QR_ENOMEM with *out NULL. Free with qr_scene_free. */
 QR_API int qr_scene_new(qr_Scene **out, const char *name,
@@ -408,7 +408,7 @@ QR_API int qr_trace_paths(const qr_Scene *scene, const qr_Options *opt,
    like the table. QR_OK, or the error of qr_trace_paths or QR_EIO. */
 QR_API int qr_particles_save(const qr_Scene *scene, const qr_Options *opt,
                              const char *path, qr_Error *err);
-/* Writes the element table (README, "The element table"). A regular file
+/* Writes the element table (docs/FORMATS.md, "The element table"). A regular file
    is written to a temporary file beside it and renamed into place; "-" is
    standard output. QR_OK, or QR_EIO with the message (the file is then
    left as it was). */
@@ -532,7 +532,7 @@ QR_API int qr_mesh_format(const char *path);
 /* The exposure that maps the area-weighted log-average luminance of the
    elements' L to 0.18 (qr_auto_exposure's rule, on the solution). */
 QR_API double qr_solution_exposure(const qr_Solution *sol);
-/* Writes sol's elements as a mesh (README, "Meshes"): binary PLY with
+/* Writes sol's elements as a mesh (docs/FORMATS.md, "Meshes"): binary PLY with
    8-bit sRGB vertex colours, or glTF 2.0 (.gltf with the data in a data
    URI, .glb binary) with COLOR_0; the colours are the rasterizer's vertex
    colours (opt's flat and crease) times 2^stops, clamped, and the radiance

@@ -438,7 +438,7 @@ int qrS_check_ke(const double ke[3], char *msg, size_t cap);
 /* A texture's texels as a map_Kd (emitter 0: in [0,1]) or map_Ke
    (emitter 1: finite, >= 0) must be: 0, or -1 and why. */
 int qrS_check_texture(const qr_Texture *t, int emitter, char *msg, size_t cap);
-/* How material m reflects specularly ([Kel96] 3.2, README "Specular"):
+/* How material m reflects specularly ([Kel96] 3.2, docs/FORMATS.md, "Specular surfaces"):
    QRS_DIFFUSE (no Ks, or illum 0 or 1), QRS_MIRROR (illum 3, 5) or
    QRS_GLOSSY (a normalized Phong lobe of exponent Ns); *lobe_max the most
    the lobe's sampling weight (n + 2) / (n + 1) cos can be (1 for a

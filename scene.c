@@ -2,7 +2,7 @@
    triangles, reflectances rho_k and emitted radiances Le_k of ALGORITHM.md
    section 2.
 
-   The rules (README, "Scenes"): at most QR_MAX_VERTICES vertices and
+   The rules (docs/FORMATS.md, "Scenes"): at most QR_MAX_VERTICES vertices and
    QR_MAX_TRIANGLES triangles, every coordinate finite and within
    QR_MAX_COORD, every vertex and material index in range, every
    reflectance Kd in [0,1] and every emitted radiance Ke finite and >= 0.

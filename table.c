@@ -1,4 +1,4 @@
-/* table.c - the element table (README, "The element table"): a header of
+/* table.c - the element table (docs/FORMATS.md, "The element table"): a header of
    "# key: value" lines, then one row per element with its area, Le, rho,
    the arriving power phi and the radiance L of (3.4), every number %.9g:
    nine significant digits, within 5e-9 of the double relatively.

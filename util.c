@@ -288,7 +288,7 @@ int qrU_out_open(qrU_Out *o, const char *path, qr_Error *err)
         o->f = stdout;
     } else if (exists && (S_ISLNK(st.st_mode) || !S_ISREG(st.st_mode))) {
         /* A link, a device, a pipe: written through, in place, never
-           replaced (README, "Pictures"); a link to nothing fails here,
+           replaced (docs/FORMATS.md, "Pictures"); a link to nothing fails here,
            ENOENT, as there is no O_CREAT. */
         int fd = open(path, O_WRONLY | O_TRUNC | O_CLOEXEC);
         o->f = fd < 0 ? NULL : fdopen(fd, "wb");

@@ -596,7 +596,7 @@ int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
         j++;
     }
     /* The loop stops once floor(start) no longer falls: paths 0..end-1
-       are then never traced (README, "Departures"). */
+       are then never traced (docs/NUMERICS.md, "Departures"). */
     *untraced = end;
     return j;
 }

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reads a particle cloud written by `qmcrad --particles FILE` (README, "The
+"""Reads a particle cloud written by `qmcrad --particles FILE` (docs/FORMATS.md, "The
 particle cloud") with the Python standard library alone.
 
     python3 tools/particles.py FILE              the header and the first records
