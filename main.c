@@ -21,6 +21,7 @@
 static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
     "       qmcrad diff [--tol X] [--sigma K] A.elements B.elements\n"
+    "       qmcrad merge -o TABLE P1 P2 ... (partials of one solution: its table)\n"
     "       qmcrad trace --path I [-n N --seq ... --walk ... --subdiv ...] scene.obj\n"
     "                    (path I of an N-path solve, a JSON line a step)\n"
     "\n"
@@ -77,6 +78,8 @@ static const char *usage_text2 =
     "                    mesh for a 3D viewer if it ends in .ply (binary PLY)\n"
     "                    or .gltf / .glb (glTF 2.0), vertex colours at the\n"
     "                    exposure and the radiance as floats\n"
+    "  --paths A:B       trace only paths A .. B-1 of the N (a shard)\n"
+    "  --partial FILE    the run's integer power sums, for qmcrad merge\n"
     "  --particles FILE  the particle cloud: every deposit (where, whence,\n"
     "                    power, path, reflection), 76 bytes each, in path\n"
     "                    order (traced again on one thread after the solve)\n"
@@ -110,7 +113,7 @@ static const char *usage_text2 =
 typedef struct Cli {
     qr_Options opt;
     qr_RenderOptions ropt;
-    const char *scene, *elements, *image, *particles;
+    const char *scene, *elements, *image, *particles, *partial;
     const qr_Scene *loaded;  /* the scene, once read: its textures */
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
@@ -464,6 +467,29 @@ static int set_flat(Cli *c, const char *v)
     return 0;
 }
 
+static int set_partial(Cli *c, const char *v)
+{
+    c->partial = v;
+    return 0;
+}
+
+/* --paths A:B: only paths A .. B-1 of the N (a shard). */
+static int set_paths_range(Cli *c, const char *v)
+{
+    char *e;
+    errno = 0;
+    unsigned long long a = strtoull(v, &e, 10), b;
+    if (e == v || *e != ':' || v[0] == '-') goto bad;
+    const char *w = e + 1;
+    b = strtoull(w, &e, 10);
+    if (e == w || *e || w[0] == '-' || errno || a >= b) goto bad;
+    c->opt.shard_begin = a;
+    c->opt.shard_end = b;
+    return 0;
+bad:
+    return usage_error("--paths: '%s' is not A:B with A < B (paths A .. B-1)", v);
+}
+
 static int set_particles(Cli *c, const char *v)
 {
     c->particles = v;
@@ -508,7 +534,8 @@ static const Option options[] = {
     {"--replicas", 1, set_replicas},
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},
-    {"--particles", 1, set_particles},
+    {"--particles", 1, set_particles}, {"--partial", 1, set_partial},
+    {"--paths", 1, set_paths_range},
     {"--preview-every", 1, set_preview}, {"--size", 1, set_size},
     {"--eye", 1, set_eye},          {"--at", 1, set_at},
     {"--up", 1, set_up},            {"--fov", 1, set_fov},
@@ -598,9 +625,9 @@ static int same_file(const char *a, const char *b)
 /* 2 (usage) if an output is one of the inputs or the other output. */
 static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
 {
-    const char *out[3] = {c->elements, c->image, c->particles};
-    static const char *const flag[3] = {"--elements", "-o", "--particles"};
-    for (int k = 0; k < 3; k++) {
+    const char *out[4] = {c->elements, c->image, c->particles, c->partial};
+    static const char *const flag[4] = {"--elements", "-o", "--particles", "--partial"};
+    for (int k = 0; k < 4; k++) {
         if (!out[k] || !strcmp(out[k], "-")) continue;
         for (size_t i = 0; i < n; i++)
             if (same_file(out[k], inputs[i])) {
@@ -609,8 +636,8 @@ static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
                 return 2;
             }
     }
-    for (int a = 0; a < 3; a++)
-        for (int b = a + 1; b < 3; b++)
+    for (int a = 0; a < 4; a++)
+        for (int b = a + 1; b < 4; b++)
             if (out[a] && out[b] && (strcmp(out[a], "-") ? same_file(out[a], out[b])
                                                          : !strcmp(out[b], "-"))) {
                 if (!strcmp(out[a], "-"))
@@ -628,8 +655,8 @@ static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
    exist or is not writable, a link or device that is not writable. */
 static int outputs_writable(const Cli *c)
 {
-    const char *out[3] = {c->elements, c->image, c->particles};
-    for (int k = 0; k < 3; k++) {
+    const char *out[4] = {c->elements, c->image, c->particles, c->partial};
+    for (int k = 0; k < 4; k++) {
         const char *p = out[k];
         struct stat st;
         if (!p || !strcmp(p, "-")) continue;
@@ -776,6 +803,15 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
         return 1;
     }
     if (c->image && render_and_save(c, sol, stops) != QR_OK) return 1;
+    if (c->partial) {
+        block_signals(1);
+        rc = qr_partial_save(sol, c->partial, &err);
+        block_signals(0);
+        if (rc != QR_OK) {
+            fprintf(stderr, "%s\n", err.message);
+            return 1;
+        }
+    }
     if (c->particles) {
         /* The cloud is traced again, in path order: it can take a while. */
         stage = "writing the particle cloud";
@@ -812,6 +848,37 @@ static const char *diff_usage =
     "Exit status: 0 if they agree (with error bars: no z beyond K; without:\n"
     "the L1 norm at most X, default 0.01), 1 if not, 2 for bad usage or\n"
     "tables that do not describe the same elements.\n";
+
+/* qmcrad merge -o TABLE P1 P2 ...: the table of the solution the partials
+   are of; 0, 1 (a bad partial, a gap or overlap, a failed write) or 2. */
+static int run_merge(int argc, char **argv)
+{
+    const char *outp = NULL;
+    int first = 2;
+    if (argc >= 4 && !strcmp(argv[2], "-o")) {
+        outp = argv[3];
+        first = 4;
+    }
+    if (!outp || first >= argc) {
+        fprintf(stderr, "usage: qmcrad merge -o TABLE P1 P2 ... (the partials "
+                        "written by --paths A:B --partial P)\n");
+        return 2;
+    }
+    for (int k = first; k < argc; k++)
+        if (strcmp(outp, "-") && same_file(outp, argv[k])) {
+            fprintf(stderr, "qmcrad: the output '%s' is the input '%s'; refused\n",
+                    outp, argv[k]);
+            return 2;
+        }
+    qr_Solution *sol;
+    qr_Error err;
+    int rc = qr_partials_merge(&sol, (const char *const *)argv + first,
+                               (size_t)(argc - first), &err);
+    if (rc == QR_OK) rc = qr_solution_save(sol, outp, &err);
+    if (rc != QR_OK) fprintf(stderr, "qmcrad: %s\n", err.message);
+    qr_solution_free(sol);
+    return rc == QR_OK ? 0 : 1;
+}
 
 static int run_diff(int argc, char **argv)
 {
@@ -965,6 +1032,7 @@ static int run_trace(int argc, char **argv)
 int main(int argc, char **argv)
 {
     if (argc > 1 && !strcmp(argv[1], "diff")) return run_diff(argc, argv);
+    if (argc > 1 && !strcmp(argv[1], "merge")) return run_merge(argc, argv);
     if (argc > 1 && !strcmp(argv[1], "trace")) return run_trace(argc, argv);
     catch_signals();
     Cli c;

@@ -336,6 +336,48 @@ qr_Options qr_options_default(void)
     return o;
 }
 
+/* A hash of what the walk's sums depend on: the scene (its geometry,
+   materials, texture coordinates and texels) and the options that change
+   the paths (N, the sequence and seed, the walk, specular, the elements). */
+static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
+{
+    uint64_t h[9] = {
+        qrU_hash(s->vertices, s->nvertices * sizeof *s->vertices),
+        qrU_hash(s->triangles, s->ntriangles * sizeof *s->triangles), 0,
+        s->tri_uv ? qrU_hash(s->tri_uv, s->ntriangles * sizeof *s->tri_uv) : 0,
+        qrU_hash(s->texcoords, s->ntexcoords * sizeof *s->texcoords), 0, 0, 0, 0};
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        const qr_Material *mt = &s->materials[m];
+        double v[12] = {mt->kd[0], mt->kd[1], mt->kd[2], mt->ke[0], mt->ke[1], mt->ke[2],
+                        mt->ks[0], mt->ks[1], mt->ks[2], mt->ns, mt->illum,
+                        (double)mt->kd_map.texture * 1024 + mt->ke_map.texture};
+        h[2] = h[2] * 31 + qrU_hash(v, sizeof v);
+    }
+    for (size_t t = 0; t < s->ntextures; t++)
+        h[5] = h[5] * 31 + qrU_hash(s->textures[t].level[0], 3 * sizeof(float) *
+                                    (size_t)s->textures[t].width * (size_t)s->textures[t].height);
+    double o[8] = {(double)opt->paths, opt->sequence, (double)opt->seed, opt->walk,
+                   opt->no_specular, opt->subdiv, opt->max_edge, 0};
+    h[6] = qrU_hash(o, sizeof o);
+    return qrU_hash(h, sizeof h);
+}
+
+/* The integer sums into sol (qr_partial_save): per element, then escaped
+   and truncated; the paths lo .. hi-1 they are of. */
+static int keep_sums(qr_Solution *sol, const qrW_Walk *w, const qr_Scene *s,
+                     const qrW_Tally *sum, uint64_t lo, uint64_t hi)
+{
+    sol->sums = QR_MALLOC((w->nelements + 2) * sizeof *sol->sums);
+    if (!sol->sums) return QR_ENOMEM;
+    memcpy(sol->sums, sum->phi, w->nelements * sizeof *sol->sums);
+    memcpy(sol->sums[w->nelements], sum->escaped, sizeof sum->escaped);
+    memcpy(sol->sums[w->nelements + 1], sum->truncated, sizeof sum->truncated);
+    sol->shard_begin = lo;
+    sol->shard_end = hi;
+    sol->scene_hash = scene_hash(s, w->opt);
+    return QR_OK;
+}
+
 /* One solve of all opt->paths paths (qr_solve without replicas). */
 static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
                      qr_Error *err)
@@ -367,6 +409,10 @@ static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt
     }
     sol->trace_seconds = qrU_seconds() - t0;
     solution_fill(sol, &w, &sum, 1);
+    if ((rc = keep_sums(sol, &w, s, &sum, lo, hi)) != QR_OK) {
+        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        goto done;
+    }
     if ((rc = check_finite(sol, s, err)) != QR_OK) goto done;
     *out = sol;
     sol = NULL;
@@ -423,6 +469,8 @@ static int solve_replicas(qr_Solution **out, const qr_Scene *s,
         double w = (double)o.paths / (double)n;
         if (!sum) {
             sum = one;
+            QR_FREE(sum->sums);  /* a mean of replicas has no sums */
+            sum->sums = NULL;
             mean = qrU_calloc(one->nelements + 1, sizeof *mean);
             m2 = qrU_calloc(one->nelements + 1, sizeof *m2);
             if (!mean || !m2) {
@@ -570,5 +618,6 @@ void qr_solution_free(qr_Solution *sol)
 {
     if (!sol) return;
     QR_FREE(sol->elements);
+    QR_FREE(sol->sums);
     QR_FREE(sol);
 }

@@ -349,6 +349,11 @@ struct qr_Solution {
     double build_seconds;    /* the BVH */
     double trace_seconds;    /* the walk alone */
     int replicas;            /* 1, or R: the mean of R solves, with se_L */
+    /* What a partial keeps (qr_partial_save, qmcrad merge): the integer
+       power sums, phi = sums * unit exactly; NULL for replicas. */
+    int64_t (*sums)[3];      /* per element, then escaped and truncated */
+    uint64_t shard_begin, shard_end;  /* the paths traced: begin .. end-1 */
+    uint64_t scene_hash;     /* of the scene and the options that matter */
 };
 
 /* N = 10^6, halton-scrambled with seed 0, the absorbing walk, one element
@@ -414,6 +419,21 @@ QR_API int qr_particles_save(const qr_Scene *scene, const qr_Options *opt,
    left as it was). */
 QR_API int qr_solution_save(const qr_Solution *sol, const char *path,
                             qr_Error *err);
+/* Writes a partial (docs/FORMATS.md, "Partials"): sol's integer power
+   sums, the paths it traced and what its table needs, to be merged with
+   the partials of the other paths of the same solution. Like the table:
+   QR_OK or QR_EIO; QR_EINPUT if sol has no sums (a mean of replicas). */
+QR_API int qr_partial_save(const qr_Solution *sol, const char *path,
+                           qr_Error *err);
+/* The solution of n partials of one solution that together trace its
+   paths 0 .. N-1 exactly once: their sums added, the rows computed as one
+   run computes them, so that its table is the one run's byte for byte
+   (but for the _seconds lines, and threads, the first partial's).
+   QR_OK and *out; QR_EINPUT ("file:line: ..." for a malformed partial;
+   partials of different solutions; a gap or an overlap, named), QR_EIO,
+   QR_ENOMEM, with *out NULL. Free with qr_solution_free. */
+QR_API int qr_partials_merge(qr_Solution **out, const char *const *paths,
+                             size_t n, qr_Error *err);
 /* Reads a table back: the header's numbers and every row (the elements'
    corners are not in a table: they are left 0). QR_OK and *out; QR_EIO, or
    QR_EINPUT ("file:line: what is wrong") for anything that is not such a

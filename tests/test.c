@@ -3076,6 +3076,127 @@ static void test_particles(void)
     remove(tab);
 }
 
+/* A table file's text without its _seconds lines (NULL if unreadable). */
+static char *table_text(const char *path)
+{
+    char *d;
+    size_t n;
+    if (qr_read_file(NULL, path, &d, &n)) return NULL;
+    char *out = malloc(n + 1), *o = out;
+    for (const char *p = d; p < d + n;) {
+        const char *nl = memchr(p, '\n', (size_t)(d + n - p));
+        size_t len = nl ? (size_t)(nl - p) + 1 : (size_t)(d + n - p);
+        if (!(len > 2 && p[0] == '#' && holds(p, len, "_seconds"))) {
+            memcpy(o, p, len);
+            o += len;
+        }
+        p += len;
+    }
+    *o = 0;
+    free(d);
+    return out;
+}
+
+/* Partials and merge: one solution traced in shards (1, 3 uneven and 7),
+   each saved as a partial, merged: the table of the one run, byte for
+   byte but for the _seconds lines; for the Cornell box (both walks) and
+   its specular variant. A gap, an overlap, another N and a cut partial
+   refused. */
+static void test_partials(void)
+{
+    static const char *const scenes[2] = {"scenes/cornell.obj", "scenes/cornell-specular.obj"};
+    static const uint64_t cuts[3][8] = {{0, 100000}, {0, 33333, 71000, 100000},
+                                        {0, 1, 4096, 4097, 20000, 50001, 99999, 100000}};
+    static const int ncuts[3] = {2, 4, 8};
+    qr_Error err;
+    for (int sc = 0; sc < 2; sc++) {
+        qr_Scene *s;
+        if (qr_scene_load(&s, scenes[sc], &err) != QR_OK) {
+            CHECK(0, "%s", err.message);
+            continue;
+        }
+        for (int walk = 0; walk < (sc ? 1 : 2); walk++) {
+            qr_Options opt = qr_options_default();
+            opt.paths = 100000;
+            opt.walk = (qr_Walk)walk;
+            qr_Solution *one = NULL;
+            qr_solve(&one, s, &opt, &err);
+            qr_solution_save(one, in_tmp("one.el"), &err);
+            char *want = table_text(in_tmp("one.el"));
+            for (int k = 0; k < 3; k++) {
+                const char *names[8];
+                char buf[8][64];
+                for (int p = 0; p + 1 < ncuts[k]; p++) {
+                    qr_Options o = opt;
+                    o.shard_begin = cuts[k][p];
+                    o.shard_end = cuts[k][p + 1];
+                    o.threads = 1 + p % 2;
+                    qr_Solution *part = NULL;
+                    snprintf(buf[p], sizeof buf[p], "part%d.p", p);
+                    names[p] = strdup(in_tmp(buf[p]));
+                    if (qr_solve(&part, s, &o, &err) != QR_OK ||
+                        qr_partial_save(part, names[p], &err) != QR_OK)
+                        CHECK(0, "partial: %s", err.message);
+                    qr_solution_free(part);
+                }
+                qr_Solution *merged = NULL;
+                int rc = qr_partials_merge(&merged, names, (size_t)ncuts[k] - 1, &err);
+                if (rc == QR_OK) rc = qr_solution_save(merged, in_tmp("merged.el"), &err);
+                char *got = rc == QR_OK ? table_text(in_tmp("merged.el")) : NULL;
+                /* The threads line is the first partial's (1): the one run's
+                   is its own. */
+                char *tw = want ? strstr(want, "# threads: ") : NULL;
+                char *tg = got ? strstr(got, "# threads: ") : NULL;
+                if (tw && tg) tg[11] = tw[11];
+                CHECK(rc == QR_OK && want && got && !strcmp(want, got),
+                      "%s, %s walk, %d partials: merged table differs (%s)", scenes[sc],
+                      qr_walk_name(opt.walk), ncuts[k] - 1, rc ? err.message : "");
+                free(got);
+                qr_solution_free(merged);
+                if (k == 1 && sc == 0 && walk == 0) {
+                    /* A gap (0 and 2), an overlap (0, 0, 1, 2), a cut file. */
+                    const char *gap[2] = {names[0], names[2]};
+                    CHECK(qr_partials_merge(&merged, gap, 2, &err) == QR_EINPUT &&
+                          strstr(err.message, "paths 33333 .. 70999 are in no partial"),
+                          "gap: %s", err.message);
+                    const char *over[4] = {names[0], names[0], names[1], names[2]};
+                    CHECK(qr_partials_merge(&merged, over, 4, &err) == QR_EINPUT &&
+                          strstr(err.message, "in two partials"), "overlap: %s", err.message);
+                    FILE *f = fopen(in_tmp("cut.p"), "w");
+                    if (f) {
+                        fputs("# qmcrad partial v1\n# elements: 3\n0 0 1 0 0 0 0 0 0 1 2 3\n", f);
+                        fclose(f);
+                    }
+                    const char *cut[1] = {in_tmp("cut.p")};
+                    CHECK(qr_partials_merge(&merged, cut, 1, &err) == QR_EINPUT &&
+                          strstr(err.message, "fewer rows than elements"), "cut: %s",
+                          err.message);
+                    /* Another N. */
+                    qr_Options o = opt;
+                    o.paths = 200000;
+                    o.shard_begin = 33333;
+                    o.shard_end = 200000;
+                    qr_Solution *part = NULL;
+                    qr_solve(&part, s, &o, &err);
+                    qr_partial_save(part, in_tmp("other.p"), &err);
+                    qr_solution_free(part);
+                    const char *other[2] = {names[0], in_tmp("other.p")};
+                    CHECK(qr_partials_merge(&merged, other, 2, &err) == QR_EINPUT &&
+                          strstr(err.message, "different solutions"), "other N: %s",
+                          err.message);
+                }
+                for (int p = 0; p + 1 < ncuts[k]; p++) {
+                    remove(names[p]);
+                    free((char *)names[p]);
+                }
+            }
+            free(want);
+            qr_solution_free(one);
+        }
+        qr_scene_free(s);
+    }
+}
+
 /* ---- 11c. gzip files --------------------------------------------------------- */
 
 /* A file's bytes (tests/gzip/, written by tools/mkgzip.py with Python's
@@ -4490,6 +4611,7 @@ int main(void)
         {"glossy_lobe", test_glossy_lobe},
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
+        {"partials", test_partials},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
