@@ -20,8 +20,8 @@
 
        main.c                  the command line (public API only)
        table.c  compare.c      the element table, written and read; two
-       particles.c             solutions' difference (qmcrad diff); the
-                               particle cloud
+       particles.c partial.c   solutions' difference (qmcrad diff); the
+                               particle cloud; partials and their merge
        qmcrad.c                qr_solve, its threads, replicas, one traced path
        walk.c                  the scene's quantities, the scheduler, a path
        mesh.c                  a solution as PLY or glTF, for 3D viewers
