@@ -98,6 +98,9 @@ test:
 	@if command -v npm >/dev/null 2>&1 && [ ! -d build/node_modules/gltf-validator ]; then \
 	    timeout 120 $(MAKE) -s validator >/dev/null 2>&1 || \
 	    echo "no gltf-validator from npm: the glTF files get structural checks only"; fi
+	@if command -v $(MPICC) >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; then \
+	    $(MAKE) -s qmcrad-mpi && sh tests/mpi.sh; \
+	else echo "no mpicc and mpirun: qmcrad-mpi not tested"; fi
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -189,6 +192,14 @@ fuzz: $(FUZZERS)
 	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \
 	        tests/fuzz/work/$$f tests/corpus/$$f || exit 1; done
 
+# The walk on several processes (Open MPI's mpicc; Debian: libopenmpi-dev,
+# openmpi-bin). Optional: nothing else needs it.
+MPICC ?= mpicc
+qmcrad-mpi: mpi/qmcrad-mpi.c $(LIB_SRC) $(LIB_HDR)
+	$(MPICC) $(ALL_CFLAGS) -I. -o $@ mpi/qmcrad-mpi.c $(LIB_SRC) $(LDLIBS)
+
+mpi: qmcrad-mpi
+
 # The Khronos glTF validator from the npm registry, for the tests' glTF
 # check (without it they check the files' structure themselves).
 validator:
@@ -196,8 +207,8 @@ validator:
 	cd build && npm install --no-save --silent gltf-validator@2.0.0-dev.3.10
 
 clean:
-	rm -f qmcrad tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
+	rm -f qmcrad qmcrad-mpi tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments figures validator bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments figures validator mpi bench fuzz valgrind clean

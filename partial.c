@@ -56,6 +56,23 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
     return qrU_out_close(&o, err);
 }
 
+void qr_solution_resum(qr_Solution *sol)
+{
+    /* The rows as qmcrad.c's solution_fill makes them: phi = ldexp(sum
+       unit', ke_exp) there, which is sum * power_unit to the bit. */
+    for (size_t e = 0; sol->sums && e < sol->nelements; e++) {
+        qr_Element *el = &sol->elements[e];
+        for (int c = 0; c < 3; c++) {
+            el->phi[c] = (double)sol->sums[e][c] * sol->unit;
+            el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] / (PI * el->area) : 0);
+        }
+    }
+    for (int c = 0; sol->sums && c < 3; c++) {
+        sol->escaped[c] = (double)sol->sums[sol->nelements][c] * sol->unit;
+        sol->truncated[c] = (double)sol->sums[sol->nelements + 1][c] * sol->unit;
+    }
+}
+
 /* ---- Reading ------------------------------------------------------------------ */
 
 typedef struct Partial {
@@ -247,22 +264,10 @@ static int merge(Partial *p, size_t n, qr_Solution **out, qr_Error *err)
         m->build_seconds = fmax(m->build_seconds, s->build_seconds);
         if (s->max_reflections > m->max_reflections) m->max_reflections = s->max_reflections;
     }
-    /* The rows as qmcrad.c's solution_fill makes them: phi = ldexp(sum
-       unit', ke_exp) there, which is sum * power_unit to the bit. */
-    for (size_t e = 0; e < m->nelements; e++) {
-        qr_Element *el = &m->elements[e];
-        for (int c = 0; c < 3; c++) {
-            el->phi[c] = (double)m->sums[e][c] * m->unit;
-            el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] / (PI * el->area) : 0);
-        }
-    }
-    for (int c = 0; c < 3; c++) {
-        m->escaped[c] = (double)m->sums[m->nelements][c] * m->unit;
-        m->truncated[c] = (double)m->sums[m->nelements + 1][c] * m->unit;
-    }
     m->shard_begin = 0;
     m->shard_end = m->paths;
     m->replicas = 1;
+    qr_solution_resum(m);
     *out = m;
     p[0].sol = NULL;
     return QR_OK;

@@ -434,6 +434,11 @@ QR_API int qr_partial_save(const qr_Solution *sol, const char *path,
    QR_ENOMEM, with *out NULL. Free with qr_solution_free. */
 QR_API int qr_partials_merge(qr_Solution **out, const char *const *paths,
                              size_t n, qr_Error *err);
+/* Recomputes sol's phi, L, escaped and truncated from its integer sums
+   (set by a caller that added other shards' sums into them, as an MPI
+   reduction does), exactly as a solve computes them from its own. Nothing
+   if sol has no sums. */
+QR_API void qr_solution_resum(qr_Solution *sol);
 /* Reads a table back: the header's numbers and every row (the elements'
    corners are not in a table: they are left 0). QR_OK and *out; QR_EIO, or
    QR_EINPUT ("file:line: what is wrong") for anything that is not such a
