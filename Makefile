@@ -82,8 +82,9 @@ tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(SAN_OBJ) $(LIB_HD
 # instead of its SSE2 ones, so both are tested) beside the whole suite, one
 # on each core; the sanitizers' output is printed first, so the last line
 # is the whole suite's "N passed, N failed".
+MPI_BUILD  != if command -v mpicc >/dev/null 2>&1; then echo qmcrad-mpi; fi
 TEST_BUILDS = qmcrad tests/run tests/run-san tests/caster examples/arrays \
-              tests/locale $(REPLAYS)
+              tests/locale $(REPLAYS) $(MPI_BUILD)
 
 # The builds on both cores (they are half of make test's time), then the
 # runs in order.
@@ -99,7 +100,7 @@ test:
 	    timeout 120 $(MAKE) -s validator >/dev/null 2>&1 || \
 	    echo "no gltf-validator from npm: the glTF files get structural checks only"; fi
 	@if command -v $(MPICC) >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; then \
-	    $(MAKE) -s qmcrad-mpi && sh tests/mpi.sh; \
+	    sh tests/mpi.sh; \
 	else echo "no mpicc and mpirun: qmcrad-mpi not tested"; fi
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
@@ -195,8 +196,8 @@ fuzz: $(FUZZERS)
 # The walk on several processes (Open MPI's mpicc; Debian: libopenmpi-dev,
 # openmpi-bin). Optional: nothing else needs it.
 MPICC ?= mpicc
-qmcrad-mpi: mpi/qmcrad-mpi.c $(LIB_SRC) $(LIB_HDR)
-	$(MPICC) $(ALL_CFLAGS) -I. -o $@ mpi/qmcrad-mpi.c $(LIB_SRC) $(LDLIBS)
+qmcrad-mpi: mpi/qmcrad-mpi.c $(LIB_OBJ) $(LIB_HDR)
+	$(MPICC) $(ALL_CFLAGS) -I. -o $@ mpi/qmcrad-mpi.c $(LIB_OBJ) $(LDLIBS)
 
 mpi: qmcrad-mpi
 
