@@ -1701,11 +1701,17 @@ static void test_sphere(void)
        mean irradiance of the lower half (y < 0, far from the cap), where a
        faceted sphere's bias shows; it must fall with refinement and be small
        at the finest level. */
+    /* Numerics alone, the code of the furnace tests: the whole suite runs
+       it, the sanitizer run (quick) leaves it to that one. */
+    if (quick) {
+        printf("sphere: in the whole suite only\n");
+        return;
+    }
     double err[5];
-    int top = quick ? 3 : 4;
+    int top = 4;
     for (int level = 1; level <= top; level++) {
         qr_Scene *s = study_sphere(level);
-        qr_Solution *sol = s ? solve(s, quick ? 1000000 : 2000000,
+        qr_Solution *sol = s ? solve(s, 2000000,
                                      QR_SEQ_HALTON_FAURE) : NULL;
         if (!sol) {
             CHECK(0, "sphere level %d", level);
@@ -3337,6 +3343,11 @@ static void test_study(void)
 {
     qr_Scene *s;
     qr_Error err;
+    /* As test_sphere: numerics the whole suite checks. */
+    if (quick) {
+        printf("study: in the whole suite only\n");
+        return;
+    }
     if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
     /* Master: two scrambled solutions at N = 10^6; runs 10^4 .. 10^5. */
     StudyRef ref;
@@ -3360,9 +3371,6 @@ static void test_study(void)
     study_sizes(4, 5, 5, n);
     CHECK(n[0] == 10000 && n[2] == 31623 && n[4] == 100000, "study sizes");
     for (int q = 0; q < 6; q++) {
-        /* The sanitizer run (quick) takes halton, one scrambled and one
-           random seed: the others run the same code. */
-        if (quick && (q == 2 || q >= 4)) continue;
         qr_Sequence seq = q < 3 ? (qr_Sequence)(q == 0 ? QR_SEQ_HALTON : q + 1)
                                 : QR_SEQ_RANDOM;
         double wrms[5], rms[5];
