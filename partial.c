@@ -224,52 +224,54 @@ static int same_solution(const qr_Solution *a, const qr_Solution *b)
     return 1;
 }
 
+typedef struct Range {
+    uint64_t begin, end;
+    const char *name;
+} Range;
+
 static int by_begin(const void *a, const void *b)
 {
-    const qr_Solution *x = ((const Partial *)a)->sol, *y = ((const Partial *)b)->sol;
-    return (x->shard_begin > y->shard_begin) - (x->shard_begin < y->shard_begin);
+    const Range *x = a, *y = b;
+    return (x->begin > y->begin) - (x->begin < y->begin);
 }
 
-static int merge(Partial *p, size_t n, qr_Solution **out, qr_Error *err)
+/* Reads partial k into *sol (NULL first). */
+static int read_partial(const char *path, qr_Solution **sol, qr_Error *err)
 {
-    qsort(p, n, sizeof *p, by_begin);
-    qr_Solution *m = p[0].sol;
+    char *data;
+    size_t len;
+    *sol = NULL;
+    int e = qrU_read(path, 0, 0, &data, &len);
+    if (e)
+        return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
+                         path, strerror(e));
+    Partial p = {qrU_calloc(1, sizeof(qr_Solution)), path};
+    int rc = p.sol ? parse_partial(&p, data, len, err)
+                   : qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    QR_FREE(data);
+    if (rc == QR_OK) *sol = p.sol;
+    else qr_solution_free(p.sol);
+    return rc;
+}
+
+/* The ranges, sorted, cover 0 .. n-1 exactly once; or the message. */
+static int check_cover(Range *r, size_t k, uint64_t n, qr_Error *err)
+{
+    qsort(r, k, sizeof *r, by_begin);
     uint64_t next = 0;
-    for (size_t k = 0; k < n; k++) {
-        const qr_Solution *s = p[k].sol;
-        if (k > 0 && !same_solution(m, s))
-            return qrU_error(err, QR_EINPUT, "%s and %s are partials of different "
-                             "solutions (scene, options or N)", p[0].name, p[k].name);
-        if (s->shard_begin != next)
-            return qrU_error(err, QR_EINPUT, s->shard_begin > next
-                             ? "paths %" PRIu64 " .. %" PRIu64 " are in no partial "
-                               "(a gap before %s)"
-                             : "paths %" PRIu64 " .. %" PRIu64 " are in two partials "
-                               "(%s overlaps the one before)",
-                             s->shard_begin > next ? next : s->shard_begin,
-                             (s->shard_begin > next ? s->shard_begin : next) - 1,
-                             p[k].name);
-        next = s->shard_end;
+    for (size_t i = 0; i < k; i++) {
+        if (r[i].begin > next)
+            return qrU_error(err, QR_EINPUT, "paths %" PRIu64 " .. %" PRIu64 " are in "
+                             "no partial (a gap before %s)", next, r[i].begin - 1, r[i].name);
+        if (r[i].begin < next)
+            return qrU_error(err, QR_EINPUT, "paths %" PRIu64 " .. %" PRIu64 " are in "
+                             "two partials (%s overlaps the one before)", r[i].begin,
+                             (r[i].end < next ? r[i].end : next) - 1, r[i].name);
+        next = r[i].end;
     }
-    if (next != m->paths)
+    if (next != n)
         return qrU_error(err, QR_EINPUT, "paths %" PRIu64 " .. %" PRIu64 " are in no "
-                         "partial (after %s)", next, m->paths - 1, p[n - 1].name);
-    /* The sums added (each below 2^62 for all N paths: walk.c's bound). */
-    for (size_t k = 1; k < n; k++) {
-        const qr_Solution *s = p[k].sol;
-        for (size_t e = 0; e < m->nelements + 2; e++)
-            for (int c = 0; c < 3; c++) m->sums[e][c] += s->sums[e][c];
-        m->rays += s->rays;
-        m->trace_seconds += s->trace_seconds;
-        m->build_seconds = fmax(m->build_seconds, s->build_seconds);
-        if (s->max_reflections > m->max_reflections) m->max_reflections = s->max_reflections;
-    }
-    m->shard_begin = 0;
-    m->shard_end = m->paths;
-    m->replicas = 1;
-    qr_solution_resum(m);
-    *out = m;
-    p[0].sol = NULL;
+                         "partial (after %s)", next, n - 1, r[k - 1].name);
     return QR_OK;
 }
 
@@ -278,26 +280,52 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
 {
     *out = NULL;
     if (n == 0) return qrU_error(err, QR_EINPUT, "no partials to merge");
-    Partial *p = qrU_calloc(n, sizeof *p);
-    if (!p) return qrU_error(err, QR_ENOMEM, "out of memory");
-    int rc = QR_OK;
+    Range *r = qrU_calloc(n, sizeof *r);
+    if (!r) return qrU_error(err, QR_ENOMEM, "out of memory");
+    /* One partial at a time, added into the first: memory for two. The
+       one of the lowest paths gives the header's threads. */
+    qr_Solution *m = NULL, *s = NULL;
+    int rc = QR_OK, threads = 0;
+    uint64_t lowest = UINT64_MAX;
     for (size_t k = 0; k < n && rc == QR_OK; k++) {
-        char *data;
-        size_t len;
-        p[k].name = paths[k];
-        int e = qrU_read(paths[k], 0, 0, &data, &len);
-        if (e) {
-            rc = qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
-                           paths[k], strerror(e));
+        if ((rc = read_partial(paths[k], &s, err)) != QR_OK) break;
+        r[k] = (Range){s->shard_begin, s->shard_end, paths[k]};
+        if (s->shard_begin < lowest) {
+            lowest = s->shard_begin;
+            threads = s->threads;
+        }
+        if (!m) {
+            m = s;
+            s = NULL;
+            continue;
+        }
+        if (!same_solution(m, s)) {
+            rc = qrU_error(err, QR_EINPUT, "%s and %s are partials of different "
+                           "solutions (scene, options or N)", paths[0], paths[k]);
             break;
         }
-        p[k].sol = qrU_calloc(1, sizeof *p[k].sol);
-        rc = p[k].sol ? parse_partial(&p[k], data, len, err)
-                      : qrU_error(err, QR_ENOMEM, "%s: out of memory", paths[k]);
-        QR_FREE(data);
+        /* The sums added (each below 2^62 for all N paths: walk.c's bound). */
+        for (size_t e = 0; e < m->nelements + 2; e++)
+            for (int c = 0; c < 3; c++) m->sums[e][c] += s->sums[e][c];
+        m->rays += s->rays;
+        m->trace_seconds += s->trace_seconds;
+        m->build_seconds = fmax(m->build_seconds, s->build_seconds);
+        if (s->max_reflections > m->max_reflections) m->max_reflections = s->max_reflections;
+        qr_solution_free(s);
+        s = NULL;
     }
-    if (rc == QR_OK) rc = merge(p, n, out, err);
-    for (size_t k = 0; k < n; k++) qr_solution_free(p[k].sol);
-    QR_FREE(p);
-    return rc;
+    if (rc == QR_OK) rc = check_cover(r, n, m->paths, err);
+    qr_solution_free(s);
+    QR_FREE(r);
+    if (rc != QR_OK) {
+        qr_solution_free(m);
+        return rc;
+    }
+    m->threads = threads;
+    m->shard_begin = 0;
+    m->shard_end = m->paths;
+    m->replicas = 1;
+    qr_solution_resum(m);
+    *out = m;
+    return QR_OK;
 }
