@@ -164,6 +164,15 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Stops a pass at its next block once a signal came, and says nothing. */
+static int stop_on_signal(void *ud, uint64_t done, uint64_t total)
+{
+    (void)ud;
+    (void)done;
+    (void)total;
+    return interrupted != 0;
+}
+
 static int on_progress(void *ud, uint64_t done, uint64_t total)
 {
     Cli *p = ud;
@@ -813,13 +822,23 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
         }
     }
     if (c->particles) {
-        /* The cloud is traced again, in path order: it can take a while. */
-        stage = "writing the particle cloud";
+        /* The cloud is traced again, in path order: it can take a while, so
+           a signal stops it at a block of paths (the file not kept). */
         qr_Options po = c->opt;
-        po.progress = NULL;
+        po.progress = stop_on_signal;
+        po.progress_ud = NULL;
         double t0 = now();
-        if (qr_particles_save(c->loaded, &po, c->particles, &err) != QR_OK) {
-            fprintf(stderr, "%s\n", err.message);
+        const char *was = stage;
+        stage = NULL;  /* a signal now only asks the pass to stop */
+        rc = qr_particles_save(c->loaded, &po, c->particles, &err);
+        stage = was;
+        if (rc != QR_OK) {
+            if (interrupted)
+                fprintf(stderr, "qmcrad: interrupted by signal %d while writing the "
+                        "particle cloud; it was not written (the table and the "
+                        "picture were)\n", (int)interrupted);
+            else
+                fprintf(stderr, "%s\n", err.message);
             return 1;
         }
         if (!c->quiet)
