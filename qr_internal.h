@@ -565,6 +565,7 @@ typedef struct qrW_Walk {
     double *surv;            /* per material: q, the survival rate (paper:
                                 rho_bar everywhere, so atten is (3.3)) */
     unsigned char *textured; /* per material: 1 if its Kd has a texture */
+    double (*tex_hi)[3];     /* per texture its greatest texel (walk.c) */
     qrW_Spec *spec;          /* per material its specular part, or NULL
                                 (none, or --no-specular) */
     qr_Scene scaled;         /* the scene with the Kd and Ks the walk uses,

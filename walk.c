@@ -69,6 +69,7 @@ void qrW_free(qrW_Walk *w)
     QR_FREE(w->w0);
     QR_FREE(w->eframe);
     QR_FREE(w->textured);
+    QR_FREE(w->tex_hi);
     QR_FREE(w->spec);
     QR_FREE(w->scaled.materials);
     QR_FREE(w->ele);
@@ -110,14 +111,36 @@ static void ke_scaled(const qrW_Walk *w, const double ke[3], double out[3])
     for (int c = 0; c < 3; c++) out[c] = ldexp(ke[c], -w->ke_exp);
 }
 
-static int ke_exponent(const qr_Scene *s)
+/* Each texture's greatest texel per channel, once (qrT_range reads every
+   texel: per triangle it would be triangles times texels). */
+static int walk_texels(qrW_Walk *w, qr_Error *err)
 {
+    const qr_Scene *s = w->scene;
+    w->tex_hi = QR_MALLOC((s->ntextures + 1) * sizeof *w->tex_hi);
+    if (!w->tex_hi) return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    for (size_t t = 0; t < s->ntextures; t++) {
+        double lo[3];
+        qrT_range(&s->textures[t], lo, w->tex_hi[t]);
+    }
+    return QR_OK;
+}
+
+/* The greatest texel of texture tex of the scene into hi; 1s if NULL. */
+static void texel_max(const qrW_Walk *w, const qr_Texture *tex, double hi[3])
+{
+    for (int c = 0; c < 3; c++)
+        hi[c] = tex ? w->tex_hi[tex - w->scene->textures][c] : 1;
+}
+
+static int ke_exponent(const qrW_Walk *w)
+{
+    const qr_Scene *s = w->scene;
     double m = 0;
     int e = 0;
     for (size_t k = 0; k < s->nmaterials; k++) {
         const qr_Material *mt = &s->materials[k];
-        double lo[3], hi[3] = {1, 1, 1};
-        if (mt->ke_map.texture) qrT_range(&s->textures[mt->ke_map.texture - 1], lo, hi);
+        double hi[3];
+        texel_max(w, mt->ke_map.texture ? &s->textures[mt->ke_map.texture - 1] : NULL, hi);
         for (int c = 0; c < 3; c++) m = fmax(m, mt->ke[c] * hi[c]);
     }
     if (m > 0) frexp(m, &e);
@@ -146,9 +169,8 @@ static void walk_survival(qrW_Walk *w)
 static void rho_max(const qrW_Walk *w, size_t t, double r[3])
 {
     const qr_Material *m = &w->scene->materials[w->scene->triangles[t].material];
-    double uv[3][2], lo[3], hi[3] = {1, 1, 1};
-    const qr_Texture *tex = qrT_map(w->scene, t, &m->kd_map, uv);
-    if (tex) qrT_range(tex, lo, hi);
+    double uv[3][2], hi[3];
+    texel_max(w, qrT_map(w->scene, t, &m->kd_map, uv), hi);
     for (int c = 0; c < 3; c++) r[c] = m->kd[c] * hi[c];
 }
 
@@ -353,9 +375,9 @@ static void start_max(const qrW_Walk *w, size_t k, double most[3])
 {
     const qr_Scene *s = w->scene;
     const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
-    double uv[3][2], lo[3], hi[3] = {1, 1, 1}, ke[3];
+    double uv[3][2], hi[3], ke[3];
     const qr_Texture *tex = w->etex[k] ? qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) : NULL;
-    if (tex) qrT_range(tex, lo, hi);
+    texel_max(w, tex, hi);
     ke_scaled(w, m->ke, ke);
     for (int c = 0; c < 3; c++)
         most[c] = !tex ? w->w0[k][c]
@@ -536,8 +558,9 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
     w->scene = s;
     w->opt = opt;
     w->absorb = opt->walk == QR_WALK_ABSORB;
-    w->ke_exp = ke_exponent(s);
-    int rc = walk_alloc(w, err);
+    int rc = walk_texels(w, err);
+    w->ke_exp = rc == QR_OK ? ke_exponent(w) : 0;
+    if (rc == QR_OK) rc = walk_alloc(w, err);
     if (rc == QR_OK && !opt->no_specular) rc = walk_specular(w, err);
     if (rc == QR_OK) rc = walk_reflectance(w, &emitted, err);
     if (rc == QR_OK) rc = walk_emitters(w, emitted, err);
