@@ -18,8 +18,6 @@
 
 #include "qr_internal.h"
 
-#define PI 3.14159265358979323846
-
 int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
 {
     if (!sol->sums)
@@ -54,23 +52,6 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
                 sol->sums[e][0], sol->sums[e][1], sol->sums[e][2]);
     }
     return qrU_out_close(&o, err);
-}
-
-void qr_solution_resum(qr_Solution *sol)
-{
-    /* The rows as qmcrad.c's solution_fill makes them: phi = ldexp(sum
-       unit', ke_exp) there, which is sum * power_unit to the bit. */
-    for (size_t e = 0; sol->sums && e < sol->nelements; e++) {
-        qr_Element *el = &sol->elements[e];
-        for (int c = 0; c < 3; c++) {
-            el->phi[c] = (double)sol->sums[e][c] * sol->unit;
-            el->L[c] = el->le[c] + (el->area > 0 ? el->rho[c] * el->phi[c] / (PI * el->area) : 0);
-        }
-    }
-    for (int c = 0; sol->sums && c < 3; c++) {
-        sol->escaped[c] = (double)sol->sums[sol->nelements][c] * sol->unit;
-        sol->truncated[c] = (double)sol->sums[sol->nelements + 1][c] * sol->unit;
-    }
 }
 
 /* ---- Reading ------------------------------------------------------------------ */

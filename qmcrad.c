@@ -186,6 +186,24 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
     if (w->absorb) sol->max_reflections = sum->deepest;
 }
 
+/* The rows from sums added up elsewhere (partial.c's merge, qmcrad-mpi):
+   as solution_fill makes them, phi = ldexp(sum unit', ke_exp) there being
+   sum * power_unit to the bit, and L by radiance. */
+void qr_solution_resum(qr_Solution *sol)
+{
+    for (size_t e = 0; sol->sums && e < sol->nelements; e++) {
+        qr_Element *el = &sol->elements[e];
+        for (int c = 0; c < 3; c++) {
+            el->phi[c] = (double)sol->sums[e][c] * sol->unit;
+            el->L[c] = radiance(el, c);
+        }
+    }
+    for (int c = 0; sol->sums && c < 3; c++) {
+        sol->escaped[c] = (double)sol->sums[sol->nelements][c] * sol->unit;
+        sol->truncated[c] = (double)sol->sums[sol->nelements + 1][c] * sol->unit;
+    }
+}
+
 static int online_cpus(void)
 {
     long n = sysconf(_SC_NPROCESSORS_ONLN);
