@@ -31,49 +31,51 @@ png = b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', N, N, 8, 2, 
     chunk(b'IDAT', zlib.compress(rows, 9)) + chunk(b'IEND', b'')
 open('scenes/checker.png', 'wb').write(png)
 
+def variant(name, header, change):
+    """scenes/NAME.obj from scenes/cornell.obj: its header and mtllib
+    replaced, every other line through change(line, group), which returns
+    the lines to write in its place."""
+    out, group = [], None
+    for line in open('scenes/cornell.obj'):
+        line = line.rstrip('\n')
+        if line.startswith('# cornell:'):
+            out.append('# %s: %s (tools/mktextured.py)' % (name, header))
+            continue
+        if line.startswith('mtllib'):
+            out.append('mtllib %s.mtl' % name)
+            continue
+        if line.startswith('g '):
+            group = line[2:]
+        out.extend(change(line, group))
+    open('scenes/%s.obj' % name, 'w').write('\n'.join(out) + '\n')
+
 # The box with a vt per vertex (u = x / 556, v = z / 559.2: the floor's
 # extent, so the floor holds the whole texture once) and floor corners
 # v/vt; the floor's material is Kd 1 times the texture.
-out, in_floor = [], False
-for line in open('scenes/cornell.obj'):
-    line = line.rstrip('\n')
-    if line.startswith('# cornell:'):
-        line = '# cornell-checker: the Cornell box of cornell.obj, its floor textured (tools/mktextured.py)'
-    elif line.startswith('mtllib'):
-        line = 'mtllib cornell-checker.mtl'
-    elif line.startswith('v '):
+def checker_floor(line, group):
+    if line.startswith('v '):
         x, y, z = map(float, line.split()[1:])
-        out.append(line)
-        line = 'vt %.7g %.7g' % (x / 556.0, z / 559.2)
-    elif line.startswith('g '):
-        in_floor = line == 'g floor'
-    elif in_floor and line == 'usemtl white':
-        line = 'usemtl floor'
-    elif in_floor and line.startswith('f '):
-        line = 'f ' + ' '.join('%s/%s' % (i, i) for i in line.split()[1:])
-    out.append(line)
-open('scenes/cornell-checker.obj', 'w').write('\n'.join(out) + '\n')
+        return [line, 'vt %.7g %.7g' % (x / 556.0, z / 559.2)]
+    if group == 'floor' and line == 'usemtl white':
+        return ['usemtl floor']
+    if group == 'floor' and line.startswith('f '):
+        return ['f ' + ' '.join('%s/%s' % (i, i) for i in line.split()[1:])]
+    return [line]
+variant('cornell-checker', 'the Cornell box of cornell.obj, its floor textured',
+        checker_floor)
 mtl = open('scenes/cornell.mtl').read()
 mtl += '\nnewmtl floor\nKd 1 1 1\nKe 0 0 0\nmap_Kd checker.png\n'
 open('scenes/cornell-checker.mtl', 'w').write(mtl)
 
 # The specular box: the blocks glossy, the floor a mirror.
-out, group = [], None
-for line in open('scenes/cornell.obj'):
-    line = line.rstrip('\n')
-    if line.startswith('# cornell:'):
-        line = '# cornell-specular: the Cornell box of cornell.obj, glossy blocks and a mirror floor (tools/mktextured.py)'
-    elif line.startswith('mtllib'):
-        line = 'mtllib cornell-specular.mtl'
-    elif line.startswith('g '):
-        group = line[2:]
-    elif line == 'usemtl white' and group == 'floor':
-        line = 'usemtl mirror'
-    elif line == 'usemtl white' and group in ('short_block', 'tall_block'):
-        line = 'usemtl glossy'
-    out.append(line)
-open('scenes/cornell-specular.obj', 'w').write('\n'.join(out) + '\n')
-mtl += ''
+def glossy_and_mirror(line, group):
+    if line == 'usemtl white' and group == 'floor':
+        return ['usemtl mirror']
+    if line == 'usemtl white' and group in ('short_block', 'tall_block'):
+        return ['usemtl glossy']
+    return [line]
+variant('cornell-specular', 'the Cornell box of cornell.obj, glossy blocks and a '
+        'mirror floor', glossy_and_mirror)
 open('scenes/cornell-specular.mtl', 'w').write(open('scenes/cornell.mtl').read() +
     '\nnewmtl glossy\nKd 0.5 0.49 0.47\nKs 0.25 0.25 0.25\nNs 30\nillum 2\n'
     '\nnewmtl mirror\nKd 0.2 0.2 0.2\nKs 0.6 0.6 0.6\nillum 3\n')
