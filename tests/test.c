@@ -2241,6 +2241,20 @@ static qr_Solution *box_solve(const char *mtl, int per_quad, uint64_t n)
     return sol;
 }
 
+/* Whether two solutions' rows are the same bits: phi, L, rho and Le of
+   every element. */
+static int same_rows(const qr_Solution *a, const qr_Solution *b)
+{
+    if (!a || !b || a->nelements != b->nelements) return 0;
+    for (size_t e = 0; e < a->nelements; e++) {
+        const qr_Element *x = &a->elements[e], *y = &b->elements[e];
+        if (memcmp(x->phi, y->phi, sizeof x->phi) || memcmp(x->L, y->L, sizeof x->L) ||
+            memcmp(x->rho, y->rho, sizeof x->rho) || memcmp(x->le, y->le, sizeof x->le))
+            return 0;
+    }
+    return 1;
+}
+
 static void test_textured_walk(void)
 {
     static const char *const light_walls =
@@ -2257,12 +2271,7 @@ static void test_textured_walk(void)
     /* A texture of the constant 0.5 on Kd 1: the table of Kd 0.5, bit for
        bit (0.5 is exact; so are its bilinear blends and means). */
     qr_Solution *a = box_solve(plain, 0, n), *b = box_solve(half, 0, n);
-    int same = a && b && a->nelements == b->nelements && a->rho_bar == b->rho_bar;
-    for (size_t e = 0; same && e < a->nelements; e++)
-        same = !memcmp(a->elements[e].phi, b->elements[e].phi, sizeof a->elements[e].phi) &&
-               !memcmp(a->elements[e].L, b->elements[e].L, sizeof a->elements[e].L) &&
-               !memcmp(a->elements[e].rho, b->elements[e].rho, sizeof a->elements[e].rho);
-    CHECK(same, "a constant 0.5 texture on Kd 1 differs from Kd 0.5");
+    CHECK(same_rows(a, b) && a->rho_bar == b->rho_bar, "a constant 0.5 texture on Kd 1 differs from Kd 0.5");
     qr_solution_free(a);
     qr_solution_free(b);
 
@@ -2593,12 +2602,7 @@ static void test_textured_emitter(void)
     qr_Solution *sa = NULL, *sb = NULL;
     if (a && b && qr_solve(&sa, a, &opt, &err) == QR_OK)
         qr_solve(&sb, b, &opt, &err);
-    int same = sa && sb && sa->nelements == sb->nelements &&
-               !memcmp(sa->emitted, sb->emitted, sizeof sa->emitted);
-    for (size_t e = 0; same && e < sa->nelements; e++)
-        same = !memcmp(sa->elements[e].phi, sb->elements[e].phi, sizeof sa->elements[e].phi) &&
-               !memcmp(sa->elements[e].le, sb->elements[e].le, sizeof sa->elements[e].le);
-    CHECK(same, "two lamps on a texture's constant parts differ from Ke 4 and 1");
+    CHECK(same_rows(sa, sb) && !memcmp(sa->emitted, sb->emitted, sizeof sa->emitted), "two lamps on a texture's constant parts differ from Ke 4 and 1");
     qr_solution_free(sa);
     qr_solution_free(sb);
     qr_scene_free(a);
@@ -2811,12 +2815,8 @@ static void test_mirror_furnace(void)
         opt.no_specular = 0;
         qr_solve(&b, plain, &opt, &err);
     }
-    int same = a && b && !a->specular && !b->specular && a->rays == b->rays &&
-               a->rho_bar == b->rho_bar;
-    for (size_t e = 0; same && e < a->nelements; e++)
-        same = !memcmp(a->elements[e].phi, b->elements[e].phi, sizeof a->elements[e].phi) &&
-               !memcmp(a->elements[e].L, b->elements[e].L, sizeof a->elements[e].L);
-    CHECK(same, "--no-specular differs from the room without Ks");
+    CHECK(same_rows(a, b) && !a->specular && !b->specular && a->rays == b->rays &&
+          a->rho_bar == b->rho_bar, "--no-specular differs from the room without Ks");
     qr_solution_free(a);
     qr_solution_free(b);
     qr_scene_free(s);
