@@ -1,57 +1,170 @@
-/* partial.c - partials and their merge: one solution's paths traced in
-   shards (--paths A:B, on other machines or at other times), each kept as
-   its integer power sums, and merged into the table a single run writes,
-   byte for byte (docs/FORMATS.md, "Partials").
+/* partial.c - partials and states: one solution's paths traced in shards
+   (--paths A:B, on other machines or at other times) or in several runs
+   (--save-state, --resume), each kept as its integer power sums, merged
+   into the table a single run writes, byte for byte (docs/FORMATS.md,
+   "Partials").
 
    Why it is exact: path i is a pure function of (scene, N, i), and the
-   walk sums powers as integers in a unit fixed by the scene and N alone
-   (walk.c), so the sums of disjoint ranges of paths add up to the sums of
-   their union whatever the order; the rows are then computed from the
-   sums as qmcrad.c computes them. A partial records the scene's hash
-   (geometry, materials, textures, and the options that change the paths),
-   and what the table's header needs, with every double printed to 17
-   digits, so read back exactly. */
+   walk sums powers as 128-bit integers in a unit fixed by the scene alone,
+   with N w_0 = P_k / p_k (walk.c), so the sums of disjoint ranges of paths
+   add up to the sums of their union whatever the order; the rows are then
+   computed from the sums as qmcrad.c computes them. A partial records the
+   scene's hash (geometry, materials, textures, and the options that change
+   the paths), N, and what the table's header needs, every double printed
+   to 17 digits, so read back exactly; a state adds the paths' stops, as
+   binary records after the text. The last line is a checksum of all the
+   bytes before it, so a truncated or corrupt file is refused. */
 #include <errno.h>
 #include <inttypes.h>
 #include <math.h>
+#include <stdarg.h>
 #include <string.h>
 
 #include "qr_internal.h"
+
+#define MAGIC "# qmcrad partial v2"
+#define STOP_BYTES 88  /* a stop record: 8 + 4 + 2 + 2 + 9 * 8 */
+
+/* The output with the checksum of what it has written. */
+typedef struct Writer {
+    qrU_Out o;
+    qrU_Check check;
+} Writer;
+
+static void put(Writer *w, const void *p, size_t n)
+{
+    fwrite(p, 1, n, w->o.f);
+    qrU_check_add(&w->check, p, n);
+}
+
+#if defined(__GNUC__)
+__attribute__((format(printf, 2, 3)))
+#endif
+static void putf(Writer *w, const char *fmt, ...)
+{
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    put(w, buf, n < 0 ? 0 : (size_t)n < sizeof buf ? (size_t)n : sizeof buf - 1);
+}
+
+static void put_sums(Writer *w, const qr_Sum s[3])
+{
+    char a[40], b[40], c[40];
+    putf(w, " %s %s %s", qrU_sum_format(s[0], a), qrU_sum_format(s[1], b),
+         qrU_sum_format(s[2], c));
+}
+
+/* Little-endian fields of a stop record. */
+static void put_u(unsigned char *p, uint64_t x, int bytes)
+{
+    for (int b = 0; b < bytes; b++) p[b] = (unsigned char)(x >> (8 * b));
+}
+
+static uint64_t get_u(const unsigned char *p, int bytes)
+{
+    uint64_t x = 0;
+    for (int b = 0; b < bytes; b++) x |= (uint64_t)p[b] << (8 * b);
+    return x;
+}
+
+static void put_f(unsigned char *p, double x)
+{
+    uint64_t u;
+    memcpy(&u, &x, 8);
+    put_u(p, u, 8);
+}
+
+static double get_f(const unsigned char *p)
+{
+    uint64_t u = get_u(p, 8);
+    double x;
+    memcpy(&x, &u, 8);
+    return x;
+}
+
+static void stop_encode(const qr_Stop *s, unsigned char p[STOP_BYTES])
+{
+    put_u(p, s->path, 8);
+    put_u(p + 8, (uint32_t)s->tri, 4);
+    put_u(p + 12, s->reflections, 2);
+    put_u(p + 14, s->segment, 2);
+    const double f[9] = {s->b[0], s->b[1], s->d[0], s->d[1], s->d[2],
+                         s->power[0], s->power[1], s->power[2], s->survival};
+    for (int k = 0; k < 9; k++) put_f(p + 16 + 8 * k, f[k]);
+}
+
+static void stop_decode(const unsigned char *p, qr_Stop *s)
+{
+    s->path = get_u(p, 8);
+    s->tri = (int32_t)(uint32_t)get_u(p + 8, 4);
+    s->reflections = (uint16_t)get_u(p + 12, 2);
+    s->segment = (uint16_t)get_u(p + 14, 2);
+    double f[9];
+    for (int k = 0; k < 9; k++) f[k] = get_f(p + 16 + 8 * k);
+    memcpy(s->b, f, sizeof s->b);
+    memcpy(s->d, f + 2, sizeof s->d);
+    memcpy(s->power, f + 5, sizeof s->power);
+    s->survival = f[8];
+}
 
 int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
 {
     if (!sol->sums)
         return qrU_error(err, QR_EINPUT, "%s: this solution keeps no sums (a mean "
                          "of replicas): no partial", path);
-    qrU_Out o;
-    int rc = qrU_out_open(&o, path, err);
+    Writer w;
+    int rc = qrU_out_open(&w.o, path, err);
     if (rc != QR_OK) return rc;
-    FILE *f = o.f;
-    const int64_t (*esc)[3] = (const int64_t(*)[3])&sol->sums[sol->nelements];
-    fprintf(f, "# qmcrad partial v1\n# scene_hash: %016" PRIx64 "\n# paths: %" PRIu64
-               "\n# shard: %" PRIu64 " %" PRIu64 "\n# sequence: %s\n# seed: %" PRIu64
-               "\n# walk: %s\n# specular: %d\n# rho_bar: %.17g\n# rays: %" PRIu64
-               "\n# trace_seconds: %.17g\n# build_seconds: %.17g\n# threads: %d\n"
-               "# elements: %zu\n# untraced_paths: %" PRIu64 "\n# max_reflections: %d\n"
-               "# emitted: %.17g %.17g %.17g\n# growth: %.17g\n# power_unit: %.17g\n",
-            sol->scene_hash, sol->paths, sol->shard_begin, sol->shard_end,
-            qr_sequence_name(sol->sequence), sol->seed, qr_walk_name(sol->walk),
-            sol->specular, sol->rho_bar, sol->rays, sol->trace_seconds,
-            sol->build_seconds, sol->threads, sol->nelements, sol->untraced,
-            sol->max_reflections, sol->emitted[0], sol->emitted[1], sol->emitted[2],
-            sol->growth, sol->unit);
-    for (int k = 0; k < 2; k++)
-        fprintf(f, "# %s: %" PRId64 " %" PRId64 " %" PRId64 "\n",
-                k ? "truncated_sum" : "escaped_sum", esc[k][0], esc[k][1], esc[k][2]);
-    fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b sum_r sum_g sum_b\n");
-    for (size_t e = 0; e < sol->nelements; e++) {
-        const qr_Element *el = &sol->elements[e];
-        fprintf(f, "%zu %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %" PRId64 " %"
-                   PRId64 " %" PRId64 "\n", e, (int)el->tri, el->area, el->le[0],
-                el->le[1], el->le[2], el->rho[0], el->rho[1], el->rho[2],
-                sol->sums[e][0], sol->sums[e][1], sol->sums[e][2]);
+    qrU_check_init(&w.check);
+    size_t n = sol->nelements;
+    putf(&w, MAGIC "\n# scene_hash: %016" PRIx64 "\n# paths: %" PRIu64
+             "\n# shard: %" PRIu64 " %" PRIu64 "\n", sol->scene_hash, sol->paths,
+         sol->shard_begin, sol->shard_end);
+    for (size_t k = 0; k < sol->ndone; k++)
+        putf(&w, "# done: %" PRIu64 " %" PRIu64 "\n", sol->done[k][0], sol->done[k][1]);
+    putf(&w, "# sequence: %s\n# seed: %" PRIu64 "\n# walk: %s\n# specular: %d\n"
+             "# rho_bar: %.17g\n# rays: %" PRIu64 "\n# trace_seconds: %.17g\n"
+             "# build_seconds: %.17g\n# threads: %d\n# elements: %zu\n"
+             "# untraced_paths: %" PRIu64 "\n# max_reflections: %d\n",
+         qr_sequence_name(sol->sequence), sol->seed, qr_walk_name(sol->walk),
+         sol->specular, sol->rho_bar, sol->rays, sol->trace_seconds,
+         sol->build_seconds, sol->threads, n, sol->untraced, sol->max_reflections);
+    putf(&w, "# emitted: %.17g %.17g %.17g\n# growth: %.17g\n# sum_exp: %d\n"
+             "# levels: %d\n", sol->emitted[0], sol->emitted[1], sol->emitted[2],
+         sol->growth, sol->sum_exp, sol->nlevels);
+    putf(&w, "# escaped_sum:");
+    put_sums(&w, sol->sums[n]);
+    putf(&w, "\n# truncated_sum:");
+    put_sums(&w, sol->sums[n + 1]);
+    putf(&w, "\n");
+    for (int l = 0; l < sol->nlevels; l++) {
+        const qr_Sum *s = sol->sums[n + 2 + (size_t)l];
+        if (!(s[0].lo | s[0].hi | s[1].lo | s[1].hi | s[2].lo | s[2].hi)) continue;
+        putf(&w, "# level_sum: %d", l);
+        put_sums(&w, s);
+        putf(&w, "\n");
     }
-    return qrU_out_close(&o, err);
+    putf(&w, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b sum_r sum_g sum_b\n");
+    for (size_t e = 0; e < n; e++) {
+        const qr_Element *el = &sol->elements[e];
+        putf(&w, "%zu %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g", e, (int)el->tri,
+             el->area, el->le[0], el->le[1], el->le[2], el->rho[0], el->rho[1],
+             el->rho[2]);
+        put_sums(&w, sol->sums[e]);
+        putf(&w, "\n");
+    }
+    putf(&w, "# stops: %zu\n", sol->nstops);
+    for (size_t k = 0; k < sol->nstops; k++) {
+        unsigned char rec[STOP_BYTES];
+        stop_encode(&sol->stops[k], rec);
+        put(&w, rec, sizeof rec);
+    }
+    uint64_t sum = qrU_check_end(&w.check);
+    fprintf(w.o.f, "# checksum: %016" PRIx64 "\n", sum);
+    return qrU_out_close(&w.o, err);
 }
 
 /* ---- Reading ------------------------------------------------------------------ */
@@ -59,12 +172,13 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
 typedef struct Partial {
     qr_Solution *sol;    /* the header, the rows; phi not yet computed */
     const char *name;
+    size_t ndone_max;
+    int have_exp;        /* a sum_exp line was read */
 } Partial;
 
 static int bad(qr_Error *err, const char *name, int line, const char *what)
 {
-    return qrU_error(err, QR_EINPUT, "%s:%d: %s (not a qmcrad partial v1?)", name,
-                     line, what);
+    return qrU_error(err, QR_EINPUT, "%s:%d: %s", name, line, what);
 }
 
 /* The value after "# key: " on this line, or NULL. */
@@ -75,19 +189,46 @@ static const char *value_of(const char *line, const char *key)
          ? line + 3 + n : NULL;
 }
 
+/* Three sums at v, and nothing after them. */
+static int scan_sums(const char *v, qr_Sum s[3])
+{
+    for (int c = 0; c < 3; c++) {
+        while (*v == ' ') v++;
+        if (!(v = qrU_sum_scan(v, &s[c]))) return -1;
+    }
+    return *v ? -1 : 0;
+}
+
 static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err)
 {
     qr_Solution *s = p->sol;
     const char *v;
     char name[64];
-    int64_t *esc = NULL;
+    int level;
     if ((v = value_of(line, "scene_hash"))) {
         if (sscanf(v, " %" SCNx64, &s->scene_hash) != 1) return bad(err, p->name, ln, "bad scene_hash");
     } else if ((v = value_of(line, "paths"))) {
-        if (sscanf(v, " %" SCNu64, &s->paths) != 1) return bad(err, p->name, ln, "bad paths");
+        if (sscanf(v, " %" SCNu64, &s->paths) != 1 || s->paths < 1 || s->paths > QR_MAX_PATHS)
+            return bad(err, p->name, ln, "bad paths");
     } else if ((v = value_of(line, "shard"))) {
-        if (sscanf(v, " %" SCNu64 " %" SCNu64, &s->shard_begin, &s->shard_end) != 2)
-            return bad(err, p->name, ln, "bad shard");
+        if (sscanf(v, " %" SCNu64 " %" SCNu64, &s->shard_begin, &s->shard_end) != 2 ||
+            s->shard_begin > s->shard_end || s->shard_end > s->paths)
+            return bad(err, p->name, ln, "bad shard (not inside 0 .. paths)");
+    } else if ((v = value_of(line, "done"))) {
+        uint64_t a, b;
+        if (sscanf(v, " %" SCNu64 " %" SCNu64, &a, &b) != 2 || a >= b ||
+            a < s->shard_begin || b > s->shard_end ||
+            (s->ndone && a <= s->done[s->ndone - 1][1]))
+            return bad(err, p->name, ln, "bad done interval (not in order inside the shard)");
+        if (s->ndone == p->ndone_max) {
+            size_t m = p->ndone_max ? 2 * p->ndone_max : 4;
+            void *d = QR_REALLOC(s->done, m * sizeof *s->done);
+            if (!d) return qrU_error(err, QR_ENOMEM, "%s: out of memory", p->name);
+            s->done = d;
+            p->ndone_max = m;
+        }
+        s->done[s->ndone][0] = a;
+        s->done[s->ndone++][1] = b;
     } else if ((v = value_of(line, "sequence"))) {
         if (sscanf(v, " %63s", name) != 1 || qr_sequence_parse(name, &s->sequence))
             return bad(err, p->name, ln, "unknown sequence");
@@ -109,10 +250,11 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
     } else if ((v = value_of(line, "threads"))) {
         if (sscanf(v, " %d", &s->threads) != 1) return bad(err, p->name, ln, "bad threads");
     } else if ((v = value_of(line, "elements"))) {
-        if (sscanf(v, " %zu", &s->nelements) != 1 || s->nelements > QR_MAX_ELEMENTS)
+        if (s->elements || sscanf(v, " %zu", &s->nelements) != 1 ||
+            s->nelements > QR_MAX_ELEMENTS)
             return bad(err, p->name, ln, "bad element count");
         s->elements = qrU_calloc(s->nelements + 1, sizeof *s->elements);
-        s->sums = qrU_calloc(s->nelements + 2, sizeof *s->sums);
+        s->sums = qrU_calloc(s->nelements + 2 + QRW_LEVELS, sizeof *s->sums);
         if (!s->elements || !s->sums)
             return qrU_error(err, QR_ENOMEM, "%s: out of memory", p->name);
     } else if ((v = value_of(line, "untraced_paths"))) {
@@ -124,26 +266,73 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
             return bad(err, p->name, ln, "bad emitted");
     } else if ((v = value_of(line, "growth"))) {
         if (sscanf(v, " %lf", &s->growth) != 1) return bad(err, p->name, ln, "bad growth");
-    } else if ((v = value_of(line, "power_unit"))) {
-        if (sscanf(v, " %lf", &s->unit) != 1 || !(s->unit > 0))
-            return bad(err, p->name, ln, "bad power_unit");
+    } else if ((v = value_of(line, "sum_exp"))) {
+        if (sscanf(v, " %d", &s->sum_exp) != 1 || s->sum_exp < -1100 || s->sum_exp > 1100)
+            return bad(err, p->name, ln, "bad sum_exp");
+        s->unit = ldexp(1.0 / (double)(s->paths ? s->paths : 1), s->sum_exp);
+        p->have_exp = 1;
+    } else if ((v = value_of(line, "levels"))) {
+        if (sscanf(v, " %d", &s->nlevels) != 1 || (s->nlevels != 0 && s->nlevels != QRW_LEVELS))
+            return bad(err, p->name, ln, "bad levels");
     } else if ((v = value_of(line, "escaped_sum")) || (v = value_of(line, "truncated_sum"))) {
         if (!s->sums) return bad(err, p->name, ln, "sums before the element count");
-        esc = s->sums[s->nelements + (line[2] == 't')];
-        if (sscanf(v, " %" SCNd64 " %" SCNd64 " %" SCNd64, &esc[0], &esc[1], &esc[2]) != 3)
+        if (scan_sums(v, s->sums[s->nelements + (line[2] == 't')]))
             return bad(err, p->name, ln, "bad sums");
+    } else if ((v = value_of(line, "level_sum"))) {
+        int used = 0;
+        if (!s->sums) return bad(err, p->name, ln, "sums before the element count");
+        if (sscanf(v, " %d%n", &level, &used) != 1 || level < 0 || level >= s->nlevels ||
+            scan_sums(v + used, s->sums[s->nelements + 2 + (size_t)level]))
+            return bad(err, p->name, ln, "bad level_sum");
     }
+    return QR_OK;
+}
+
+/* An element row: "index tri area le3 rho3 sum3". */
+static int parse_row(Partial *p, const char *line, size_t row, int ln, qr_Error *err)
+{
+    qr_Solution *s = p->sol;
+    qr_Element *el = row < s->nelements ? &s->elements[row] : NULL;
+    size_t idx;
+    int tri, used = 0;
+    if (!el)
+        return bad(err, p->name, ln, s->elements ? "more rows than elements"
+                                                 : "a row before the element count");
+    if (sscanf(line, "%zu %d %lf %lf %lf %lf %lf %lf %lf%n", &idx, &tri, &el->area,
+               &el->le[0], &el->le[1], &el->le[2], &el->rho[0], &el->rho[1],
+               &el->rho[2], &used) != 9 || idx != row ||
+        scan_sums(line + used, s->sums[row]))
+        return bad(err, p->name, ln, "malformed row");
+    el->tri = tri;
+    return QR_OK;
+}
+
+/* The stop records at data (count of them, checked in bounds). */
+static int parse_stops(Partial *p, const unsigned char *data, size_t count, int ln,
+                       qr_Error *err)
+{
+    qr_Solution *s = p->sol;
+    s->stops = qrU_calloc(count ? count : 1, sizeof *s->stops);
+    if (!s->stops) return qrU_error(err, QR_ENOMEM, "%s: out of memory", p->name);
+    for (size_t k = 0; k < count; k++) {
+        qr_Stop *t = &s->stops[k];
+        stop_decode(data + k * STOP_BYTES, t);
+        if (t->path < s->shard_begin || t->path >= s->shard_end ||
+            (k && t->path <= s->stops[k - 1].path) || t->tri < 0)
+            return qrU_error(err, QR_EINPUT, "%s:%d: stop record %zu is bad (path "
+                             "%" PRIu64 " not in order inside the shard)", p->name,
+                             ln, k, t->path);
+    }
+    s->nstops = count;
     return QR_OK;
 }
 
 static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err)
 {
     size_t row = 0;
-    int ln = 0;
-    qrU_Locale loc;
-    qrU_locale_begin(&loc);
+    int ln = 0, stops = 0;
     int rc = QR_OK;
-    for (size_t i = 0; i < len && rc == QR_OK;) {
+    for (size_t i = 0; i < len && rc == QR_OK && !stops;) {
         size_t j = i;
         while (j < len && data[j] != '\n') j++;
         char line[1024];
@@ -155,46 +344,98 @@ static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err
         memcpy(line, data + i, j - i);
         line[j - i] = 0;
         i = j + 1;
-        if (ln == 1 && strcmp(line, "# qmcrad partial v1")) {
-            rc = bad(err, p->name, ln, "no '# qmcrad partial v1' line");
-            break;
-        }
-        if (line[0] == '#') {
+        const char *v;
+        if ((v = value_of(line, "stops"))) {
+            size_t count;
+            int used = 0;
+            if (sscanf(v, " %zu%n", &count, &used) != 1 || v[used] ||
+                count > (len - (i < len ? i : len)) / STOP_BYTES)
+                rc = bad(err, p->name, ln, "bad stop count (more records than the file holds)");
+            else if ((len - i) != count * STOP_BYTES)
+                rc = bad(err, p->name, ln, "bytes after the stop records");
+            else
+                rc = parse_stops(p, (const unsigned char *)data + i, count, ln, err);
+            stops = 1;
+        } else if (line[0] == '#') {
             rc = parse_header_line(p, line, ln, err);
-            continue;
+        } else {
+            rc = parse_row(p, line, row++, ln, err);
         }
-        qr_Solution *s = p->sol;
-        qr_Element *el = row < s->nelements ? &s->elements[row] : NULL;
-        size_t idx;
-        int tri, used = 0;
-        if (!el || sscanf(line, "%zu %d %lf %lf %lf %lf %lf %lf %lf %" SCNd64 " %" SCNd64
-                          " %" SCNd64 "%n", &idx, &tri, &el->area, &el->le[0], &el->le[1],
-                          &el->le[2], &el->rho[0], &el->rho[1], &el->rho[2],
-                          &s->sums[row][0], &s->sums[row][1], &s->sums[row][2], &used) != 12 ||
-            idx != row || line[used]) {
-            rc = bad(err, p->name, ln, el ? "malformed row" : "more rows than elements");
-            break;
-        }
-        el->tri = tri;
-        row++;
     }
-    qrU_locale_end(&loc);
+    if (rc == QR_OK && !stops) rc = bad(err, p->name, ln, "no '# stops:' line");
     if (rc == QR_OK && (!p->sol->elements || row != p->sol->nelements))
         rc = bad(err, p->name, ln, "fewer rows than elements");
+    if (rc == QR_OK && !p->have_exp)
+        rc = bad(err, p->name, ln, "no sum_exp");
+    return rc;
+}
+
+int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
+{
+    char *data;
+    size_t len;
+    *sol = NULL;
+    int e = qrU_read(path, 0, 0, &data, &len);
+    if (e)
+        return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
+                         path, strerror(e));
+    /* The first line names the format; the last is the checksum of all
+       before it. */
+    static const char v1[] = "# qmcrad partial v1\n", sum_key[] = "# checksum: ";
+    size_t last = len > 0 ? len - 1 : 0;
+    while (last > 0 && data[last - 1] != '\n') last--;
+    uint64_t want = 0;
+    int rc = QR_OK, used = 0;
+    if (len >= sizeof v1 - 1 && !memcmp(data, v1, sizeof v1 - 1))
+        rc = qrU_error(err, QR_EINPUT, "%s:1: a partial of an earlier qmcrad (v1), whose "
+                       "sums are in another unit: trace those paths again", path);
+    else if (len < sizeof MAGIC || memcmp(data, MAGIC "\n", sizeof MAGIC))
+        rc = qrU_error(err, QR_EINPUT, "%s:1: not a qmcrad partial or state (no '"
+                       MAGIC "' line)", path);
+    else if (data[len - 1] != '\n' || len - last < sizeof sum_key ||
+             memcmp(data + last, sum_key, sizeof sum_key - 1) ||
+             sscanf(data + last + sizeof sum_key - 1, "%16" SCNx64 "%n", &want, &used) != 1 ||
+             used != 16 || data[last + sizeof sum_key - 1 + 16] != '\n')
+        rc = qrU_error(err, QR_EINPUT, "%s: truncated: its last line is not its "
+                       "checksum", path);
+    if (rc == QR_OK) {
+        qrU_Check c;
+        qrU_check_init(&c);
+        qrU_check_add(&c, data, last);
+        uint64_t got = qrU_check_end(&c);
+        if (got != want)
+            rc = qrU_error(err, QR_EINPUT, "%s: corrupt: its checksum is %016" PRIx64
+                           ", its bytes give %016" PRIx64, path, want, got);
+    }
+    Partial p = {NULL, path, 0, 0};
+    if (rc == QR_OK && !(p.sol = qrU_calloc(1, sizeof(qr_Solution))))
+        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
+    if (rc == QR_OK) {
+        qrU_Locale loc;
+        qrU_locale_begin(&loc);
+        rc = parse_partial(&p, data, last, err);
+        qrU_locale_end(&loc);
+    }
+    QR_FREE(data);
+    if (rc == QR_OK) {
+        p.sol->replicas = 1;
+        qr_solution_resum(p.sol);
+        *sol = p.sol;
+    } else {
+        qr_solution_free(p.sol);
+    }
     return rc;
 }
 
 /* ---- Merging ------------------------------------------------------------------- */
 
-/* Whether b is a partial of the solution a is one of. */
-static int same_solution(const qr_Solution *a, const qr_Solution *b)
+int qrA_same(const qr_Solution *a, const qr_Solution *b)
 {
-    if (a->scene_hash != b->scene_hash || a->paths != b->paths ||
-        a->sequence != b->sequence || a->seed != b->seed || a->walk != b->walk ||
-        a->specular != b->specular || a->rho_bar != b->rho_bar ||
-        a->nelements != b->nelements || a->untraced != b->untraced ||
-        a->growth != b->growth || a->unit != b->unit ||
-        memcmp(a->emitted, b->emitted, sizeof a->emitted))
+    if (a->scene_hash != b->scene_hash || a->sequence != b->sequence ||
+        a->seed != b->seed || a->walk != b->walk || a->specular != b->specular ||
+        a->rho_bar != b->rho_bar || a->nelements != b->nelements ||
+        a->growth != b->growth || a->sum_exp != b->sum_exp ||
+        a->nlevels != b->nlevels || memcmp(a->emitted, b->emitted, sizeof a->emitted))
         return 0;
     for (size_t e = 0; e < a->nelements; e++) {
         const qr_Element *x = &a->elements[e], *y = &b->elements[e];
@@ -214,25 +455,6 @@ static int by_begin(const void *a, const void *b)
 {
     const Range *x = a, *y = b;
     return (x->begin > y->begin) - (x->begin < y->begin);
-}
-
-/* Reads partial k into *sol (NULL first). */
-static int read_partial(const char *path, qr_Solution **sol, qr_Error *err)
-{
-    char *data;
-    size_t len;
-    *sol = NULL;
-    int e = qrU_read(path, 0, 0, &data, &len);
-    if (e)
-        return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
-                         path, strerror(e));
-    Partial p = {qrU_calloc(1, sizeof(qr_Solution)), path};
-    int rc = p.sol ? parse_partial(&p, data, len, err)
-                   : qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
-    QR_FREE(data);
-    if (rc == QR_OK) *sol = p.sol;
-    else qr_solution_free(p.sol);
-    return rc;
 }
 
 /* The ranges, sorted, cover 0 .. n-1 exactly once; or the message. */
@@ -256,6 +478,18 @@ static int check_cover(Range *r, size_t k, uint64_t n, qr_Error *err)
     return QR_OK;
 }
 
+/* A partial traced all of its shard: not an interrupted run's state. */
+static int check_whole(const qr_Solution *s, const char *name, qr_Error *err)
+{
+    if (s->shard_begin == s->shard_end ||
+        (s->ndone == 1 && s->done[0][0] == s->shard_begin && s->done[0][1] == s->shard_end))
+        return QR_OK;
+    uint64_t gap = s->ndone && s->done[0][0] == s->shard_begin ? s->done[0][1] : s->shard_begin;
+    return qrU_error(err, QR_EINPUT, "%s: an interrupted run's state (paths from %" PRIu64
+                     " of its shard %" PRIu64 " .. %" PRIu64 " not traced): finish it "
+                     "first with --resume", name, gap, s->shard_begin, s->shard_end - 1);
+}
+
 int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
                       qr_Error *err)
 {
@@ -269,7 +503,8 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
     int rc = QR_OK, threads = 0;
     uint64_t lowest = UINT64_MAX;
     for (size_t k = 0; k < n && rc == QR_OK; k++) {
-        if ((rc = read_partial(paths[k], &s, err)) != QR_OK) break;
+        if ((rc = qr_partial_load(&s, paths[k], err)) != QR_OK) break;
+        if ((rc = check_whole(s, paths[k], err)) != QR_OK) break;
         r[k] = (Range){s->shard_begin, s->shard_end, paths[k]};
         if (s->shard_begin < lowest) {
             lowest = s->shard_begin;
@@ -280,14 +515,23 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
             s = NULL;
             continue;
         }
-        if (!same_solution(m, s)) {
+        if (!qrA_same(m, s)) {
             rc = qrU_error(err, QR_EINPUT, "%s and %s are partials of different "
-                           "solutions (scene, options or N)", paths[0], paths[k]);
+                           "solutions (scene or options)", paths[0], paths[k]);
             break;
         }
-        /* The sums added (each below 2^62 for all N paths: walk.c's bound). */
-        for (size_t e = 0; e < m->nelements + 2; e++)
-            for (int c = 0; c < 3; c++) m->sums[e][c] += s->sums[e][c];
+        if (m->paths != s->paths || m->untraced != s->untraced) {
+            /* Paths traced at different N stop at different places (walk.c):
+               their sums do not add up to any one solution. */
+            rc = qrU_error(err, QR_EINPUT, "%s is of N = %" PRIu64 ", %s of N = %"
+                           PRIu64 ": partials of different N do not add up to one "
+                           "solution; resume the smaller ones to the larger N first",
+                           paths[0], m->paths, paths[k], s->paths);
+            break;
+        }
+        /* The sums added (each below 2^126 for all N paths: walk.c's bound). */
+        for (size_t e = 0; e < m->nelements + 2 + (size_t)m->nlevels; e++)
+            for (int c = 0; c < 3; c++) qrU_sum_add(&m->sums[e][c], s->sums[e][c]);
         m->rays += s->rays;
         m->trace_seconds += s->trace_seconds;
         m->build_seconds = fmax(m->build_seconds, s->build_seconds);
@@ -306,6 +550,18 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
     m->shard_begin = 0;
     m->shard_end = m->paths;
     m->replicas = 1;
+    QR_FREE(m->stops);  /* the first partial's: of its paths alone */
+    m->stops = NULL;
+    m->nstops = 0;
+    QR_FREE(m->done);
+    m->ndone = 0;
+    if (!(m->done = QR_MALLOC(sizeof *m->done))) {
+        qr_solution_free(m);
+        return qrU_error(err, QR_ENOMEM, "out of memory");
+    }
+    m->done[0][0] = 0;
+    m->done[0][1] = m->paths;
+    m->ndone = 1;
     qr_solution_resum(m);
     *out = m;
     return QR_OK;

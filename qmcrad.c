@@ -115,22 +115,7 @@ static int trace_interval(const qrW_Walk *w, Worker *wk, int nthreads, qrW_Tally
     worker_run(&wk[0]);  /* if a thread could not start, the others cover */
     for (int k = 1; k <= started; k++) pthread_join(tid[k], NULL);
     pthread_mutex_destroy(&job.lock);
-    for (int k = 0; k < nthreads; k++) {
-        qrW_Tally *t = &wk[k].tally;
-        for (size_t e = 0; e < w->nelements; e++)
-            for (int c = 0; c < 3; c++) {
-                sum->phi[e][c] += t->phi[e][c];
-                t->phi[e][c] = 0;
-            }
-        for (int c = 0; c < 3; c++) {
-            sum->escaped[c] += t->escaped[c];
-            sum->truncated[c] += t->truncated[c];
-            t->escaped[c] = t->truncated[c] = 0;
-        }
-        sum->rays += t->rays;
-        t->rays = 0;
-        if (t->deepest > sum->deepest) sum->deepest = t->deepest;
-    }
+    for (int k = 0; k < nthreads; k++) qrW_tally_move(w, sum, &wk[k].tally);
     return job.stop;
 }
 
@@ -142,9 +127,65 @@ static double radiance(const qr_Element *e, int c)
     return e->le[c] + (e->area > 0 ? e->rho[c] * e->phi[c] / (PI * e->area) : 0);
 }
 
-/* The element rows from the sums, powers scaled by scale (previews). */
+/* The paper's walk at N paths: per depth l the share lost[l] of the power
+   reflected there that no later path stands for. M_l = floor(N rho_bar^l)
+   paths make a hit at depth l and reflect rho w from it; the M_{l+1} that
+   go on stand for it with rho w / rho_bar, for the share M_{l+1} / (rho_bar
+   M_l) of it. The rest is the truncated power: all of it after the
+   deepest level (M = 0 there), a sliver (either sign: the floors round
+   both ways) before. Returns the depths, or -1 (out of memory). */
+static int lost_shares(uint64_t n, double rho_bar, double lost[QRW_LEVELS])
+{
+    qr_Range *r = QR_MALLOC(QRW_LEVELS * sizeof *r);
+    uint64_t untraced;
+    if (!r) return -1;
+    int depths = qr_schedule(n, rho_bar, r, QRW_LEVELS, &untraced);
+    for (int l = 0; l < depths; l++) {
+        double here = (double)r[l].end, next = l + 1 < depths ? (double)r[l + 1].end : 0;
+        lost[l] = rho_bar > 0 ? 1 - next / (rho_bar * here) : 0;
+    }
+    QR_FREE(r);
+    return depths < 0 ? 0 : depths;
+}
+
+/* The power of a sum: sum 2^sum_exp / divisor (N, or the paths a preview
+   has traced: N - N'), the 1/N of w_0 = P_k / (p_k N) that the walk
+   leaves out (walk.c). */
+static double power_of(double sum, int sum_exp, double divisor)
+{
+    return ldexp(sum / divisor, sum_exp);
+}
+
+/* phi, L, escaped and truncated of sol from the sums: per element phi,
+   then escaped, truncated and the paper's per-depth sums level (nlevels
+   of them), divided by divisor. The one computation for a solve, its
+   previews, a merge, an MPI reduction and a continuation. */
+static void rows_from(qr_Solution *sol, const qr_Sum (*phi)[3], const qr_Sum *escaped,
+                      const qr_Sum *truncated, const qr_Sum (*level)[3], int nlevels,
+                      double divisor)
+{
+    for (size_t e = 0; e < sol->nelements; e++) {
+        qr_Element *el = &sol->elements[e];
+        for (int c = 0; c < 3; c++) {
+            el->phi[c] = power_of(qrU_sum_double(phi[e][c]), sol->sum_exp, divisor);
+            el->L[c] = radiance(el, c);
+        }
+    }
+    double lost[QRW_LEVELS];
+    int depths = nlevels > 0 ? lost_shares(sol->paths, sol->rho_bar, lost) : 0;
+    for (int c = 0; c < 3; c++) {
+        double t = qrU_sum_double(truncated[c]);
+        for (int l = 0; l < depths && l < nlevels; l++)
+            t += lost[l] * qrU_sum_double(level[l][c]);
+        sol->escaped[c] = power_of(qrU_sum_double(escaped[c]), sol->sum_exp, divisor);
+        sol->truncated[c] = power_of(t, sol->sum_exp, divisor);
+    }
+}
+
+/* The element rows from the sums, divided by divisor (N; previews: the
+   paths traced). */
 static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
-                          double scale)
+                          double divisor)
 {
     const qr_Scene *s = w->scene;
     memset(sol->emitted, 0, sizeof sol->emitted);
@@ -161,9 +202,6 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
                 /* A textured element's means over it (walk.c). */
                 el->le[c] = w->el_le ? w->el_le[e][c] : m->ke[c];
                 el->rho[c] = w->el_rho ? w->el_rho[e][c] : m->kd[c];
-                el->phi[c] = ldexp((double)sum->phi[e][c] * w->unit * scale,
-                                   w->ke_exp);
-                el->L[c] = radiance(el, c);
             }
         }
         for (int c = 0; c < 3; c++) {
@@ -176,32 +214,18 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
             sol->emitted[c] += PI * w->area[t] * le;
         }
     }
-    for (int c = 0; c < 3; c++) {
-        sol->escaped[c] = ldexp((double)sum->escaped[c] * w->unit * scale,
-                                w->ke_exp);
-        sol->truncated[c] = ldexp((double)sum->truncated[c] * w->unit * scale,
-                                  w->ke_exp);
-    }
+    rows_from(sol, (const qr_Sum(*)[3])sum->phi, sum->escaped, sum->truncated,
+              (const qr_Sum(*)[3])sum->level, sum->level ? QRW_LEVELS : 0, divisor);
     sol->rays = sum->rays;
     if (w->absorb) sol->max_reflections = sum->deepest;
 }
 
-/* The rows from sums added up elsewhere (partial.c's merge, qmcrad-mpi):
-   as solution_fill makes them, phi = ldexp(sum unit', ke_exp) there being
-   sum * power_unit to the bit, and L by radiance. */
 void qr_solution_resum(qr_Solution *sol)
 {
-    for (size_t e = 0; sol->sums && e < sol->nelements; e++) {
-        qr_Element *el = &sol->elements[e];
-        for (int c = 0; c < 3; c++) {
-            el->phi[c] = (double)sol->sums[e][c] * sol->unit;
-            el->L[c] = radiance(el, c);
-        }
-    }
-    for (int c = 0; sol->sums && c < 3; c++) {
-        sol->escaped[c] = (double)sol->sums[sol->nelements][c] * sol->unit;
-        sol->truncated[c] = (double)sol->sums[sol->nelements + 1][c] * sol->unit;
-    }
+    if (!sol->sums) return;
+    size_t n = sol->nelements;
+    rows_from(sol, (const qr_Sum(*)[3])sol->sums, sol->sums[n], sol->sums[n + 1],
+              (const qr_Sum(*)[3])sol->sums + n + 2, sol->nlevels, (double)sol->paths);
 }
 
 static int online_cpus(void)
@@ -213,7 +237,7 @@ static int online_cpus(void)
 static void workers_free(Worker *wk, int n)
 {
     for (int k = 0; wk && k < n; k++) {
-        QR_FREE(wk[k].tally.phi);
+        qrW_tally_free(&wk[k].tally);
         QR_FREE(wk[k].v);
         qrH_free(&wk[k].h);
     }
@@ -282,13 +306,12 @@ static int solve_alloc(qr_Solution **sol, Worker **wk, qrW_Tally *sum,
     *sol = qrU_calloc(1, sizeof **sol);
     *wk = qrU_aligned_alloc(_Alignof(Worker), (size_t)nthreads * sizeof **wk);
     if (*wk) memset(*wk, 0, (size_t)nthreads * sizeof **wk);
-    sum->phi = qrU_calloc(ne, sizeof *sum->phi);
-    if (!*sol || !*wk || !sum->phi) return QR_ENOMEM;
+    if (!*sol || !*wk || qrW_tally_init(w, sum)) return QR_ENOMEM;
     for (int k = 0; k < nthreads; k++) {
         Worker *x = &(*wk)[k];
-        x->tally.phi = qrU_calloc(ne, sizeof *x->tally.phi);
         x->v = QR_MALLOC((size_t)w->dims * sizeof *x->v);  /* stepped only */
-        if (!x->tally.phi || !x->v || qrH_init(&x->h, &w->halton, w->dims))
+        if (qrW_tally_init(w, &x->tally) || !x->v ||
+            qrH_init(&x->h, &w->halton, w->dims))
             return QR_ENOMEM;
     }
     (*sol)->elements = qrU_calloc(ne, sizeof *(*sol)->elements);
@@ -310,7 +333,9 @@ static void solution_header(qr_Solution *sol, const qrW_Walk *w, int nthreads)
     sol->specular = w->spec != NULL;
     sol->walk = opt->walk;
     sol->growth = w->growth;
-    sol->unit = ldexp(w->unit, w->ke_exp);
+    sol->sum_exp = ilogb(w->unit) + w->ke_exp;  /* the unit is 2^e */
+    sol->unit = ldexp(1.0 / (double)opt->paths, sol->sum_exp);
+    sol->nlevels = w->absorb ? 0 : QRW_LEVELS;
     sol->build_seconds = w->build_seconds;
 }
 
@@ -334,7 +359,7 @@ static int solve_loop(qr_Solution *sol, const qrW_Walk *w, Worker *wk,
             return QR_ESTOPPED;
         b = a;
         if (opt->preview) {
-            solution_fill(sol, w, sum, (double)n / (double)(n - a));
+            solution_fill(sol, w, sum, (double)(n - a));
             sol->trace_seconds = qrU_seconds() - t0;
             if (opt->preview(opt->preview_ud, sol, a) != 0) return QR_ESTOPPED;
         }
@@ -356,7 +381,8 @@ qr_Options qr_options_default(void)
 
 /* A hash of what the walk's sums depend on: the scene (its geometry,
    materials, texture coordinates and texels) and the options that change
-   the paths (N, the sequence and seed, the walk, specular, the elements). */
+   the paths (the sequence and seed, the walk, specular, the elements);
+   not N, which a continuation changes (a partial names it besides). */
 static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
 {
     uint64_t h[9] = {
@@ -374,7 +400,7 @@ static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
     for (size_t t = 0; t < s->ntextures; t++)
         h[5] = h[5] * 31 + qrU_hash(s->textures[t].level[0], 3 * sizeof(float) *
                                     (size_t)s->textures[t].width * (size_t)s->textures[t].height);
-    double o[8] = {(double)opt->paths, opt->sequence, (double)opt->seed, opt->walk,
+    double o[8] = {0, opt->sequence, (double)opt->seed, opt->walk,
                    opt->no_specular, opt->subdiv, opt->max_edge, 0};
     h[6] = qrU_hash(o, sizeof o);
     return qrU_hash(h, sizeof h);
@@ -385,14 +411,23 @@ static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
 static int keep_sums(qr_Solution *sol, const qrW_Walk *w, const qr_Scene *s,
                      const qrW_Tally *sum, uint64_t lo, uint64_t hi)
 {
-    sol->sums = QR_MALLOC((w->nelements + 2) * sizeof *sol->sums);
+    size_t n = w->nelements;
+    sol->sums = QR_MALLOC((n + 2 + (size_t)sol->nlevels) * sizeof *sol->sums);
     if (!sol->sums) return QR_ENOMEM;
-    memcpy(sol->sums, sum->phi, w->nelements * sizeof *sol->sums);
-    memcpy(sol->sums[w->nelements], sum->escaped, sizeof sum->escaped);
-    memcpy(sol->sums[w->nelements + 1], sum->truncated, sizeof sum->truncated);
+    memcpy(sol->sums, sum->phi, n * sizeof *sol->sums);
+    memcpy(sol->sums[n], sum->escaped, sizeof sum->escaped);
+    memcpy(sol->sums[n + 1], sum->truncated, sizeof sum->truncated);
+    if (sol->nlevels)
+        memcpy(sol->sums + n + 2, sum->level, (size_t)sol->nlevels * sizeof *sol->sums);
     sol->shard_begin = lo;
     sol->shard_end = hi;
     sol->scene_hash = scene_hash(s, w->opt);
+    if (lo < hi) {
+        if (!(sol->done = QR_MALLOC(sizeof *sol->done))) return QR_ENOMEM;
+        sol->done[0][0] = lo;
+        sol->done[0][1] = hi;
+        sol->ndone = 1;
+    }
     return QR_OK;
 }
 
@@ -426,7 +461,7 @@ static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt
         goto done;
     }
     sol->trace_seconds = qrU_seconds() - t0;
-    solution_fill(sol, &w, &sum, 1);
+    solution_fill(sol, &w, &sum, (double)opt->paths);
     if ((rc = keep_sums(sol, &w, s, &sum, lo, hi)) != QR_OK) {
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
         goto done;
@@ -437,7 +472,7 @@ static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt
 done:
     qr_solution_free(sol);
     workers_free(wk, nthreads);
-    QR_FREE(sum.phi);
+    qrW_tally_free(&sum);
     qrW_free(&w);
     return rc;
 }
@@ -587,9 +622,8 @@ static int trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
                          (unsigned long long)opt->paths);
     if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
     double *v = QR_MALLOC((size_t)qrW_numbers_max(&w) * sizeof *v);
-    t.phi = qrU_calloc(w.nelements + 1, sizeof *t.phi);
-    scratch.phi = qrU_calloc(w.nelements + 1, sizeof *scratch.phi);
-    if (!v || !t.phi || !scratch.phi || qrH_init(&h, &w.halton, w.dims))
+    if (!v || qrW_tally_init(&w, &t) || qrW_tally_init(&w, &scratch) ||
+        qrH_init(&h, &w.halton, w.dims))
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     Indexed x = {fn, ud, 0};
     qrW_Recorder rec = {indexed, &x, coords ? 0 : -1};
@@ -601,8 +635,8 @@ static int trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
                            (unsigned long long)i, (unsigned long long)w.untraced);
         /* The tallies are scratch here: keep their sums from growing. */
         if ((i - begin) % 4096 == 4095) {
-            memset(t.phi, 0, w.nelements * sizeof *t.phi);
-            memset(scratch.phi, 0, w.nelements * sizeof *scratch.phi);
+            qrW_tally_clear(&w, &t);
+            qrW_tally_clear(&w, &scratch);
             if (opt->progress && opt->progress(opt->progress_ud, i + 1 - begin, end - begin))
                 rc = qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu "
                                "paths", s->name, (unsigned long long)(i + 1 - begin),
@@ -611,8 +645,8 @@ static int trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
     }
     qrH_free(&h);
     QR_FREE(v);
-    QR_FREE(t.phi);
-    QR_FREE(scratch.phi);
+    qrW_tally_free(&t);
+    qrW_tally_free(&scratch);
     qrW_free(&w);
     return rc;
 }
@@ -637,5 +671,7 @@ void qr_solution_free(qr_Solution *sol)
     if (!sol) return;
     QR_FREE(sol->elements);
     QR_FREE(sol->sums);
+    QR_FREE(sol->stops);
+    QR_FREE(sol->done);
     QR_FREE(sol);
 }

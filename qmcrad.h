@@ -276,6 +276,27 @@ QR_API int qr_walk_parse(const char *name, qr_Walk *walk);
 
 typedef struct qr_Solution qr_Solution;
 
+/* Where a path stopped only because of N (the paper's schedule, or the
+   absorbing walk's survival by the index): the particle as it arrived at
+   a hit, after its deposit there. At a larger N the same path goes on
+   from here (qr_resume); that is all a continuation needs of it. */
+typedef struct qr_Stop {
+    uint64_t path;           /* i */
+    int32_t tri;             /* the triangle hit */
+    uint16_t reflections;    /* l, its diffuse reflections before the hit */
+    uint16_t segment;        /* the ray that made the hit, 0 the first */
+    double b[2];             /* the hit's barycentric coordinates */
+    double d[3];             /* the direction it arrived in */
+    double power[3];         /* what it deposited (the walk's units) */
+    double survival;         /* absorbing walk: q_0 ... of the hits before */
+} qr_Stop;
+
+/* A power sum: an unsigned 128-bit integer in two halves, value hi 2^64 +
+   lo (C11 has no 128-bit type). */
+typedef struct qr_Sum {
+    uint64_t lo, hi;
+} qr_Sum;
+
 /* Called after every block of paths: paths traced so far of all. With
    several threads it is called from any of them, one call at a time. A
    non-zero return stops the solve (QR_ESTOPPED), for an interrupt. */
@@ -305,6 +326,9 @@ typedef struct qr_Options {
                                 paths, their mean and its standard error
                                 (a seeded sequence only); 0, 1: one */
     qr_Walk walk;            /* QR_WALK_ABSORB (0, the default) or _PAPER */
+    int keep_stops;          /* 1: the solution keeps its stops and, if a
+                                callback stops it, is returned still, as a
+                                state to resume (qr_solve, qr_resume) */
     int no_specular;         /* 1: Ks ignored, the diffuse-only walk of
                                 earlier versions, byte for byte */
 } qr_Options;
@@ -345,13 +369,27 @@ struct qr_Solution {
                                 q)^2, what one reflection can multiply a
                                 path's expected squared power by; above 1
                                 the estimate is heavy-tailed */
-    double unit;             /* the fixed-point quantum of the power sums */
+    double unit;             /* the fixed-point quantum of the power sums
+                                per path: 2^sum_exp / N */
+    int sum_exp;             /* phi = sum 2^sum_exp / N (docs/NUMERICS.md) */
     double build_seconds;    /* the BVH */
     double trace_seconds;    /* the walk alone */
     int replicas;            /* 1, or R: the mean of R solves, with se_L */
     /* What a partial keeps (qr_partial_save, qmcrad merge): the integer
-       power sums, phi = sums * unit exactly; NULL for replicas. */
-    int64_t (*sums)[3];      /* per element, then escaped and truncated */
+       power sums, phi = sum 2^sum_exp / N; NULL for replicas. Rows: one
+       per element, then escaped, truncated, and nlevels more (the paper's
+       walk: the power reflected at each depth, of which the share its
+       schedule leaves out is truncated, docs/NUMERICS.md). */
+    qr_Sum (*sums)[3];
+    int nlevels;
+    /* What a continuation needs besides (qr_Options.keep_stops): every
+       path that stopped because of N, in path order, and the paths whose
+       deposits are in the sums: the shard, or less in a run interrupted
+       (done: ndone intervals [begin, end), in order). */
+    qr_Stop *stops;
+    size_t nstops;
+    uint64_t (*done)[2];
+    size_t ndone;
     uint64_t shard_begin, shard_end;  /* the paths traced: begin .. end-1 */
     uint64_t scene_hash;     /* of the scene and the options that matter */
 };
@@ -425,6 +463,11 @@ QR_API int qr_solution_save(const qr_Solution *sol, const char *path,
    QR_OK or QR_EIO; QR_EINPUT if sol has no sums (a mean of replicas). */
 QR_API int qr_partial_save(const qr_Solution *sol, const char *path,
                            qr_Error *err);
+/* Reads a partial or a state (qr_partial_save): its header, rows, sums
+   and stops, phi and L computed from the sums. QR_OK and *out; QR_EINPUT
+   ("file:line: ..."; a partial of an earlier version, a truncated or a
+   corrupt file, by its checksum), QR_EIO, QR_ENOMEM, with *out NULL. */
+QR_API int qr_partial_load(qr_Solution **out, const char *path, qr_Error *err);
 /* The solution of n partials of one solution that together trace its
    paths 0 .. N-1 exactly once: their sums added, the rows computed as one
    run computes them, so that its table is the one run's byte for byte

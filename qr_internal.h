@@ -123,6 +123,47 @@ double qrU_unit_normal(const double a[3], const double b[3], const double c[3],
    loader's and scene.c's open-addressing tables. */
 uint64_t qrU_hash(const void *data, size_t n);
 
+/* A checksum of a byte stream, eight bytes a step (state files; FNV takes
+   one): the same value on every machine. init, add the bytes in any
+   pieces, end. */
+typedef struct qrU_Check {
+    uint64_t h, n;
+    unsigned char tail[8];
+} qrU_Check;
+void qrU_check_init(qrU_Check *c);
+void qrU_check_add(qrU_Check *c, const void *data, size_t n);
+uint64_t qrU_check_end(qrU_Check *c);
+
+/* 128-bit power sums (qr_Sum): exact integer arithmetic, so that sums of
+   deposits do not depend on the order of the additions. Subtraction is
+   modulo 2^128 (a merge takes back what it added). */
+static inline void qrU_sum_add(qr_Sum *a, qr_Sum b)
+{
+    a->lo += b.lo;
+    a->hi += b.hi + (a->lo < b.lo);
+}
+static inline void qrU_sum_sub(qr_Sum *a, qr_Sum b)
+{
+    a->hi -= b.hi + (a->lo < b.lo);
+    a->lo -= b.lo;
+}
+/* x >= 0 below 2^127 rounded to the nearest integer (halves up). Exact
+   from 2^52 on, where every double is an integer: x = M 2^k, and the low
+   half (M 2^k) mod 2^64 has at most 53 significant bits. */
+static inline qr_Sum qrU_sum_of(double x)
+{
+    if (x < 0x1p52) return (qr_Sum){(uint64_t)(x + 0.5), 0};
+    double hi = (double)(uint64_t)(x * 0x1p-64);  /* x 2^-64 exact: floor */
+    return (qr_Sum){(uint64_t)(x - hi * 0x1p64), (uint64_t)hi};
+}
+/* s correctly rounded to a double (to nearest, ties to even). */
+double qrU_sum_double(qr_Sum s);
+/* s in decimal into buf (40 bytes: 2^128 has 39 digits); returns buf. */
+char *qrU_sum_format(qr_Sum s, char buf[40]);
+/* The decimal digits at p (at most 39, below 2^128) into *s: the first
+   character after them, or NULL if there are none or too many. */
+const char *qrU_sum_scan(const char *p, qr_Sum *s);
+
 /* Seconds on a monotonic clock, for the timings a solution reports. */
 double qrU_seconds(void);
 
@@ -545,6 +586,7 @@ typedef struct qrW_Face {
    QRS_GLOSSY of exponent n), else the diffuse one; q = lobe_max max Ks +
    max Kd <= 1 is the surface's survival rate (the absorbing walk's index
    test, the paper walk's roulette on a specular segment). */
+#define QRW_LEVELS (QR_MAX_DIMS / 2 - 2)  /* the paper's schedule's depths */
 #define QRW_SPEC_CAP 64   /* specular segments of one path of the paper's walk */
 typedef struct qrW_Spec {
     int kind;
@@ -579,17 +621,15 @@ typedef struct qrW_Walk {
     int32_t *emit;           /* triangle of emitter k */
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
     qrW_Guide guide;         /* the emitter of v0, by the cdf */
-    double (*w0)[3];         /* P_k / (p_k N), the starting power */
+    double (*w0)[3];         /* P_k / p_k, N times the starting power */
     double (*ele)[3];        /* emitter k's mean Le (in units of 2^ke_exp) */
     unsigned char *etex;     /* 1 if emitter k's Le has a texture on it */
     double (*eframe)[2][3];  /* the frame (t, b) about emitter k's normal */
-    double unit, inv_unit;   /* fixed-point quantum of the power sums, */
+    double unit, inv_unit;   /* fixed-point quantum of the power sums, 2^e, */
     int ke_exp;              /* in units of 2^ke_exp (walk.c, ke_scaled) */
     qr_Range ranges[QR_MAX_DIMS / 2];  /* paper: the schedule; absorb: the
                                 plan of how many dimensions to step */
     int nranges;
-    double lost[QR_MAX_DIMS / 2];  /* paper: per depth, the share of rho w
-                                no later path stands for (walk.c) */
     uint64_t untraced;
     int dims;                /* Halton dimensions: path 0's (paper), the
                                 plan's deepest (absorb; further dimensions
@@ -604,12 +644,30 @@ typedef struct qrW_Walk {
    Walk.unit, so they do not depend on the order of the additions: any
    number of threads, any split of the paths, gives the same bits. */
 typedef struct qrW_Tally {
-    int64_t (*phi)[3];       /* per element */
-    int64_t escaped[3];
-    int64_t truncated[3];    /* rho w of the paths ended without a stand-in */
+    qr_Sum (*phi)[3];        /* per element */
+    qr_Sum escaped[3];
+    qr_Sum truncated[3];     /* rho w of the paths ended without a stand-in */
+    qr_Sum (*level)[3];      /* the paper's walk: rho w at each depth l <
+                                QRW_LEVELS; NULL in the absorbing walk */
     uint64_t rays;
     int deepest;             /* the most reflections of a path traced */
 } qrW_Tally;
+
+/* ---- partial.c ---------------------------------------------------------- */
+
+/* 1 if partials (or states) a and b are of the same scene and options,
+   whatever their N: the same hash, walk, sequence, unit and element rows
+   but for the sums. */
+int qrA_same(const qr_Solution *a, const qr_Solution *b);
+
+/* A zeroed tally for w's paths: 0, or -1 (out of memory; free it still).
+   qrW_tally_free takes a zeroed or failed one too. */
+int qrW_tally_init(const qrW_Walk *w, qrW_Tally *t);
+void qrW_tally_free(qrW_Tally *t);
+/* Zeroes t's sums and counts. */
+void qrW_tally_clear(const qrW_Walk *w, qrW_Tally *t);
+/* Adds from into to, and zeroes from. */
+void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from);
 
 /* Everything the paths need, for a valid scene and checked options: the
    areas, normals and elements, rho_bar, the emitters, the BVH, the

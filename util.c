@@ -19,10 +19,12 @@
 #endif
 #include <errno.h>
 #include <fcntl.h>
+#include <inttypes.h>
 #include <locale.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -92,6 +94,100 @@ uint64_t qrU_hash(const void *data, size_t n)
     uint64_t h = 14695981039346656037ull;  /* FNV-1a */
     for (size_t k = 0; k < n; k++) h = (h ^ p[k]) * 1099511628211ull;
     return h ^ (h >> 29);  /* the high bits into the low ones a table uses */
+}
+
+void qrU_check_init(qrU_Check *c)
+{
+    memset(c, 0, sizeof *c);
+    c->h = 0x9e3779b97f4a7c15ull;
+}
+
+static void check_word(qrU_Check *c, const unsigned char *p)
+{
+    uint64_t x = 0;
+    for (int b = 0; b < 8; b++) x |= (uint64_t)p[b] << (8 * b);
+    c->h = (c->h ^ x) * 0xff51afd7ed558ccdull;
+    c->h ^= c->h >> 32;
+}
+
+void qrU_check_add(qrU_Check *c, const void *data, size_t n)
+{
+    const unsigned char *p = data;
+    for (size_t k = 0; k < n; k++) {
+        c->tail[c->n++ % 8] = p[k];
+        if (c->n % 8 == 0) check_word(c, c->tail);
+    }
+}
+
+uint64_t qrU_check_end(qrU_Check *c)
+{
+    unsigned char last[8] = {0};
+    memcpy(last, c->tail, c->n % 8);
+    check_word(c, last);
+    return (c->h ^ c->n) * 0xc4ceb9fe1a85ec53ull;
+}
+
+/* ---- 128-bit sums ---------------------------------------------------------- */
+
+double qrU_sum_double(qr_Sum s)
+{
+    if (s.hi == 0) return (double)s.lo;  /* correctly rounded (C11 F.4) */
+    /* Shift the top bit to bit 127: its top 64 bits m, the bits below
+       folded into m's lowest bit, which lies below the rounding bit of
+       a 53-bit mantissa, so (double)m rounds as the whole value would. */
+    int z = 0;
+    while (!(s.hi >> 63)) {
+        s.hi = s.hi << 1 | s.lo >> 63;
+        s.lo <<= 1;
+        z++;
+    }
+    return ldexp((double)(s.hi | (s.lo != 0)), 64 - z);
+}
+
+/* s / 10^19 into *s; returns the remainder. */
+static uint64_t sum_divide(qr_Sum *s)
+{
+    const uint64_t d = 10000000000000000000ull;
+    uint64_t q_hi = s->hi / d, r = s->hi % d, q_lo = 0;
+    for (int b = 63; b >= 0; b--) {  /* long division of (r, lo) by d */
+        int over = r >> 63;
+        r = r << 1 | (s->lo >> b & 1);
+        if (over || r >= d) {
+            r -= d;
+            q_lo |= 1ull << b;
+        }
+    }
+    *s = (qr_Sum){q_lo, q_hi};
+    return r;
+}
+
+char *qrU_sum_format(qr_Sum s, char buf[40])
+{
+    uint64_t part[3];
+    int n = 0;
+    do part[n++] = sum_divide(&s);
+    while ((s.hi || s.lo) && n < 3);
+    int at = snprintf(buf, 40, "%" PRIu64, part[n - 1]);
+    for (int k = n - 2; k >= 0; k--) at += snprintf(buf + at, (size_t)(40 - at), "%019" PRIu64, part[k]);
+    return buf;
+}
+
+const char *qrU_sum_scan(const char *p, qr_Sum *s)
+{
+    qr_Sum v = {0, 0};
+    int n = 0;
+    for (; *p >= '0' && *p <= '9'; p++, n++) {
+        /* v = 10 v + digit, the low half's product in 32-bit halves */
+        uint64_t a = (v.lo & 0xffffffffu) * 10, b = (v.lo >> 32) * 10;
+        uint64_t lo = a + (b << 32), carry = (b >> 32) + (lo < a);
+        if (v.hi > (UINT64_MAX - carry) / 10) return NULL;
+        v.hi = v.hi * 10 + carry;
+        v.lo = lo + (uint64_t)(*p - '0');
+        if (v.lo < lo && ++v.hi == 0) return NULL;
+    }
+    if (n == 0) return NULL;
+    *s = v;
+    return p;
 }
 
 /* ---- Memory ------------------------------------------------------------- */

@@ -5,7 +5,9 @@
    emitter, (u, v_1) the
    start point, (v_2, v_3) the first direction; the particle starts with
    w = P_k / (p_k N), deposits w on every element it hits and is attenuated
-   by rho / rho_bar at each reflection (3.3) instead of being killed.
+   by rho / rho_bar at each reflection (3.3) instead of being killed. The
+   walk carries N w = P_k / p_k, and qmcrad.c divides the sums by N once:
+   so a path's deposits do not depend on N (docs/NUMERICS.md).
 
    Departure (docs/NUMERICS.md, "Departures"): that is the paper's walk,
    QR_WALK_PAPER. The default, QR_WALK_ABSORB, keeps the paper's way of
@@ -14,7 +16,10 @@
    while i + 1/2 < N q_1 ... q_l, attenuated by rho / q <= 1, so it
    reaches light that needs many bounces and its power stays bounded.
 
-   Invariant: path i is a pure function of (scene, N, i). Its numbers come
+   Invariant: path i is a pure function of (scene, N, i), and N decides
+   only where it stops: at a larger N it goes on from there, the same path
+   with the further numbers of its vector (a continuation, qmcrad.c). Its
+   numbers come
    from the Halton vector of index i (or from the i-th block of the drand48
    stream), never from state left by other paths, so any range of indices
    traced alone deposits the same powers. A qrW_Walk is read-only while
@@ -278,11 +283,11 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
 }
 
 /* p_k = |A_k| s(Le_k) / sum, as the cumulative P(k) with its guide table;
-   w_0 = P_k / (p_k N) = pi sum Le_k / (s(Le_k) N); each emitter's frame. */
+   N w_0 = P_k / p_k = pi sum Le_k / s(Le_k) (the 1/N is qmcrad.c's, at
+   the end); each emitter's frame. */
 static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
 {
     const qr_Scene *s = w->scene;
-    uint64_t n = w->opt->paths;
     for (size_t k = 0; k < w->nemit; k++) {
         const double *le = w->ele[k];
         const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
@@ -290,7 +295,7 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
         w->etex[k] = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) != NULL;
         w->cdf[k] /= emitted;
         for (int c = 0; c < 3; c++)
-            w->w0[k][c] = PI * emitted * le[c] / (mean3(le) * (double)n);
+            w->w0[k][c] = PI * emitted * le[c] / mean3(le);
     }
     w->cdf[w->nemit - 1] = 1;
     w->eframe = QR_MALLOC(w->nemit * sizeof *w->eframe);
@@ -384,15 +389,34 @@ static void start_max(const qrW_Walk *w, size_t k, double most[3])
                 : w->ele[k][c] > 0 ? w->w0[k][c] * ke[c] * hi[c] / w->ele[k][c] : 0;
 }
 
-/* The fixed-point quantum. A path continued past reflection j carries at
-   most w0_max g^j, g = max rho / rho_bar, and the schedule says how many
-   do, so the sum B of all deposits in units of w0_max is bounded in
-   advance; the unit w0_max 2^-s with 2^s B <= 2^62 keeps every sum below
-   2^62 (no overflow), and s <= 52 keeps a deposit's rounding below 2^-53
-   of w0_max's when B allows it (it does for N < 2^30 at g < 2). */
+/* The paper's schedule's bound on the sum of all deposits, in units of
+   w0_max, for any N up to n: a path continued past reflection l carries
+   at most w0_max g^l, g = max rho / rho_bar, and at most floor(rho_bar^l
+   n) paths make a hit at depth l (ALGORITHM.md section 4), each with at
+   most QRW_SPEC_CAP specular segments after it. g^l <= rho_bar^-l <= n
+   where a path reaches depth l (rho <= 1: qrS_specular), so the bound
+   stays finite. */
+static double paper_bound(const qrW_Walk *w, double g, uint64_t n)
+{
+    double start = (double)n, bound = 0, gl = 1;
+    for (int l = 0; l < QRW_LEVELS && start >= 1; l++) {
+        bound += floor(start) * gl;
+        start *= w->rho_bar;
+        gl *= g;
+    }
+    return w->spec ? bound * (1 + QRW_SPEC_CAP) : bound;
+}
+
+/* The fixed-point quantum, the same for every N (so that a continuation
+   to a larger N adds to the same sums): a power of two, unit = 2^e, with
+   the sum B of all deposits at N = QR_MAX_PATHS bounded in advance and
+   below 2^126 / 2^e (no 128-bit sum overflows). A deposit of w0_max is
+   then about 2^126 / B units: for the Cornell box 2^80 (B ~ 2^46), so
+   every deposit above 2^-28 of the largest is an exact integer (walk.c,
+   qrU_sum_of) and the smaller ones are rounded by less than 2^-80 of it. */
 static void walk_unit(qrW_Walk *w)
 {
-    double g, w0max = 0, bound = 0, qmax;
+    double g, w0max = 0, bound, qmax;
     walk_extremes(w, &qmax, &g);
     for (size_t k = 0; k < w->nemit; k++) {
         double most[3];
@@ -407,31 +431,25 @@ static void walk_unit(qrW_Walk *w)
            all, and N more first hits; each at most QR_MAX_REFLECTIONS. */
         double per = QR_MAX_REFLECTIONS + 1.0;
         if (qmax < 1) per = fmin(per, 1 + 1 / (1 - qmax));
-        bound = (double)w->opt->paths * per;
+        bound = (double)QR_MAX_PATHS * per;
     } else {
-        for (int r = 0; r < w->nranges; r++) {
-            double count = (double)(w->ranges[r].end - w->ranges[r].begin), sum = 0;
-            for (int l = 0; l <= w->ranges[r].reflections; l++) sum += pow(g, l);
-            bound += count * sum;
-        }
-        /* Specular segments carry at most the power before them, and there
-           are at most QRW_SPEC_CAP of them a path. */
-        if (w->spec) bound *= 1 + QRW_SPEC_CAP;
+        bound = paper_bound(w, g, QR_MAX_PATHS);
     }
-    int s = (int)floor(62 - log2(fmax(bound, 1)));
-    if (s > 52) s = 52;
-    w->unit = ldexp(w0max, -s);
-    w->inv_unit = 1 / w->unit;
+    int e, s = (int)floor(126 - log2(fmax(bound, 1)));
+    frexp(w0max, &e);  /* w0max < 2^e */
+    w->unit = ldexp(1, e - s);
+    w->inv_unit = ldexp(1, s - e);
 }
 
-/* The absorbing walk's plan: how many of its numbers path i steps, the
-   2j + 4 of the j reflections it would make at the constant survival rate
-   r = min(rho_bar, 0.95), that is while i + 1/2 < N r^(l+1). Only a guess
-   of its length, for speed: the ranges cover all paths, and a path that
-   goes deeper takes its further numbers one by one (number_at). */
-static void walk_plan(qrW_Walk *w)
+/* The absorbing walk's plan for n paths into ranges (if not NULL): how
+   many of its numbers path i steps, the 2j + 4 of the j reflections it
+   would make at the constant survival rate r = min(rho_bar, 0.95), that
+   is while i + 1/2 < n r^(l+1). Only a guess of its length, for speed:
+   the ranges cover all paths, and a path that goes deeper takes its
+   further numbers one by one (number_at). Returns the ranges' count. */
+static int walk_plan(const qrW_Walk *w, uint64_t n, qr_Range *ranges)
 {
-    uint64_t n = w->opt->paths, end = n;
+    uint64_t end = n;
     double r = fmin(w->rho_bar, 0.95), b = (double)n;
     int j = 0;
     while (end > 0) {
@@ -440,22 +458,22 @@ static void walk_plan(qrW_Walk *w)
            begin <= end. */
         uint64_t begin = b > 0.5 ? (uint64_t)ceil(b - 0.5) : 0;
         if (j == QR_MAX_DIMS / 2 - 3) begin = 0;  /* not reached: r <= 0.95 */
-        w->ranges[j].begin = begin;
-        w->ranges[j].end = end;
-        w->ranges[j].reflections = j;
+        if (ranges) ranges[j] = (qr_Range){begin, end, j};
         end = begin;
         j++;
     }
-    w->nranges = j;
-    w->untraced = 0;
-    w->dims = 2 * (j - 1) + 4;
+    return j;
 }
 
 /* The paper's schedule; path 0's reflections fix the Halton dimensions. */
 static int walk_schedule(qrW_Walk *w, qr_Error *err)
 {
     if (w->absorb) {
-        walk_plan(w);
+        /* Its Halton dimensions are the plan's at QR_MAX_PATHS, the same
+           for every N (number_at: past them numbers are hashed). */
+        w->nranges = walk_plan(w, w->opt->paths, w->ranges);
+        w->untraced = 0;
+        w->dims = 2 * (walk_plan(w, QR_MAX_PATHS, NULL) - 1) + 4;
         return QR_OK;
     }
     w->nranges = qr_schedule(w->opt->paths, w->rho_bar, w->ranges,
@@ -487,17 +505,6 @@ static int walk_schedule(qrW_Walk *w, qr_Error *err)
                          (unsigned long long)n, hint);
     }
     w->dims = 2 * (w->nranges > 0 ? w->nranges - 1 : 0) + 4;
-    /* What the schedule leaves out. M_l = floor(N rho_bar^l) paths make a
-       hit at depth l and reflect rho w from it; the M_{l+1} that go on
-       stand for it with the power rho w / rho_bar, that is for the share
-       M_{l+1} / (rho_bar M_l) of it. The rest, lost[l] = 1 - that share,
-       is the truncated power: all of it after the deepest level (M = 0
-       there), a sliver (either sign: the floors round both ways) before. */
-    for (int l = 0; l < w->nranges; l++) {
-        double here = (double)w->ranges[l].end,
-               next = l + 1 < w->nranges ? (double)w->ranges[l + 1].end : 0;
-        w->lost[l] = w->rho_bar > 0 ? 1 - next / (w->rho_bar * here) : 0;
-    }
     return QR_OK;
 }
 
@@ -597,6 +604,54 @@ int qr_walk_parse(const char *name, qr_Walk *walk)
             return 0;
         }
     return -1;
+}
+
+/* ---- Tallies --------------------------------------------------------------- */
+
+int qrW_tally_init(const qrW_Walk *w, qrW_Tally *t)
+{
+    memset(t, 0, sizeof *t);
+    t->phi = qrU_calloc(w->nelements + 1, sizeof *t->phi);
+    if (!w->absorb) t->level = qrU_calloc(QRW_LEVELS, sizeof *t->level);
+    return t->phi && (w->absorb || t->level) ? 0 : -1;
+}
+
+void qrW_tally_free(qrW_Tally *t)
+{
+    QR_FREE(t->phi);
+    QR_FREE(t->level);
+    memset(t, 0, sizeof *t);
+}
+
+void qrW_tally_clear(const qrW_Walk *w, qrW_Tally *t)
+{
+    memset(t->phi, 0, w->nelements * sizeof *t->phi);
+    if (t->level) memset(t->level, 0, QRW_LEVELS * sizeof *t->level);
+    memset(t->escaped, 0, sizeof t->escaped);
+    memset(t->truncated, 0, sizeof t->truncated);
+    t->rays = 0;
+    t->deepest = 0;
+}
+
+static void sums_move(qr_Sum (*to)[3], qr_Sum (*from)[3], size_t n)
+{
+    for (size_t e = 0; e < n; e++)
+        for (int c = 0; c < 3; c++) {
+            qrU_sum_add(&to[e][c], from[e][c]);
+            from[e][c] = (qr_Sum){0, 0};
+        }
+}
+
+void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from)
+{
+    sums_move(to->phi, from->phi, w->nelements);
+    sums_move(&to->escaped, &from->escaped, 1);
+    sums_move(&to->truncated, &from->truncated, 1);
+    if (from->level) sums_move(to->level, from->level, QRW_LEVELS);
+    to->rays += from->rays;
+    from->rays = 0;
+    if (from->deepest > to->deepest) to->deepest = from->deepest;
+    from->deepest = 0;
 }
 
 /* ---- The scheduler (ALGORITHM.md section 4) ------------------------------ */
@@ -776,11 +831,12 @@ static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
     return fabs(dist) <= w->coplanar_d;
 }
 
-/* Adds power to a fixed-point sum; the rounding depends on power alone. */
-static void deposit(const qrW_Walk *w, int64_t sum[3], const double power[3])
+/* Adds power to a fixed-point sum; the rounding depends on power alone
+   (and inv_unit is a power of two: power inv_unit is exact). */
+static void deposit(const qrW_Walk *w, qr_Sum sum[3], const double power[3])
 {
     for (int c = 0; c < 3; c++)
-        sum[c] += (int64_t)(power[c] * w->inv_unit + 0.5);
+        qrU_sum_add(&sum[c], qrU_sum_of(power[c] * w->inv_unit));
 }
 
 /* An event's common part: what, which segment and triangle, where, which
@@ -799,13 +855,15 @@ static void event_at(qr_PathEvent *ev, int kind, int segment, int32_t tri,
 }
 
 /* Tells rec of an event, if there is a recorder (qr_trace_path), its
-   powers scaled back from the walk's units of 2^ke_exp (ke_scaled). */
+   powers scaled back from the walk's units of 2^ke_exp (ke_scaled), and
+   from N w to w. */
 static void record(const qrW_Walk *w, const qrW_Recorder *rec, qr_PathEvent *ev)
 {
     if (!rec) return;
+    double n = (double)w->opt->paths;
     for (int c = 0; c < 3; c++) {
-        ev->power[c] = ldexp(ev->power[c], w->ke_exp);
-        ev->after[c] = ldexp(ev->after[c], w->ke_exp);
+        ev->power[c] = ldexp(ev->power[c] / n, w->ke_exp);
+        ev->after[c] = ldexp(ev->after[c] / n, w->ke_exp);
     }
     rec->fn(rec->ud, ev);
 }
@@ -896,7 +954,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
     const qr_Scene *s = w->scene;
     const double *v = nb->v;
     double x[3], d[3], n[3], power[3];
-    double budget = (double)w->opt->paths;  /* N q_0 ... q_l */
+    double prod = 1, n_paths = (double)w->opt->paths;  /* q_0 ... q_l, N */
 
     /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
        inside that interval. */
@@ -981,8 +1039,8 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
                 return l;
             }
             if (w->absorb) {
-                budget *= sp->q;
-                if (!((double)i + 0.5 < budget)) {
+                prod *= sp->q;
+                if (!((double)i + 0.5 < n_paths * prod)) {
                     record(w, rec, &ev);
                     return l;  /* absorbed here */
                 }
@@ -1032,19 +1090,21 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
             at = at_s;
             q = w->absorb ? 1 : w->rho_bar;
         }
-        if (w->absorb ? l == j : w->lost[l] != 0) {
-            /* rho w goes on from here; what no later path stands for. */
+        if (w->absorb ? l == j : 1) {
+            /* rho w goes on from here. The absorbing walk's cap: truncated.
+               The paper's: the part that no later path stands for, a share
+               of it that depends on N, so it is summed per depth, and
+               qmcrad.c takes the share of each depth's sum. */
             double left[3];
-            double share = w->absorb ? 1 : w->lost[l];
-            for (int c = 0; c < 3; c++) left[c] = share * power[c] * rho[c];
-            deposit(w, tally->truncated, left);
+            for (int c = 0; c < 3; c++) left[c] = power[c] * rho[c];
+            deposit(w, w->absorb ? tally->truncated : tally->level[l], left);
         }
         if (l == j) {
             record(w, rec, &ev);
             return l;
         }
-        budget *= q;  /* the paper's walk has its schedule, j */
-        if (w->absorb && !((double)i + 0.5 < budget)) {
+        prod *= q;  /* the paper's walk has its schedule, j */
+        if (w->absorb && !((double)i + 0.5 < n_paths * prod)) {
             record(w, rec, &ev);
             return l;  /* absorbed here */
         }

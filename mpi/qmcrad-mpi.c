@@ -2,7 +2,7 @@
    Open MPI's mpicc; never part of the core): the ranks split the paths
    0 .. N-1 into R contiguous blocks, each traces its own with its threads
    (qr_Options.shard_begin, shard_end), the integer power sums are added
-   by MPI_Reduce (integers: the order does not matter), and rank 0 writes
+   by MPI_Reduce (128-bit integers: the order does not matter), and rank 0 writes
    the table, the one-process table byte for byte but for the _seconds
    lines (docs/FORMATS.md, "Partials": the same sums a merge adds).
 
@@ -45,6 +45,19 @@ static int parse(int argc, char **argv, qr_Options *opt, const char **elements,
     return *scene && *elements ? 0 : 2;
 }
 
+/* The reduction of 128-bit sums: inout += in, element by element (a
+   commutative operation: integer sums in any order). */
+static void add_sums(void *in, void *inout, int *len, MPI_Datatype *type)
+{
+    const qr_Sum *a = in;
+    qr_Sum *b = inout;
+    (void)type;
+    for (int k = 0; k < *len; k++) {
+        b[k].lo += a[k].lo;
+        b[k].hi += a[k].hi + (b[k].lo < a[k].lo);
+    }
+}
+
 int main(int argc, char **argv)
 {
     int rank, size;
@@ -80,16 +93,24 @@ int main(int argc, char **argv)
         MPI_Finalize();
         return 1;
     }
-    /* The sums, the rays, the deepest path and the tracing time. */
-    int count = (int)(3 * (sol->nelements + 2));
-    int64_t *sums = rank == 0 ? malloc((size_t)count * sizeof *sums) : NULL;
+    /* The sums (128-bit: added by add_sums, carrying from the low half),
+       the rays, the deepest path and the tracing time. */
+    int count = (int)(3 * (sol->nelements + 2 + (size_t)sol->nlevels));
+    MPI_Datatype sum_type;
+    MPI_Op sum_op;
+    MPI_Type_contiguous(2, MPI_UINT64_T, &sum_type);
+    MPI_Type_commit(&sum_type);
+    MPI_Op_create(add_sums, 1, &sum_op);
+    qr_Sum *sums = rank == 0 ? malloc((size_t)count * sizeof *sums) : NULL;
     unsigned long long rays = sol->rays, total_rays = 0;
     int deepest = sol->max_reflections, max_deepest = 0;
     double secs = sol->trace_seconds, max_secs = 0;
-    MPI_Reduce(sol->sums, sums, count, MPI_INT64_T, MPI_SUM, 0, MPI_COMM_WORLD);
+    MPI_Reduce(sol->sums, sums, count, sum_type, sum_op, 0, MPI_COMM_WORLD);
     MPI_Reduce(&rays, &total_rays, 1, MPI_UNSIGNED_LONG_LONG, MPI_SUM, 0, MPI_COMM_WORLD);
     MPI_Reduce(&deepest, &max_deepest, 1, MPI_INT, MPI_MAX, 0, MPI_COMM_WORLD);
     MPI_Reduce(&secs, &max_secs, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+    MPI_Op_free(&sum_op);
+    MPI_Type_free(&sum_type);
     int rc = 0;
     if (rank == 0) {
         memcpy(sol->sums, sums, (size_t)count * sizeof *sums);

@@ -3168,6 +3168,7 @@ static void test_partials(void)
                     const char *over[4] = {names[0], names[0], names[1], names[2]};
                     CHECK(qr_partials_merge(&merged, over, 4, &err) == QR_EINPUT &&
                           strstr(err.message, "in two partials"), "overlap: %s", err.message);
+                    /* A v1 partial, a cut one, one byte changed. */
                     FILE *f = fopen(in_tmp("cut.p"), "w");
                     if (f) {
                         fputs("# qmcrad partial v1\n# elements: 3\n0 0 1 0 0 0 0 0 0 1 2 3\n", f);
@@ -3175,8 +3176,26 @@ static void test_partials(void)
                     }
                     const char *cut[1] = {in_tmp("cut.p")};
                     CHECK(qr_partials_merge(&merged, cut, 1, &err) == QR_EINPUT &&
-                          strstr(err.message, "fewer rows than elements"), "cut: %s",
-                          err.message);
+                          strstr(err.message, "cut.p:1: a partial of an earlier qmcrad (v1)"),
+                          "v1: %s", err.message);
+                    size_t plen = 0;
+                    char *pdata = NULL;
+                    if (qr_read_file(NULL, names[0], &pdata, &plen)) pdata = NULL;
+                    for (int how = 0; pdata && how < 2; how++) {
+                        f = fopen(in_tmp("cut.p"), "wb");
+                        if (!f) break;
+                        if (how == 0) {
+                            fwrite(pdata, 1, plen / 2, f);
+                        } else {
+                            pdata[plen / 2] ^= 1;
+                            fwrite(pdata, 1, plen, f);
+                        }
+                        fclose(f);
+                        CHECK(qr_partials_merge(&merged, cut, 1, &err) == QR_EINPUT &&
+                              strstr(err.message, how ? "corrupt: its checksum" : "truncated"),
+                              "%s partial: %s", how ? "a changed" : "a cut", err.message);
+                    }
+                    free(pdata);
                     /* Another N. */
                     qr_Options o = opt;
                     o.paths = 200000;
@@ -3188,8 +3207,8 @@ static void test_partials(void)
                     qr_solution_free(part);
                     const char *other[2] = {names[0], in_tmp("other.p")};
                     CHECK(qr_partials_merge(&merged, other, 2, &err) == QR_EINPUT &&
-                          strstr(err.message, "different solutions"), "other N: %s",
-                          err.message);
+                          strstr(err.message, "partials of different N do not add up"),
+                          "other N: %s", err.message);
                 }
                 for (int p = 0; p + 1 < ncuts[k]; p++) {
                     remove(names[p]);
@@ -3966,10 +3985,14 @@ static void test_trace(void)
         double worst = 0;
         for (size_t e = 0; sol && e < sol->nelements; e++)
             for (int c = 0; c < 3; c++)
+                /* Each deposit is rounded to the unit in phi; the test's own
+                   sum of doubles by at most an ulp of it per event. */
                 worst = fmax(worst, fabs(d.phi[e][c] - sol->elements[e].phi[c]) /
-                                        (sol->unit * (double)d.events));
+                                        (sol->unit * (double)d.events +
+                                         0x1p-52 * (double)d.events * sol->elements[e].phi[c]));
         CHECK(sol && rc == QR_OK && worst <= 1 &&
-              fabs(d.escaped[0] - sol->escaped[0]) <= sol->unit * (double)d.events,
+              fabs(d.escaped[0] - sol->escaped[0]) <=
+                  (sol->unit + 0x1p-52 * sol->escaped[0]) * (double)d.events,
               "%s, %s walk: the traced deposits against phi: %s, off by %g "
               "units a step", qr_sequence_name(how[k].seq),
               qr_walk_name(how[k].walk), rc ? err.message : "", worst);
