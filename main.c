@@ -80,6 +80,12 @@ static const char *usage_text2 =
     "                    exposure and the radiance as floats\n"
     "  --paths A:B       trace only paths A .. B-1 of the N (a shard)\n"
     "  --partial FILE    the run's integer power sums, for qmcrad merge\n"
+    "  --save-state FILE what a later run needs to continue this one: the\n"
+    "                    partial and where each path stopped (88 bytes a\n"
+    "                    path); kept also if the run is interrupted\n"
+    "  --resume FILE     continue that state to -n N (default its own N:\n"
+    "                    finish an interrupted run); the table is the direct\n"
+    "                    N-path run's, byte for byte\n"
     "  --particles FILE  the particle cloud: every deposit (where, whence,\n"
     "                    power, path, reflection), 76 bytes each, in path\n"
     "                    order (traced again on one thread after the solve)\n"
@@ -113,7 +119,9 @@ static const char *usage_text2 =
 typedef struct Cli {
     qr_Options opt;
     qr_RenderOptions ropt;
-    const char *scene, *elements, *image, *particles, *partial;
+    const char *scene, *elements, *image, *particles, *partial, *save_state;
+    const char *resume;      /* --resume FILE: the state it continues */
+    int have_paths;          /* -n was given */
     const qr_Scene *loaded;  /* the scene, once read: its textures */
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
@@ -296,6 +304,7 @@ static int on_preview(void *ud, const qr_Solution *partial, uint64_t remaining)
 
 static int set_paths(Cli *c, const char *v)
 {
+    c->have_paths = 1;
     if (parse_count(v, &c->opt.paths) || c->opt.paths < 1 ||
         c->opt.paths > QR_MAX_PATHS)
         return usage_error("-n: '%s' is not a whole number of paths in "
@@ -499,6 +508,19 @@ bad:
     return usage_error("--paths: '%s' is not A:B with A < B (paths A .. B-1)", v);
 }
 
+static int set_save_state(Cli *c, const char *v)
+{
+    c->save_state = v;
+    c->opt.keep_stops = 1;
+    return 0;
+}
+
+static int set_resume(Cli *c, const char *v)
+{
+    c->resume = v;
+    return 0;
+}
+
 static int set_particles(Cli *c, const char *v)
 {
     c->particles = v;
@@ -544,7 +566,8 @@ static const Option options[] = {
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},
     {"--particles", 1, set_particles}, {"--partial", 1, set_partial},
-    {"--paths", 1, set_paths_range},
+    {"--paths", 1, set_paths_range}, {"--save-state", 1, set_save_state},
+    {"--resume", 1, set_resume},
     {"--preview-every", 1, set_preview}, {"--size", 1, set_size},
     {"--eye", 1, set_eye},          {"--at", 1, set_at},
     {"--up", 1, set_up},            {"--fov", 1, set_fov},
@@ -583,6 +606,13 @@ static int parse_args(Cli *c, int argc, char **argv)
         return usage_error("%s", "--replicas does not go with --preview-every");
     if (!c->scene[0] || (c->image && !c->image[0]) ||
         (c->elements && !c->elements[0]))
+        return usage_error("%s", "an empty file name");
+    if ((c->resume || c->save_state) && c->opt.replicas >= 2)
+        return usage_error("%s", "--replicas does not go with --save-state or --resume");
+    if (c->resume && c->opt.shard_end)
+        return usage_error("%s", "--resume continues the state's own paths: no --paths");
+    if ((c->resume && !c->resume[0]) || (c->save_state && !c->save_state[0]) ||
+        (c->partial && !c->partial[0]) || (c->particles && !c->particles[0]))
         return usage_error("%s", "an empty file name");
     if (c->opt.preview_every && !c->image)
         return usage_error("%s", "--preview-every needs -o FILE");
@@ -634,19 +664,22 @@ static int same_file(const char *a, const char *b)
 /* 2 (usage) if an output is one of the inputs or the other output. */
 static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
 {
-    const char *out[4] = {c->elements, c->image, c->particles, c->partial};
-    static const char *const flag[4] = {"--elements", "-o", "--particles", "--partial"};
-    for (int k = 0; k < 4; k++) {
+    const char *out[5] = {c->elements, c->image, c->particles, c->partial, c->save_state};
+    static const char *const flag[5] = {"--elements", "-o", "--particles", "--partial",
+                                        "--save-state"};
+    for (int k = 0; k < 5; k++) {
         if (!out[k] || !strcmp(out[k], "-")) continue;
+        /* The state a run continues may be replaced by the one it saves:
+           it is read whole first, and the new one is renamed into place. */
         for (size_t i = 0; i < n; i++)
-            if (same_file(out[k], inputs[i])) {
+            if (same_file(out[k], inputs[i]) && !(k == 4 && inputs[i] == c->resume)) {
                 fprintf(stderr, "qmcrad: the output '%s' is the input '%s'; "
                         "refused\n", out[k], inputs[i]);
                 return 2;
             }
     }
-    for (int a = 0; a < 4; a++)
-        for (int b = a + 1; b < 4; b++)
+    for (int a = 0; a < 5; a++)
+        for (int b = a + 1; b < 5; b++)
             if (out[a] && out[b] && (strcmp(out[a], "-") ? same_file(out[a], out[b])
                                                          : !strcmp(out[b], "-"))) {
                 if (!strcmp(out[a], "-"))
@@ -664,8 +697,8 @@ static int outputs_distinct(const Cli *c, const char *const *inputs, size_t n)
    exist or is not writable, a link or device that is not writable. */
 static int outputs_writable(const Cli *c)
 {
-    const char *out[4] = {c->elements, c->image, c->particles, c->partial};
-    for (int k = 0; k < 4; k++) {
+    const char *out[5] = {c->elements, c->image, c->particles, c->partial, c->save_state};
+    for (int k = 0; k < 5; k++) {
         const char *p = out[k];
         struct stat st;
         if (!p || !strcmp(p, "-")) continue;
@@ -786,17 +819,45 @@ static int solve(Cli *c, const qr_Scene *scene, qr_Solution **sol)
         c->opt.preview = on_preview;
         c->opt.preview_ud = c;
     }
+    qr_Solution *state = NULL;
+    if (c->resume) {
+        stage = "reading the state";
+        if (qr_partial_load(&state, c->resume, &err) != QR_OK) {
+            fprintf(stderr, "%s\n", err.message);
+            return 1;
+        }
+        if (!c->have_paths) c->opt.paths = state->paths;  /* finish it */
+    }
     /* Signals stop the walk at its next block (on_progress). */
     stage = "building the BVH";
-    int rc = qr_solve(sol, scene, &c->opt, &err);
+    int rc = state ? qr_resume(sol, scene, &c->opt, state, &err)
+                   : qr_solve(sol, scene, &c->opt, &err);
+    qr_solution_free(state);
     if (c->tty && !c->quiet && now() - c->start >= 0.25)
         fprintf(stderr, "\r%60s\r", "");
-    if (rc == QR_ESTOPPED && interrupted)
+    if (rc == QR_ESTOPPED && *sol && c->save_state) {
+        /* The state of what was traced, to resume: kept even now. */
+        stage = "writing the state";
+        block_signals(1);
+        qr_Error werr;
+        int wrc = qr_partial_save(*sol, c->save_state, &werr);
+        block_signals(0);
+        if (wrc != QR_OK)
+            fprintf(stderr, "%s\n", werr.message);
+        else
+            fprintf(stderr, "qmcrad: %s%s; the state %s keeps what was traced: "
+                    "continue with --resume %s\n", interrupted ? "interrupted: " : "",
+                    err.message, c->save_state, c->save_state);
+        qr_solution_free(*sol);
+        *sol = NULL;
+    } else if (rc == QR_ESTOPPED && interrupted) {
         fprintf(stderr, "qmcrad: interrupted by signal %d: %s; no table or "
                         "picture written%s\n", (int)interrupted, err.message,
                 c->opt.preview_every ? " (the last preview stays)" : "");
-    else if (rc != QR_OK)
-        fprintf(stderr, "%s\n", err.message);
+    } else if (rc != QR_OK) {
+        fprintf(stderr, "%s%s%s\n", c->resume && rc == QR_EINPUT ? c->resume : "",
+                c->resume && rc == QR_EINPUT ? ": " : "", err.message);
+    }
     return rc == QR_OK ? 0 : 1;
 }
 
@@ -812,9 +873,11 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
         return 1;
     }
     if (c->image && render_and_save(c, sol, stops) != QR_OK) return 1;
-    if (c->partial) {
+    const char *partials[2] = {c->partial, c->save_state};
+    for (int k = 0; k < 2; k++) {
+        if (!partials[k]) continue;
         block_signals(1);
-        rc = qr_partial_save(sol, c->partial, &err);
+        rc = qr_partial_save(sol, partials[k], &err);
         block_signals(0);
         if (rc != QR_OK) {
             fprintf(stderr, "%s\n", err.message);
@@ -1058,8 +1121,8 @@ int main(int argc, char **argv)
     cli_defaults(&c);
     int rc = parse_args(&c, argc, argv);
     if (rc) return rc < 0 ? 0 : rc;
-    const char *scene_file = c.scene;
-    if ((rc = outputs_distinct(&c, &scene_file, 1)) || (rc = outputs_writable(&c)))
+    const char *inputs[2] = {c.scene, c.resume};
+    if ((rc = outputs_distinct(&c, inputs, c.resume ? 2 : 1)) || (rc = outputs_writable(&c)))
         return rc;
 
     qr_Error err;

@@ -382,8 +382,9 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
     /* The first line names the format; the last is the checksum of all
        before it. */
     static const char v1[] = "# qmcrad partial v1\n", sum_key[] = "# checksum: ";
-    size_t last = len > 0 ? len - 1 : 0;
-    while (last > 0 && data[last - 1] != '\n') last--;
+    /* The trailer has a fixed length: binary stop records may hold any
+       byte, '\n' too, up to it. */
+    size_t trailer = sizeof sum_key - 1 + 16 + 1, last = len >= trailer ? len - trailer : 0;
     uint64_t want = 0;
     int rc = QR_OK, used = 0;
     if (len >= sizeof v1 - 1 && !memcmp(data, v1, sizeof v1 - 1))
@@ -392,7 +393,7 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
     else if (len < sizeof MAGIC || memcmp(data, MAGIC "\n", sizeof MAGIC))
         rc = qrU_error(err, QR_EINPUT, "%s:1: not a qmcrad partial or state (no '"
                        MAGIC "' line)", path);
-    else if (data[len - 1] != '\n' || len - last < sizeof sum_key ||
+    else if (len < trailer || data[len - 1] != '\n' ||
              memcmp(data + last, sum_key, sizeof sum_key - 1) ||
              sscanf(data + last + sizeof sum_key - 1, "%16" SCNx64 "%n", &want, &used) != 1 ||
              used != 16 || data[last + sizeof sum_key - 1 + 16] != '\n')

@@ -51,10 +51,12 @@
 #define BLOCK 4096  /* paths a worker takes at a time */
 #define MAX_THREADS 64
 
-/* Paths a .. b-1 cut into blocks of BLOCK, handed to the workers in turn. */
+/* Paths a .. b-1 cut into blocks of BLOCK, handed to the workers in turn;
+   or, with stops, the continuations of stops[a .. b-1] (qr_resume). */
 typedef struct Job {
     const qrW_Walk *w;
-    uint64_t a, b, next;
+    const qr_Stop *stops;
+    uint64_t a, b, next;     /* next: the first not handed out */
     uint64_t *done, total;   /* for progress reports */
     int stop;                /* the progress callback asked to stop */
     pthread_mutex_t lock;
@@ -76,14 +78,18 @@ static void *worker_run(void *arg)
     Job *job = wk->job;
     const qrW_Walk *w = job->w;
     for (;;) {
+        /* Once stopped, no block is handed out: every block before next
+           is traced whole, so an interrupted run has traced a .. next-1. */
         pthread_mutex_lock(&job->lock);
         uint64_t lo = job->next;
         uint64_t hi = job->b - lo > BLOCK ? lo + BLOCK : job->b;
-        job->next = hi;
         int stop = job->stop;
+        if (!stop) job->next = hi;
         pthread_mutex_unlock(&job->lock);
         if (lo >= job->b || stop) return NULL;
-        for (int r = 0; r < w->nranges; r++) {
+        for (uint64_t k = lo; job->stops && k < hi; k++)
+            qrW_trace_stop(w, &wk->tally, &job->stops[k]);
+        for (int r = 0; !job->stops && r < w->nranges; r++) {
             uint64_t b = w->ranges[r].begin > lo ? w->ranges[r].begin : lo;
             uint64_t e = w->ranges[r].end < hi ? w->ranges[r].end : hi;
             if (b < e)
@@ -99,13 +105,14 @@ static void *worker_run(void *arg)
     }
 }
 
-/* Traces paths a .. b-1 on the workers and adds their tallies to sum.
-   Returns non-zero if the progress callback stopped it. */
-static int trace_interval(const qrW_Walk *w, Worker *wk, int nthreads, qrW_Tally *sum,
-                          uint64_t a, uint64_t b, uint64_t *done,
-                          uint64_t total)
+/* Traces paths a .. b-1 (or continues stops[a .. b-1]) on the workers and
+   adds their tallies to sum. Returns the end of what was traced: b, or
+   less if the progress callback stopped it. */
+static uint64_t trace_interval(const qrW_Walk *w, Worker *wk, int nthreads,
+                               qrW_Tally *sum, const qr_Stop *stops, uint64_t a,
+                               uint64_t b, uint64_t *done, uint64_t total)
 {
-    Job job = {w, a, b, a, done, total, 0, PTHREAD_MUTEX_INITIALIZER};
+    Job job = {w, stops, a, b, a, done, total, 0, PTHREAD_MUTEX_INITIALIZER};
     pthread_t tid[MAX_THREADS];
     int started = 0;
     for (int k = 0; k < nthreads; k++) wk[k].job = &job;
@@ -116,7 +123,7 @@ static int trace_interval(const qrW_Walk *w, Worker *wk, int nthreads, qrW_Tally
     for (int k = 1; k <= started; k++) pthread_join(tid[k], NULL);
     pthread_mutex_destroy(&job.lock);
     for (int k = 0; k < nthreads; k++) qrW_tally_move(w, sum, &wk[k].tally);
-    return job.stop;
+    return job.stop ? job.next : b;
 }
 
 /* ---- Results ------------------------------------------------------------------ */
@@ -339,50 +346,12 @@ static void solution_header(qr_Solution *sol, const qrW_Walk *w, int nthreads)
     sol->build_seconds = w->build_seconds;
 }
 
-/* Traces the paths lo .. hi-1 into sum: all at once, or for previews from
-   hi - 1 down, each preview_every paths a preview with the traced fraction
-   scaled up by N / (N - N') (figure 5). *done counts the paths traced.
-   QR_OK, or QR_ESTOPPED if a callback asked to stop. */
-static int solve_loop(qr_Solution *sol, const qrW_Walk *w, Worker *wk,
-                      int nthreads, qrW_Tally *sum, uint64_t lo, uint64_t hi,
-                      uint64_t *done)
-{
-    const qr_Options *opt = w->opt;
-    uint64_t n = opt->paths;
-    double t0 = qrU_seconds();
-    if (opt->preview_every == 0)
-        return trace_interval(w, wk, nthreads, sum, lo, hi, done, hi - lo)
-                   ? QR_ESTOPPED : QR_OK;
-    for (uint64_t b = hi; b > lo;) {
-        uint64_t a = b - lo > opt->preview_every ? b - opt->preview_every : lo;
-        if (trace_interval(w, wk, nthreads, sum, a, b, done, hi - lo))
-            return QR_ESTOPPED;
-        b = a;
-        if (opt->preview) {
-            solution_fill(sol, w, sum, (double)(n - a));
-            sol->trace_seconds = qrU_seconds() - t0;
-            if (opt->preview(opt->preview_ud, sol, a) != 0) return QR_ESTOPPED;
-        }
-    }
-    return QR_OK;
-}
-
-/* ---- Public --------------------------------------------------------------- */
-
-qr_Options qr_options_default(void)
-{
-    qr_Options o;
-    memset(&o, 0, sizeof o);
-    o.paths = 1000000;
-    o.sequence = QR_SEQ_HALTON_SCRAMBLED;  /* seed 0; the departure of qmcrad.h */
-    o.subdiv = 1;
-    return o;
-}
-
 /* A hash of what the walk's sums depend on: the scene (its geometry,
    materials, texture coordinates and texels) and the options that change
    the paths (the sequence and seed, the walk, specular, the elements);
-   not N, which a continuation changes (a partial names it besides). */
+   not N, which a continuation changes (a partial names it besides); and
+   QRW_VERSION, so that a state of a walk that made other paths is
+   refused. */
 static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
 {
     uint64_t h[9] = {
@@ -401,80 +370,352 @@ static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
         h[5] = h[5] * 31 + qrU_hash(s->textures[t].level[0], 3 * sizeof(float) *
                                     (size_t)s->textures[t].width * (size_t)s->textures[t].height);
     double o[8] = {0, opt->sequence, (double)opt->seed, opt->walk,
-                   opt->no_specular, opt->subdiv, opt->max_edge, 0};
+                   opt->no_specular, opt->subdiv, opt->max_edge, QRW_VERSION};
     h[6] = qrU_hash(o, sizeof o);
     return qrU_hash(h, sizeof h);
 }
 
-/* The integer sums into sol (qr_partial_save): per element, then escaped
-   and truncated; the paths lo .. hi-1 they are of. */
-static int keep_sums(qr_Solution *sol, const qrW_Walk *w, const qr_Scene *s,
-                     const qrW_Tally *sum, uint64_t lo, uint64_t hi)
+/* ---- Sets of paths ------------------------------------------------------------ */
+
+/* Disjoint intervals [a, b) of path indices, in order, none adjacent:
+   the paths a run has traced (qr_Solution.done). nomem: one could not be
+   added. */
+typedef struct Paths {
+    uint64_t (*iv)[2];
+    size_t n, cap;
+    int nomem;
+} Paths;
+
+/* Adds [a, b) to p. */
+static void paths_add(Paths *p, uint64_t a, uint64_t b)
 {
+    if (a >= b) return;
+    if (p->n == p->cap) {
+        size_t cap = p->cap ? 2 * p->cap : 8;
+        void *more = QR_REALLOC(p->iv, cap * sizeof *p->iv);
+        if (!more) {
+            p->nomem = 1;
+            return;
+        }
+        p->iv = more;
+        p->cap = cap;
+    }
+    size_t k = 0, m = 0;
+    while (k < p->n && p->iv[k][1] < a) k++;  /* those wholly before */
+    uint64_t lo = a, hi = b;
+    for (m = k; m < p->n && p->iv[m][0] <= b; m++) {  /* those it meets */
+        if (p->iv[m][0] < lo) lo = p->iv[m][0];
+        if (p->iv[m][1] > hi) hi = p->iv[m][1];
+    }
+    memmove(p->iv + k + 1, p->iv + m, (p->n - m) * sizeof *p->iv);
+    p->n = p->n - (m - k) + 1;
+    p->iv[k][0] = lo;
+    p->iv[k][1] = hi;
+}
+
+/* Takes [a, b) out of p. */
+static void paths_cut(Paths *p, uint64_t a, uint64_t b)
+{
+    Paths q = {0};
+    for (size_t k = 0; k < p->n; k++) {
+        paths_add(&q, p->iv[k][0], p->iv[k][1] < a ? p->iv[k][1] : a);
+        paths_add(&q, p->iv[k][0] > b ? p->iv[k][0] : b, p->iv[k][1]);
+    }
+    QR_FREE(p->iv);
+    q.nomem |= p->nomem;
+    *p = q;
+}
+
+/* How many paths of [a, b) are not in p. */
+static uint64_t paths_missing(const Paths *p, uint64_t a, uint64_t b)
+{
+    uint64_t have = 0;
+    for (size_t k = 0; k < p->n; k++) {
+        uint64_t lo = p->iv[k][0] > a ? p->iv[k][0] : a, hi = p->iv[k][1] < b ? p->iv[k][1] : b;
+        if (lo < hi) have += hi - lo;
+    }
+    return b - a - have;
+}
+
+/* ---- The run ------------------------------------------------------------------- */
+
+/* What a run is doing: the walk and its workers, the sums, the paths of
+   its range lo .. hi-1 traced so far (done), and the progress count. */
+typedef struct Run {
+    const qrW_Walk *w;
+    Worker *wk;
+    int nthreads;
+    qrW_Tally sum;
+    uint64_t lo, hi;
+    Paths done;
+    uint64_t progress, total;
+    double t0;
+} Run;
+
+/* Traces the paths of lo .. hi-1 not yet done into the sums: in order, or
+   for previews from hi - 1 down, each preview_every paths a preview of
+   the sums over the paths traced (figure 5: N / (N - N') times the partial
+   powers). QR_OK, or QR_ESTOPPED if a callback asked to stop; done holds
+   what was traced either way. */
+static int run_fresh(Run *r, qr_Solution *sol)
+{
+    const qr_Options *opt = r->w->opt;
+    uint64_t every = opt->preview_every ? opt->preview_every : UINT64_MAX;
+    for (uint64_t b = r->hi; b > r->lo;) {
+        uint64_t a = b - r->lo > every ? b - every : r->lo;
+        /* The gaps of done in a .. b-1, lowest first. */
+        Paths todo = {0};
+        paths_add(&todo, a, b);
+        for (size_t k = 0; k < r->done.n; k++) paths_cut(&todo, r->done.iv[k][0], r->done.iv[k][1]);
+        if (todo.nomem) {
+            QR_FREE(todo.iv);
+            return QR_ENOMEM;
+        }
+        int stopped = 0;
+        for (size_t k = 0; k < todo.n && !stopped; k++) {
+            uint64_t end = trace_interval(r->w, r->wk, r->nthreads, &r->sum, NULL,
+                                          todo.iv[k][0], todo.iv[k][1], &r->progress,
+                                          r->total);
+            paths_add(&r->done, todo.iv[k][0], end);
+            stopped = end < todo.iv[k][1];
+        }
+        QR_FREE(todo.iv);
+        if (stopped) return QR_ESTOPPED;
+        b = a;
+        if (opt->preview && opt->preview_every) {
+            double left = (double)paths_missing(&r->done, r->lo, r->hi);
+            solution_fill(sol, r->w, &r->sum, (double)opt->paths - left);
+            sol->trace_seconds = qrU_seconds() - r->t0;
+            if (opt->preview(opt->preview_ud, sol, a) != 0) return QR_ESTOPPED;
+        }
+    }
+    return r->done.nomem ? QR_ENOMEM : QR_OK;
+}
+
+static int by_path(const void *a, const void *b)
+{
+    const qr_Stop *x = a, *y = b;
+    return (x->path > y->path) - (x->path < y->path);
+}
+
+/* The run's results into sol: the rows, the integer sums, the paths
+   traced, the stops in path order. */
+static int run_keep(Run *r, qr_Solution *sol, const qr_Scene *s)
+{
+    const qrW_Walk *w = r->w;
     size_t n = w->nelements;
+    solution_fill(sol, w, &r->sum, (double)w->opt->paths);
     sol->sums = QR_MALLOC((n + 2 + (size_t)sol->nlevels) * sizeof *sol->sums);
-    if (!sol->sums) return QR_ENOMEM;
-    memcpy(sol->sums, sum->phi, n * sizeof *sol->sums);
-    memcpy(sol->sums[n], sum->escaped, sizeof sum->escaped);
-    memcpy(sol->sums[n + 1], sum->truncated, sizeof sum->truncated);
+    if (!sol->sums || r->done.nomem || r->sum.nomem) return QR_ENOMEM;
+    memcpy(sol->sums, r->sum.phi, n * sizeof *sol->sums);
+    memcpy(sol->sums[n], r->sum.escaped, sizeof r->sum.escaped);
+    memcpy(sol->sums[n + 1], r->sum.truncated, sizeof r->sum.truncated);
     if (sol->nlevels)
-        memcpy(sol->sums + n + 2, sum->level, (size_t)sol->nlevels * sizeof *sol->sums);
-    sol->shard_begin = lo;
-    sol->shard_end = hi;
+        memcpy(sol->sums + n + 2, r->sum.level, (size_t)sol->nlevels * sizeof *sol->sums);
+    sol->shard_begin = r->lo;
+    sol->shard_end = r->hi;
     sol->scene_hash = scene_hash(s, w->opt);
-    if (lo < hi) {
-        if (!(sol->done = QR_MALLOC(sizeof *sol->done))) return QR_ENOMEM;
-        sol->done[0][0] = lo;
-        sol->done[0][1] = hi;
-        sol->ndone = 1;
+    sol->done = r->done.iv;
+    sol->ndone = r->done.n;
+    r->done.iv = NULL;
+    r->done.n = 0;
+    if (r->sum.keep) {
+        qsort(r->sum.stops, r->sum.nstops, sizeof *r->sum.stops, by_path);
+        sol->stops = r->sum.stops;
+        sol->nstops = r->sum.nstops;
+        r->sum.stops = NULL;
+        r->sum.nstops = r->sum.cap = 0;
     }
     return QR_OK;
+}
+
+/* ---- Continuation --------------------------------------------------------------- */
+
+/* A state's checks against this run: the same scene and options, and an N
+   at least its own. QR_OK or QR_EINPUT with the message. */
+static int state_check(const qr_Solution *st, const qr_Solution *sol, const qr_Scene *s,
+                       const qr_Options *opt, qr_Error *err)
+{
+    if (!st->sums || st->replicas > 1)
+        return qrU_error(err, QR_EINPUT, "%s: the state keeps no sums", s->name);
+    if (st->scene_hash != scene_hash(s, opt) || st->walk != opt->walk ||
+        st->sequence != opt->sequence || st->seed != opt->seed ||
+        st->nelements != sol->nelements || st->rho_bar != sol->rho_bar)
+        return qrU_error(err, QR_EINPUT, "%s: the state is of another scene or other "
+                         "options (sequence, seed, walk, specular, elements), or of "
+                         "another version of qmcrad's walk", s->name);
+    if (st->sum_exp != sol->sum_exp || st->nlevels != sol->nlevels)
+        return qrU_error(err, QR_EINPUT, "%s: the state's sums are in another unit "
+                         "(another version of qmcrad?)", s->name);
+    if (opt->paths < st->paths)
+        return qrU_error(err, QR_EINPUT, "%s: the state is of N = %llu paths; a "
+                         "continuation needs -n at least that, not %llu", s->name,
+                         (unsigned long long)st->paths, (unsigned long long)opt->paths);
+    if (opt->shard_end || opt->replicas >= 2)
+        return qrU_error(err, QR_EINPUT, "%s: a continuation keeps the state's paths "
+                         "(no --paths, no replicas)", s->name);
+    return QR_OK;
+}
+
+/* The paper's schedule's j for path i at n paths; -1 if it never traces i. */
+static int schedule_j(uint64_t n, double rho_bar, uint64_t i)
+{
+    qr_Range *r = QR_MALLOC(QRW_LEVELS * sizeof *r);
+    uint64_t untraced;
+    int j = -1, depths = r ? qr_schedule(n, rho_bar, r, QRW_LEVELS, &untraced) : 0;
+    for (int k = 0; k < depths && j < 0; k++)
+        if (i >= r[k].begin && i < r[k].end) j = r[k].reflections;
+    QR_FREE(r);
+    return j;
+}
+
+/* The run from state st at the walk's N: its sums, rays and traced paths;
+   its range, grown to the new N if it ended at the old; the paper's
+   lowest paths that the new N's schedule leaves out taken out of the sums
+   (traced again with the old N's j, exactly the deposits they made), and
+   those it now traces left to trace; then every stop continued. QR_OK,
+   QR_ESTOPPED (the stops not reached are kept as they were), QR_ENOMEM. */
+static int run_resume(Run *r, const qr_Solution *st)
+{
+    const qrW_Walk *w = r->w;
+    size_t n = w->nelements;
+    memcpy(r->sum.phi, st->sums, n * sizeof *r->sum.phi);
+    memcpy(r->sum.escaped, st->sums[n], sizeof r->sum.escaped);
+    memcpy(r->sum.truncated, st->sums[n + 1], sizeof r->sum.truncated);
+    if (r->sum.level)
+        memcpy(r->sum.level, st->sums + n + 2, QRW_LEVELS * sizeof *r->sum.level);
+    r->sum.rays = st->rays;
+    r->sum.deepest = w->absorb ? st->max_reflections : 0;
+    r->lo = st->shard_begin;
+    r->hi = st->shard_end == st->paths ? w->opt->paths : st->shard_end;
+    for (size_t k = 0; k < st->ndone; k++) paths_add(&r->done, st->done[k][0], st->done[k][1]);
+
+    uint64_t was = st->untraced, now = w->untraced;
+    if (now < was) paths_cut(&r->done, now, was);  /* traced now, not then */
+    uint64_t out_lo = was > r->lo ? was : r->lo, out_hi = now < r->hi ? now : r->hi;
+    if (out_lo < out_hi) {
+        /* Traced then, not now: their deposits taken back. */
+        qrW_Tally back;
+        double *v = QR_MALLOC((size_t)w->dims * sizeof *v);
+        qrH_Vector h = {0};
+        int rc = !v || qrW_tally_init(w, &back) || qrH_init(&h, &w->halton, w->dims);
+        for (uint64_t i = out_lo; !rc && i < out_hi; i++) {
+            if (paths_missing(&r->done, i, i + 1)) continue;  /* never traced */
+            int j = schedule_j(st->paths, st->rho_bar, i);
+            if (j >= 0) qrW_trace_range(w, &back, &h, v, i, i + 1, j);
+        }
+        if (!rc) qrW_tally_take(w, &r->sum, &back);
+        qrW_tally_free(&back);
+        qrH_free(&h);
+        QR_FREE(v);
+        if (rc) return QR_ENOMEM;
+    }
+
+    /* The stops, but those of paths never traced now. */
+    qr_Stop *go = QR_MALLOC((st->nstops + 1) * sizeof *go);
+    if (!go) return QR_ENOMEM;
+    size_t ngo = 0;
+    for (size_t k = 0; k < st->nstops; k++)
+        if (st->stops[k].path >= now) go[ngo++] = st->stops[k];
+    r->total = ngo + paths_missing(&r->done, r->lo, r->hi);
+    uint64_t end = trace_interval(w, r->wk, r->nthreads, &r->sum, go, 0, ngo,
+                                  &r->progress, r->total);
+    int rc = QR_OK;
+    if (end < ngo) {
+        /* Stopped: the stops not reached are kept as they are. */
+        rc = QR_ESTOPPED;
+        if (r->sum.keep) qrW_tally_keep(&r->sum, go + end, ngo - end);
+    }
+    QR_FREE(go);
+    return r->sum.nomem ? QR_ENOMEM : rc;
+}
+
+/* A solve of opt (qr_solve without replicas), or a continuation of state
+   (qr_resume). */
+static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+               const qr_Solution *state, qr_Error *err)
+{
+    qrW_Walk w;
+    Run r = {0};
+    qr_Solution *sol = NULL;
+    int rc, nthreads = opt->threads > 0 ? opt->threads : online_cpus();
+    *out = NULL;
+    if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
+    r.w = &w;
+    r.nthreads = nthreads;
+    if ((rc = solve_alloc(&sol, &r.wk, &r.sum, &w, nthreads)) != QR_OK) {
+        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        goto done;
+    }
+    solution_header(sol, &w, nthreads);
+    r.sum.keep = opt->keep_stops;
+    for (int k = 0; k < nthreads; k++) r.wk[k].tally.keep = opt->keep_stops;
+    r.lo = opt->shard_begin;
+    r.hi = opt->shard_end ? opt->shard_end : opt->paths;
+    r.total = r.hi - r.lo;
+    r.t0 = qrU_seconds();
+    if (state && (rc = state_check(state, sol, s, opt, err)) != QR_OK) goto done;
+    rc = state ? run_resume(&r, state) : QR_OK;
+    if (rc == QR_OK) rc = run_fresh(&r, sol);
+    sol->trace_seconds = qrU_seconds() - r.t0 + (state ? state->trace_seconds : 0);
+    if (rc == QR_ENOMEM || (rc == QR_ESTOPPED && !opt->keep_stops)) {
+        rc = rc == QR_ENOMEM
+           ? qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name)
+           : qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu paths "
+                       "(%.1f%%)", s->name, (unsigned long long)r.progress,
+                       (unsigned long long)r.total,
+                       100.0 * (double)r.progress / (double)(r.total ? r.total : 1));
+        goto done;
+    }
+    int stopped = rc == QR_ESTOPPED;
+    if ((rc = run_keep(&r, sol, s)) != QR_OK) {
+        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        goto done;
+    }
+    if ((rc = check_finite(sol, s, err)) != QR_OK) goto done;
+    if (stopped)  /* the state to resume, as opt->keep_stops asked */
+        rc = qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu paths "
+                       "(%.1f%%): the state keeps them", s->name,
+                       (unsigned long long)r.progress, (unsigned long long)r.total,
+                       100.0 * (double)r.progress / (double)(r.total ? r.total : 1));
+    *out = sol;
+    sol = NULL;
+done:
+    qr_solution_free(sol);
+    workers_free(r.wk, nthreads);
+    qrW_tally_free(&r.sum);
+    QR_FREE(r.done.iv);
+    qrW_free(&w);
+    return rc;
+}
+
+/* ---- Public --------------------------------------------------------------- */
+
+qr_Options qr_options_default(void)
+{
+    qr_Options o;
+    memset(&o, 0, sizeof o);
+    o.paths = 1000000;
+    o.sequence = QR_SEQ_HALTON_SCRAMBLED;  /* seed 0; the departure of qmcrad.h */
+    o.subdiv = 1;
+    return o;
 }
 
 /* One solve of all opt->paths paths (qr_solve without replicas). */
 static int solve_one(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
                      qr_Error *err)
 {
-    qrW_Walk w;
-    qrW_Tally sum = {0};
-    Worker *wk = NULL;
-    qr_Solution *sol = NULL;
-    int rc, nthreads = opt->threads > 0 ? opt->threads : online_cpus();
-    *out = NULL;
-    if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
-    if ((rc = solve_alloc(&sol, &wk, &sum, &w, nthreads)) != QR_OK) {
-        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-        goto done;
-    }
-    solution_header(sol, &w, nthreads);
+    return run(out, s, opt, NULL, err);
+}
 
-    uint64_t lo = opt->shard_begin, hi = opt->shard_end ? opt->shard_end
-                                                          : opt->paths;
-    uint64_t done = 0;
-    double t0 = qrU_seconds();
-    rc = solve_loop(sol, &w, wk, nthreads, &sum, lo, hi, &done);
-    if (rc == QR_ESTOPPED) {
-        rc = qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu paths "
-                       "(%.1f%%)", s->name, (unsigned long long)done,
-                       (unsigned long long)(hi - lo),
-                       100.0 * (double)done / (double)(hi - lo));
-        goto done;
-    }
-    sol->trace_seconds = qrU_seconds() - t0;
-    solution_fill(sol, &w, &sum, (double)opt->paths);
-    if ((rc = keep_sums(sol, &w, s, &sum, lo, hi)) != QR_OK) {
-        rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-        goto done;
-    }
-    if ((rc = check_finite(sol, s, err)) != QR_OK) goto done;
-    *out = sol;
-    sol = NULL;
-done:
-    qr_solution_free(sol);
-    workers_free(wk, nthreads);
-    qrW_tally_free(&sum);
-    qrW_free(&w);
-    return rc;
+int qr_resume(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
+              const qr_Solution *state, qr_Error *err)
+{
+    int rc;
+    *out = NULL;
+    if ((rc = qrS_validate(s, err)) != QR_OK) return rc;
+    if ((rc = check_options(s, opt, err)) != QR_OK) return rc;
+    return run(out, s, opt, state, err);
 }
 
 /* ---- Replicas: error bars ------------------------------------------------- */

@@ -401,9 +401,21 @@ QR_API qr_Options qr_options_default(void);
    scene is checked first with the loader's rules (a hand-filled qr_Scene
    too), then the options. QR_OK and *out; QR_EINPUT (a bad scene or bad
    options), QR_ENOMEM, or QR_ESTOPPED (a callback asked to stop), with a
-   message and *out NULL. Free with qr_solution_free. */
+   message and *out NULL; but with opt->keep_stops a stopped solve gives
+   QR_ESTOPPED and *out, the state of the paths it traced (qr_resume
+   finishes it). Free with qr_solution_free. */
 QR_API int qr_solve(qr_Solution **out, const qr_Scene *scene,
                     const qr_Options *opt, qr_Error *err);
+/* The continuation of state (a solution of N paths that kept its stops,
+   opt->keep_stops, or a state read by qr_partial_load) to opt->paths >= N
+   paths: the state's paths go on from their stops, the paths it did not
+   trace are traced, and its shard, if it ended at N, grows to end at the
+   new N. The solution is the direct run's, bit for bit (docs/NUMERICS.md,
+   "Continuation"). opt must name the state's scene and options (no
+   shard, no replicas). Returns as qr_solve; QR_EINPUT also for a state of
+   another scene, options or version, or of a larger N. */
+QR_API int qr_resume(qr_Solution **out, const qr_Scene *scene, const qr_Options *opt,
+                     const qr_Solution *state, qr_Error *err);
 QR_API void qr_solution_free(qr_Solution *sol);
 
 /* ---- One path, step by step ------------------------------------------- */

@@ -587,6 +587,9 @@ typedef struct qrW_Face {
    max Kd <= 1 is the surface's survival rate (the absorbing walk's index
    test, the paper walk's roulette on a specular segment). */
 #define QRW_LEVELS (QR_MAX_DIMS / 2 - 2)  /* the paper's schedule's depths */
+/* The walk's version, in every partial's scene hash: raised whenever a
+   change makes other paths (a state of the old walk cannot continue). */
+#define QRW_VERSION 2
 #define QRW_SPEC_CAP 64   /* specular segments of one path of the paper's walk */
 typedef struct qrW_Spec {
     int kind;
@@ -651,6 +654,10 @@ typedef struct qrW_Tally {
                                 QRW_LEVELS; NULL in the absorbing walk */
     uint64_t rays;
     int deepest;             /* the most reflections of a path traced */
+    int keep;                /* 1: keep the stops (qr_Options.keep_stops) */
+    int nomem;               /* 1: a stop could not be kept */
+    qr_Stop *stops;          /* where paths stopped because of N, */
+    size_t nstops, cap;      /* in the order traced */
 } qrW_Tally;
 
 /* ---- partial.c ---------------------------------------------------------- */
@@ -668,6 +675,10 @@ void qrW_tally_free(qrW_Tally *t);
 void qrW_tally_clear(const qrW_Walk *w, qrW_Tally *t);
 /* Adds from into to, and zeroes from. */
 void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from);
+/* Appends n stops to t's (out of memory: t->nomem set). */
+void qrW_tally_keep(qrW_Tally *t, const qr_Stop *stops, size_t n);
+/* Takes from's sums and rays out of to (exact: integers). */
+void qrW_tally_take(const qrW_Walk *w, qrW_Tally *to, const qrW_Tally *from);
 
 /* Everything the paths need, for a valid scene and checked options: the
    areas, normals and elements, rho_bar, the emitters, the BVH, the
@@ -693,6 +704,11 @@ typedef struct qrW_Recorder {
    weight is Ks times 1 (mirror) or (n + 2) / (n + 1) times that cosine. */
 double qrW_specular_dir(const qrW_Spec *sp, const double d[3],
                         const double n[3], double u1, double u2, double out[3]);
+/* Continues the path that stopped at st (qr_Stop) at w's N, into t: its
+   reflections, or -1 if w's schedule never traces the path (the paper's
+   lowest paths: the caller's to take out). At the same N it stops at st
+   again, and t keeps st as it was. */
+int qrW_trace_stop(const qrW_Walk *w, qrW_Tally *t, const qr_Stop *st);
 /* The doubles qrW_trace_one's v must hold: every number a path can use. */
 int qrW_numbers_max(const qrW_Walk *w);
 /* Traces path i alone into t, telling rec of every step: its reflections,

@@ -25,6 +25,7 @@
    traced alone deposits the same powers. A qrW_Walk is read-only while
    tracing: the threads of qmcrad.c share one. */
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 
 #include "qr_internal.h"
@@ -620,6 +621,7 @@ void qrW_tally_free(qrW_Tally *t)
 {
     QR_FREE(t->phi);
     QR_FREE(t->level);
+    QR_FREE(t->stops);
     memset(t, 0, sizeof *t);
 }
 
@@ -631,6 +633,7 @@ void qrW_tally_clear(const qrW_Walk *w, qrW_Tally *t)
     memset(t->truncated, 0, sizeof t->truncated);
     t->rays = 0;
     t->deepest = 0;
+    t->nstops = 0;
 }
 
 static void sums_move(qr_Sum (*to)[3], qr_Sum (*from)[3], size_t n)
@@ -652,6 +655,24 @@ void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from)
     from->rays = 0;
     if (from->deepest > to->deepest) to->deepest = from->deepest;
     from->deepest = 0;
+    to->nomem |= from->nomem;
+    qrW_tally_keep(to, from->stops, from->nstops);
+    from->nstops = 0;
+}
+
+static void sums_take(qr_Sum (*to)[3], const qr_Sum (*from)[3], size_t n)
+{
+    for (size_t e = 0; e < n; e++)
+        for (int c = 0; c < 3; c++) qrU_sum_sub(&to[e][c], from[e][c]);
+}
+
+void qrW_tally_take(const qrW_Walk *w, qrW_Tally *to, const qrW_Tally *from)
+{
+    sums_take(to->phi, (const qr_Sum(*)[3])from->phi, w->nelements);
+    sums_take(&to->escaped, (const qr_Sum(*)[3])&from->escaped, 1);
+    sums_take(&to->truncated, (const qr_Sum(*)[3])&from->truncated, 1);
+    if (from->level) sums_take(to->level, (const qr_Sum(*)[3])from->level, QRW_LEVELS);
+    to->rays -= from->rays;
 }
 
 /* ---- The scheduler (ALGORITHM.md section 4) ------------------------------ */
@@ -839,6 +860,44 @@ static void deposit(const qrW_Walk *w, qr_Sum sum[3], const double power[3])
         qrU_sum_add(&sum[c], qrU_sum_of(power[c] * w->inv_unit));
 }
 
+void qrW_tally_keep(qrW_Tally *t, const qr_Stop *stops, size_t n)
+{
+    if (t->nomem || n == 0) return;
+    if (n > t->cap - t->nstops) {
+        size_t cap = t->cap ? t->cap : 1024;
+        while (cap - t->nstops < n && cap < SIZE_MAX / 2 / sizeof *stops) cap *= 2;
+        qr_Stop *more = cap - t->nstops >= n ? QR_REALLOC(t->stops, cap * sizeof *more) : NULL;
+        if (!more) {
+            t->nomem = 1;
+            return;
+        }
+        t->stops = more;
+        t->cap = cap;
+    }
+    memcpy(t->stops + t->nstops, stops, n * sizeof *stops);
+    t->nstops += n;
+}
+
+/* Keeps where path i stopped because of N, as it arrived at hit (qr_Stop),
+   if the tally keeps stops. */
+static void stop_at(qrW_Tally *t, uint64_t i, const qrB_Hit *hit, const double d[3],
+                    const double power[3], int l, int seg, double prod)
+{
+    if (!t->keep) return;
+    qr_Stop st;
+    memset(&st, 0, sizeof st);
+    st.path = i;
+    st.tri = hit->tri;
+    st.reflections = (uint16_t)l;  /* both at most QR_MAX_REFLECTIONS */
+    st.segment = (uint16_t)seg;
+    st.b[0] = hit->b1;
+    st.b[1] = hit->b2;
+    memcpy(st.d, d, sizeof st.d);
+    memcpy(st.power, power, sizeof st.power);
+    st.survival = prod;
+    qrW_tally_keep(t, &st, 1);
+}
+
 /* An event's common part: what, which segment and triangle, where, which
    way, with what power. */
 static void event_at(qr_PathEvent *ev, int kind, int segment, int32_t tri,
@@ -948,13 +1007,25 @@ __attribute__((always_inline))
 #endif
 static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
                                  Numbers *nb, int j, uint64_t i,
-                                 const qrW_Recorder *rec)
+                                 const qrW_Recorder *rec, const qr_Stop *from)
 {
     qr_PathEvent ev;
     const qr_Scene *s = w->scene;
     const double *v = nb->v;
     double x[3], d[3], n[3], power[3];
     double prod = 1, n_paths = (double)w->opt->paths;  /* q_0 ... q_l, N */
+    int32_t tri;
+    int l = 0, seg = 0;
+    if (from) {
+        /* A continuation: the particle as it arrived where N stopped it. */
+        memcpy(power, from->power, sizeof power);
+        memcpy(d, from->d, sizeof d);
+        tri = from->tri;
+        prod = from->survival;
+        l = from->reflections;
+        seg = from->segment;
+        goto walk;
+    }
 
     /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
        inside that interval. */
@@ -962,7 +1033,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
     double lo = k > 0 ? w->cdf[k - 1] : 0;
     double u = (v[0] - lo) / (w->cdf[k] - lo);
     if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
-    int32_t tri = w->emit[k];
+    tri = w->emit[k];
 
     /* (u, v_1): start point, area preserving [SWZ96]; s = sqrt(u). */
     double sq = sqrt(u);
@@ -987,7 +1058,8 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
         record(w, rec, &ev);
     }
 
-    for (int l = 0, seg = 0;; seg++) {  /* l: diffuse reflections; seg: rays */
+walk:
+    for (;; seg++) {  /* l: diffuse reflections; seg: rays */
         qrB_Hit hit;
         /* The next direction in its frame needs no hit: computed before
            the cast, it runs alongside the cast's first steps instead of
@@ -995,29 +1067,41 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
            are computed only if the path goes on. */
         double next[3] = {0, 0, 0};
         int early = l < j && 2 * l + 5 < nb->have;
-        if (early) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
-        tally->rays++;
-        int found = qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit);
-        while (found && hit.t < w->coplanar_t && in_plane_of(w, tri, hit.tri, x))
-            found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
-        if (!found) {
-            deposit(w, tally->escaped, power);
-            if (rec) {
-                event_at(&ev, QR_PATH_ESCAPE, seg, -1, x, d, power);
-                record(w, rec, &ev);
+        /* again: this hit is the stop a continuation starts from, its
+           deposit made before; from here on the path goes as it did. */
+        int again = from != NULL;
+        if (again) {
+            hit.tri = tri;
+            hit.b1 = from->b[0];
+            hit.b2 = from->b[1];
+            from = NULL;
+        } else {
+            if (early) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
+            tally->rays++;
+            int found = qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit);
+            while (found && hit.t < w->coplanar_t && in_plane_of(w, tri, hit.tri, x))
+                found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
+            if (!found) {
+                deposit(w, tally->escaped, power);
+                if (rec) {
+                    event_at(&ev, QR_PATH_ESCAPE, seg, -1, x, d, power);
+                    record(w, rec, &ev);
+                }
+                return l;
             }
-            return l;
+            tri = hit.tri;
         }
-        /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
-        tri = hit.tri;
         const qrW_Face *f = &w->face[tri];
-        size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
-        deposit(w, tally->phi[e], power);
-        if (rec) {
-            event_at(&ev, QR_PATH_HIT, seg, tri, x, d, power);
-            ev.element = e;
-            ev.t = hit.t;
-            for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
+        if (!again) {
+            /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
+            size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
+            deposit(w, tally->phi[e], power);
+            if (rec) {
+                event_at(&ev, QR_PATH_HIT, seg, tri, x, d, power);
+                ev.element = e;
+                ev.t = hit.t;
+                for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
+            }
         }
         int32_t m = s->triangles[tri].material;
         const qrW_Spec *sp = w->spec && w->spec[m].kind ? &w->spec[m] : NULL;
@@ -1039,11 +1123,12 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
                 return l;
             }
             if (w->absorb) {
-                prod *= sp->q;
-                if (!((double)i + 0.5 < n_paths * prod)) {
+                if (!((double)i + 0.5 < n_paths * (prod * sp->q))) {
+                    stop_at(tally, i, &hit, d, power, l, seg, prod);
                     record(w, rec, &ev);
-                    return l;  /* absorbed here */
+                    return l;  /* absorbed here: at a larger N, perhaps not */
                 }
+                prod *= sp->q;
             }
             if (spec_number(w, nb->index, seg, 0) < sp->ps) {
                 /* The paper's walk: a roulette of rate q for the segment. */
@@ -1090,24 +1175,27 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
             at = at_s;
             q = w->absorb ? 1 : w->rho_bar;
         }
-        if (w->absorb ? l == j : 1) {
+        if (w->absorb ? l == j : !again) {
             /* rho w goes on from here. The absorbing walk's cap: truncated.
                The paper's: the part that no later path stands for, a share
                of it that depends on N, so it is summed per depth, and
-               qmcrad.c takes the share of each depth's sum. */
+               qmcrad.c takes the share of each depth's sum (a continuation
+               summed it at the stop already). */
             double left[3];
             for (int c = 0; c < 3; c++) left[c] = power[c] * rho[c];
             deposit(w, w->absorb ? tally->truncated : tally->level[l], left);
         }
         if (l == j) {
+            if (!w->absorb) stop_at(tally, i, &hit, d, power, l, seg, prod);
             record(w, rec, &ev);
-            return l;
+            return l;  /* the paper's schedule: at a larger N, perhaps not */
+        }
+        if (w->absorb && !((double)i + 0.5 < n_paths * (prod * q))) {
+            stop_at(tally, i, &hit, d, power, l, seg, prod);
+            record(w, rec, &ev);
+            return l;  /* absorbed here: at a larger N, perhaps not */
         }
         prod *= q;  /* the paper's walk has its schedule, j */
-        if (w->absorb && !((double)i + 0.5 < n_paths * prod)) {
-            record(w, rec, &ev);
-            return l;  /* absorbed here */
-        }
 
         /* w *= rho(x) / q: (3.3) in the paper's walk, q = rho_bar. */
         for (int c = 0; c < 3; c++) power[c] *= at[c];
@@ -1136,7 +1224,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
 static int trace_path(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
                       uint64_t i)
 {
-    return trace_path_rec(w, tally, nb, j, i, NULL);
+    return trace_path_rec(w, tally, nb, j, i, NULL, NULL);
 }
 
 /* The numbers of path i into v: the first dims of the Halton vector of
@@ -1156,14 +1244,35 @@ static uint64_t path_numbers(const qrW_Walk *w, qrH_Vector *h, double *v,
     return x;
 }
 
-int qrW_numbers_max(const qrW_Walk *w)
-{
-    return w->absorb ? 2 * QR_MAX_REFLECTIONS + 4 : w->dims;
-}
-
 static void deeper(qrW_Tally *t, int made)
 {
     if (made > t->deepest) t->deepest = made;
+}
+
+int qrW_trace_stop(const qrW_Walk *w, qrW_Tally *t, const qr_Stop *st)
+{
+    uint64_t i = st->path;
+    int j = QR_MAX_REFLECTIONS;
+    if (!w->absorb) {  /* the schedule's j for path i at this N */
+        j = -1;
+        for (int r = 0; r < w->nranges && j < 0; r++)
+            if (i >= w->ranges[r].begin && i < w->ranges[r].end) j = w->ranges[r].reflections;
+        if (j < 0) return -1;
+    }
+    /* Its numbers from 2l + 4 on, computed as they are needed (number_at):
+       drand48's stream where the path's block has them. */
+    Numbers nb = {NULL, 0, i + w->halton.first, 0};
+    if (w->opt->sequence == QR_SEQ_RANDOM)
+        nb.lcg = qrH_lcg_skip(qrH_lcg_seed(w->opt->seed),
+                              i * QR_MAX_DIMS + 2 * (uint64_t)st->reflections + 4);
+    int made = trace_path_rec(w, t, &nb, j, i, NULL, st);
+    deeper(t, made);
+    return made;
+}
+
+int qrW_numbers_max(const qrW_Walk *w)
+{
+    return w->absorb ? 2 * QR_MAX_REFLECTIONS + 4 : w->dims;
 }
 
 int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
@@ -1176,12 +1285,12 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
         uint64_t index = i + w->halton.first;  /* first is 0 but for -skip */
         if (!w->absorb) {
             Numbers nb = {v, 2 * j + 4, index, path_numbers(w, h, v, i, 2 * j + 4)};
-            made = trace_path_rec(w, t, &nb, j, i, rec);
+            made = trace_path_rec(w, t, &nb, j, i, rec, NULL);
         } else if (rec && rec->ncoords < 0) {
             /* Its numbers not told (the particle cloud): traced once, the
                deeper numbers computed as needed, as in the bulk walk. */
             Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
-            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec);
+            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec, NULL);
         } else {
             /* Every number it may use, then the path once unheard, to
                learn how many it uses, then heard. */
@@ -1189,10 +1298,10 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
             Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
             for (int d = w->dims; d < all; d++) v[d] = number_at(w, &nb, d);
             nb.have = all;
-            made = trace_path_rec(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL);
+            made = trace_path_rec(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL, NULL);
             qrW_Recorder told = *rec;
             told.ncoords = 2 * made + 4;
-            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, &told);
+            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, &told, NULL);
         }
         deeper(t, made);
         return made;

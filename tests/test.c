@@ -3513,6 +3513,295 @@ static void test_out_of_memory(void)
 
 /* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
 
+/* ---- Continuation ------------------------------------------------------------- */
+
+/* A solution's table as text, without its _seconds and threads lines. */
+static char *sol_text(const qr_Solution *sol)
+{
+    qr_Error err;
+    if (!sol || qr_solution_save(sol, in_tmp("cont.el"), &err) != QR_OK) return NULL;
+    char *t = table_text(in_tmp("cont.el")), *th = t ? strstr(t, "# threads: ") : NULL;
+    if (th) th[11] = '?';  /* one digit here: the tests use 1 or 2 threads */
+    return t;
+}
+
+/* The same, and sol freed. */
+static char *text_of(qr_Solution *sol)
+{
+    char *t = sol_text(sol);
+    qr_solution_free(sol);
+    return t;
+}
+
+/* Stops a solve after so many progress calls (an interrupt, by count). */
+static int stop_after(void *ud, uint64_t done, uint64_t total)
+{
+    (void)done;
+    (void)total;
+    return --*(int *)ud < 0;
+}
+
+/* The state of sol saved and read back: what --save-state, --resume do. */
+static qr_Solution *through_file(qr_Solution *sol, const char *name)
+{
+    qr_Error err;
+    qr_Solution *back = NULL;
+    int rc = sol ? qr_partial_save(sol, in_tmp(name), &err) : QR_EIO;
+    if (rc == QR_OK) rc = qr_partial_load(&back, in_tmp(name), &err);
+    CHECK(rc == QR_OK, "state %s: %s", name, rc == QR_OK ? "" : err.message);
+    qr_solution_free(sol);
+    return back;
+}
+
+/* Continues state to n paths on opt; frees state. */
+static qr_Solution *resumed(const qr_Scene *s, qr_Options opt, uint64_t n,
+                            qr_Solution *state, int *rc)
+{
+    qr_Error err;
+    qr_Solution *out = NULL;
+    opt.paths = n;
+    *rc = state ? qr_resume(&out, s, &opt, state, &err) : QR_EINPUT;
+    if (*rc != QR_OK && *rc != QR_ESTOPPED) printf("resume: %s\n", err.message);
+    qr_solution_free(state);
+    return out;
+}
+
+/* Exact continuation: a state of N1 paths resumed to N2 gives the direct
+   N2 table byte for byte (but the _seconds lines): for both walks, several
+   sequences, a specular and a textured scene, a bright furnace whose
+   paper schedule leaves out more and fewer of the lowest paths at N2 than
+   at N1 (both ways), chains N1 -> N2 -> N3, runs interrupted in the walk
+   and in the continuation, previews, and shards resumed and merged. */
+static void test_continuation(void)
+{
+    static const struct {
+        const char *scene;
+        qr_Walk walk;
+        qr_Sequence seq;
+        uint64_t n[3];   /* N1 < N2 <= N3: N1 -> N3 and N1 -> N2 -> N3 */
+    } cases[] = {
+        {"scenes/cornell.obj", QR_WALK_ABSORB, QR_SEQ_HALTON_SCRAMBLED, {20000, 50000, 100000}},
+        {"scenes/cornell.obj", QR_WALK_PAPER, QR_SEQ_HALTON, {20000, 60000, 100000}},
+        {"scenes/cornell.obj", QR_WALK_ABSORB, QR_SEQ_RANDOM, {10000, 30000, 50000}},
+        {"scenes/cornell.obj", QR_WALK_PAPER, QR_SEQ_HALTON_OWEN, {10000, 30000, 50000}},
+        {"scenes/cornell-specular.obj", QR_WALK_ABSORB, QR_SEQ_HALTON_SCRAMBLED, {10000, 30000, 60000}},
+        {"scenes/cornell-specular.obj", QR_WALK_PAPER, QR_SEQ_HALTON_SCRAMBLED, {10000, 30000, 60000}},
+        {"scenes/cornell-checker.obj", QR_WALK_ABSORB, QR_SEQ_HALTON_SKIP, {10000, 30000, 50000}},
+        {"hot", QR_WALK_PAPER, QR_SEQ_HALTON, {3000, 5000, 7000}},  /* untraced 5, 8, 6 */
+        {"hot", QR_WALK_ABSORB, QR_SEQ_HALTON_SCRAMBLED, {3000, 5000, 30000}},
+    };
+    /* The furnace at Kd 0.9: rho_bar 0.9, so the paper's scheduler leaves
+       out a few of the lowest paths, a number that goes up and down with N. */
+    char hot[300];
+    snprintf(hot, sizeof hot, "%s/hot.obj", tmpdir);
+    FILE *f = fopen(in_tmp("hot.mtl"), "w");
+    if (f) {
+        fputs("newmtl glow\nKd 0.9 0.9 0.9\nKe 1 1 1\n", f);
+        fclose(f);
+    }
+    char *furnace = slurp("scenes/furnace.obj");
+    if (furnace && (f = fopen(hot, "w"))) {
+        char *lib = strstr(furnace, "mtllib furnace.mtl");
+        if (lib) memcpy(lib, "mtllib     hot.mtl", 18);
+        fputs(furnace, f);
+        fclose(f);
+    }
+    free(furnace);
+    qr_Error err;
+    int ncases = (int)(sizeof cases / sizeof *cases);
+    for (int k = 0; k < (quick ? 2 : ncases); k++) {
+        qr_Scene *s;
+        const char *path = strcmp(cases[k].scene, "hot") ? cases[k].scene : hot;
+        if (qr_scene_load(&s, path, &err) != QR_OK) {
+            CHECK(0, "%s", err.message);
+            continue;
+        }
+        qr_Options opt = qr_options_default();
+        opt.walk = cases[k].walk;
+        opt.sequence = cases[k].seq;
+        opt.threads = 2;
+        const uint64_t *n = cases[k].n;
+        opt.paths = n[2];
+        char *want = text_of(solved(s, &opt, "direct"));
+        opt.keep_stops = 1;
+        opt.paths = n[0];
+        opt.threads = 1;
+        qr_Solution *st = solved(s, &opt, "first");
+        size_t nstops = st ? st->nstops : 0;
+        uint64_t untraced0 = st ? st->untraced : 0;
+        int rc;
+        /* N1 -> N3 at once, and N1 -> N2 -> N3. */
+        qr_Solution *state1 = through_file(st, "s1.p");
+        qr_Solution *copy = NULL;
+        if (qr_partial_load(&copy, in_tmp("s1.p"), &err) != QR_OK) copy = NULL;
+        qr_Solution *direct = resumed(s, opt, n[2], copy, &rc);
+        char *got = sol_text(direct);
+        CHECK(rc == QR_OK && want && got && !strcmp(want, got),
+              "%s, %s walk, %s: %llu -> %llu paths: not the direct table", path,
+              qr_walk_name(opt.walk), qr_sequence_name(opt.sequence),
+              (unsigned long long)n[0], (unsigned long long)n[2]);
+        free(got);
+        qr_solution_free(direct);
+        opt.threads = 2;
+        qr_Solution *mid = through_file(resumed(s, opt, n[1], state1, &rc), "s2.p");
+        uint64_t untraced1 = mid ? mid->untraced : 0;
+        qr_Solution *chain = resumed(s, opt, n[2], mid, &rc);
+        got = sol_text(chain);
+        CHECK(rc == QR_OK && want && got && !strcmp(want, got),
+              "%s, %s walk: %llu -> %llu -> %llu paths: not the direct table", path,
+              qr_walk_name(opt.walk), (unsigned long long)n[0],
+              (unsigned long long)n[1], (unsigned long long)n[2]);
+        printf("continuation, %s, %s walk, %s: %llu -> %llu (-> %llu) paths the direct "
+               "table; %zu stops (%.0f bytes a path); untraced %llu, %llu, %llu\n",
+               path, qr_walk_name(opt.walk), qr_sequence_name(opt.sequence),
+               (unsigned long long)n[0], (unsigned long long)n[1], (unsigned long long)n[2],
+               nstops, 88.0 * (double)nstops / (double)n[0],
+               (unsigned long long)untraced0, (unsigned long long)untraced1,
+               (unsigned long long)(chain ? chain->untraced : 0));
+        free(got);
+        qr_solution_free(chain);
+        free(want);
+        qr_scene_free(s);
+    }
+}
+
+/* Interrupted runs keep states that resume to the direct table: a solve
+   stopped after its first blocks, with and without previews; a
+   continuation stopped among its stops and again among its new paths;
+   shards resumed and merged; and the refusals: another scene, other
+   options, a smaller N, a cut or changed file, an interrupted state in a
+   merge. */
+static void test_interrupted_states(void)
+{
+    qr_Error err;
+    qr_Scene *s, *other;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    if (qr_scene_load(&other, "scenes/cornell-checker.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.paths = 100000;
+    opt.threads = 2;
+    char *want = text_of(solved(s, &opt, "direct"));
+    opt.keep_stops = 1;
+    int rc, calls;
+    for (int preview = 0; preview < 2; preview++) {
+        /* Stopped in the walk after 3 blocks (2 threads: 3 to 4 done). */
+        qr_Options o = opt;
+        o.progress = stop_after;
+        o.progress_ud = &calls;
+        o.preview_every = preview ? 30000 : 0;
+        calls = 3;
+        qr_Solution *st = NULL;
+        rc = qr_solve(&st, s, &o, &err);
+        CHECK(rc == QR_ESTOPPED && st && st->ndone >= 1 && st->done[0][1] < 100000,
+              "stopped solve: %d, %zu intervals done", rc, st ? st->ndone : 0);
+        size_t ndone = st ? st->ndone : 0;
+        st = through_file(st, "int.p");
+        /* The continuation stopped too: among its new paths. */
+        calls = 5;
+        qr_Solution *again = through_file(resumed(s, o, 100000, st, &rc), "int2.p");
+        CHECK(rc == QR_ESTOPPED, "stopped continuation: %d", rc);
+        const char *one[1] = {in_tmp("int2.p")};
+        qr_Solution *m = NULL;
+        CHECK(qr_partials_merge(&m, one, 1, &err) == QR_EINPUT &&
+              strstr(err.message, "an interrupted run's state"), "merge of a state "
+              "stopped: %s", err.message);
+        o.progress = NULL;
+        qr_Solution *end = resumed(s, o, 100000, again, &rc);
+        char *got = sol_text(end);
+        CHECK(rc == QR_OK && want && got && !strcmp(want, got), "interrupted%s: "
+              "resumed, not the direct table", preview ? " with previews" : "");
+        printf("interrupted%s after %zu done intervals, resumed twice: the direct table\n",
+               preview ? " with previews" : "", ndone);
+        free(got);
+        qr_solution_free(end);
+    }
+    /* Stopped among the stops: a state of 60000 continued to 100000. */
+    qr_Options o = opt;
+    o.paths = 60000;
+    qr_Solution *st = through_file(solved(s, &o, "60000"), "s6.p");
+    o.progress = stop_after;
+    o.progress_ud = &calls;
+    calls = 2;
+    size_t before = st ? st->nstops : 0;
+    qr_Solution *half = through_file(resumed(s, o, 100000, st, &rc), "s6b.p");
+    CHECK(rc == QR_ESTOPPED && half && half->paths == 100000 && half->nstops > 0,
+          "stopped among %zu stops: %d", before, rc);
+    o.progress = NULL;
+    qr_Solution *end = resumed(s, o, 100000, half, &rc);
+    char *got = sol_text(end);
+    CHECK(rc == QR_OK && want && got && !strcmp(want, got), "stopped among the stops: "
+          "resumed, not the direct table");
+    free(got);
+    qr_solution_free(end);
+
+    /* Shards of 40000 resumed to 100000 (the last grows to it), merged. */
+    static const uint64_t cut[4] = {0, 12345, 27000, 40000};
+    const char *names[3] = {NULL, NULL, NULL};
+    char nb[3][40];
+    for (int p = 0; p < 3; p++) {
+        o = opt;
+        o.paths = 40000;
+        o.shard_begin = cut[p];
+        o.shard_end = cut[p + 1];
+        qr_Solution *part = through_file(solved(s, &o, "shard"), "shard.p");
+        o.shard_begin = o.shard_end = 0;
+        snprintf(nb[p], sizeof nb[p], "grown%d.p", p);
+        qr_solution_free(through_file(resumed(s, o, 100000, part, &rc), nb[p]));
+        names[p] = strdup(in_tmp(nb[p]));
+    }
+    qr_Solution *merged = NULL;
+    rc = qr_partials_merge(&merged, names, 3, &err);
+    got = sol_text(merged);
+    CHECK(rc == QR_OK && want && got && !strcmp(want, got), "shards of 40000 resumed "
+          "to 100000 and merged: %s", rc ? err.message : "not the direct table");
+    free(got);
+    qr_solution_free(merged);
+    for (int p = 0; p < 3; p++) free((char *)names[p]);
+
+    /* Refusals. */
+    o = opt;
+    o.paths = 20000;
+    qr_Solution *small = solved(s, &o, "20000");
+    qr_Solution *out = NULL;
+    rc = qr_resume(&out, other, &o, small, &err);
+    CHECK(rc == QR_EINPUT && strstr(err.message, "another scene or other options"),
+          "state of another scene: %s", err.message);
+    o.seed = 7;
+    rc = qr_resume(&out, s, &o, small, &err);
+    CHECK(rc == QR_EINPUT && strstr(err.message, "another scene or other options"),
+          "state of another seed: %s", err.message);
+    o.seed = 0;
+    o.paths = 10000;
+    rc = qr_resume(&out, s, &o, small, &err);
+    CHECK(rc == QR_EINPUT && strstr(err.message, "needs -n at least that"),
+          "a smaller N: %s", err.message);
+    qr_partial_save(small, in_tmp("small.p"), &err);
+    size_t len = 0;
+    char *data = NULL;
+    if (qr_read_file(NULL, in_tmp("small.p"), &data, &len)) data = NULL;
+    for (int how = 0; data && how < 3; how++) {
+        FILE *f = fopen(in_tmp("bad.p"), "wb");
+        if (!f) break;
+        if (how == 0) fwrite(data, 1, len - 100, f);          /* cut in the stops */
+        if (how == 1) { data[len - 200] ^= 0x40; fwrite(data, 1, len, f); }  /* a stop changed */
+        if (how == 2) { data[len - 200] ^= 0x40; fwrite("# qmcrad partial v9\n", 1, 20, f);
+                        fwrite(data + 20, 1, len - 20, f); }
+        fclose(f);
+        qr_Solution *b = NULL;
+        rc = qr_partial_load(&b, in_tmp("bad.p"), &err);
+        static const char *const want_msg[3] = {"truncated", "corrupt: its checksum",
+                                                "not a qmcrad partial or state"};
+        CHECK(rc == QR_EINPUT && strstr(err.message, want_msg[how]), "a %s state: %s",
+              how == 0 ? "cut" : how == 1 ? "changed" : "v9", err.message);
+        qr_solution_free(b);
+    }
+    free(data);
+    qr_solution_free(small);
+    free(want);
+    qr_scene_free(s);
+    qr_scene_free(other);
+}
+
 /* Runs ./qmcrad with args (NULL-terminated) and sends it sig at once. The
    signal is blocked across fork and exec, so it stays pending until qmcrad
    has installed its handler: the outcome does not depend on timing. */
@@ -3565,6 +3854,41 @@ static void test_interrupts(void)
     st = run_interrupted(a2, SIGTERM, errs, sizeof errs);
     CHECK(st == 1 && strstr(errs, "interrupted by signal 15") &&
           !folder_has(table), "SIGTERM: status %d, '%s'", st, errs);
+
+    /* With --save-state, SIGINT keeps the state of the paths traced, and
+       --resume finishes it into the direct run's table. */
+    char state[300], direct[300], args[1200];
+    snprintf(state, sizeof state, "%s/int.state", tmpdir);
+    snprintf(direct, sizeof direct, "%s/direct.elements", tmpdir);
+    char *a3[] = {"qmcrad", "-n", "1e5", "-j", "2", "--save-state", state, "--elements",
+                  table, "-o", image, "--preview-every", "20000", "scenes/cornell.obj", NULL};
+    st = run_interrupted(a3, SIGINT, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "the state") && strstr(errs, "--resume") &&
+          folder_has(state) && !folder_has(table), "SIGINT with --save-state: "
+          "status %d, '%s'", st, errs);
+    snprintf(args, sizeof args, "-q -j 1 --resume %s --elements %s scenes/cornell.obj",
+             state, table);
+    int st2 = run_cli(args, errs, sizeof errs);
+    snprintf(args, sizeof args, "-q -n 1e5 -j 1 --elements %s scenes/cornell.obj", direct);
+    int st3 = run_cli(args, NULL, 0);
+    char *t1 = table_text(table), *t2 = table_text(direct);
+    CHECK(st2 == 0 && st3 == 0 && t1 && t2 && !strcmp(t1, t2), "the SIGINT state "
+          "resumed: %d '%s', not the direct table", st2, errs);
+    free(t1);
+    free(t2);
+    /* Refused at the command line: --paths with --resume, a state as the
+       table, a state of another scene. */
+    snprintf(args, sizeof args, "-q --resume %s --paths 0:10 --elements %s scenes/cornell.obj",
+             state, table);
+    st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 2 && strstr(errs, "no --paths"), "--resume --paths: %d '%s'", st, errs);
+    snprintf(args, sizeof args, "-q --resume %s --elements %s scenes/cornell.obj", state, state);
+    st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 2 && strstr(errs, "is the input"), "--resume S --elements S: %d '%s'", st, errs);
+    snprintf(args, sizeof args, "-q --resume %s --elements %s scenes/furnace.obj", state, table);
+    st = run_cli(args, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "int.state: ") && strstr(errs, "another scene"),
+          "a state of another scene: %d '%s'", st, errs);
 
     /* A full disk: /dev/full is written in place and fails; a regular file
        is never left half-written (nothing is there after the failure). */
@@ -4643,6 +4967,8 @@ int main(void)
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
         {"partials", test_partials},
+        {"continuation", test_continuation},
+        {"interrupted_states", test_interrupted_states},
         {"study", test_study},
         {"out_of_memory", test_out_of_memory},
         {"interrupts", test_interrupts},
