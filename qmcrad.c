@@ -498,6 +498,57 @@ static int by_path(const void *a, const void *b)
     return (x->path > y->path) - (x->path < y->path);
 }
 
+/* A run of stops in path order: stops[at .. at + n - 1]. */
+typedef struct Run_of {
+    size_t at, n;
+    uint64_t first, last;
+} Run_of;
+
+static int by_first(const void *a, const void *b)
+{
+    const Run_of *x = a, *y = b;
+    return (x->first > y->first) - (x->first < y->first);
+}
+
+/* Sorts the stops by path. A block of paths is traced by one worker, in
+   order, and blocks are disjoint ranges: the stops are a few runs in path
+   order, and sorting the runs and copying them once is enough (qsort of
+   the 88-byte stops themselves, if runs overlap, or memory is short). */
+static void sort_stops(qr_Stop **stops, size_t n)
+{
+    size_t nruns = 0, cap = 0;
+    Run_of *run = NULL;
+    for (size_t k = 0; k < n; k++) {
+        if (nruns && (*stops)[k].path > run[nruns - 1].last) {
+            run[nruns - 1].n++;
+            run[nruns - 1].last = (*stops)[k].path;
+            continue;
+        }
+        if (nruns == cap) {
+            cap = cap ? 2 * cap : 64;
+            Run_of *more = QR_REALLOC(run, cap * sizeof *run);
+            if (!more) goto fallback;
+            run = more;
+        }
+        run[nruns++] = (Run_of){k, 1, (*stops)[k].path, (*stops)[k].path};
+    }
+    if (nruns <= 1) goto done;
+    qsort(run, nruns, sizeof *run, by_first);
+    for (size_t r = 1; r < nruns; r++)
+        if (run[r].first <= run[r - 1].last) goto fallback;
+    qr_Stop *out = QR_MALLOC(n * sizeof *out);
+    if (!out) goto fallback;
+    for (size_t r = 0, at = 0; r < nruns; at += run[r++].n)
+        memcpy(out + at, *stops + run[r].at, run[r].n * sizeof *out);
+    QR_FREE(*stops);
+    *stops = out;
+    goto done;
+fallback:
+    qsort(*stops, n, sizeof **stops, by_path);
+done:
+    QR_FREE(run);
+}
+
 /* The run's results into sol: the rows, the integer sums, the paths
    traced, the stops in path order. */
 static int run_keep(Run *r, qr_Solution *sol, const qr_Scene *s)
@@ -520,7 +571,7 @@ static int run_keep(Run *r, qr_Solution *sol, const qr_Scene *s)
     r->done.iv = NULL;
     r->done.n = 0;
     if (r->sum.keep) {
-        qsort(r->sum.stops, r->sum.nstops, sizeof *r->sum.stops, by_path);
+        sort_stops(&r->sum.stops, r->sum.nstops);
         sol->stops = r->sum.stops;
         sol->nstops = r->sum.nstops;
         r->sum.stops = NULL;

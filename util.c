@@ -113,10 +113,13 @@ static void check_word(qrU_Check *c, const unsigned char *p)
 void qrU_check_add(qrU_Check *c, const void *data, size_t n)
 {
     const unsigned char *p = data;
-    for (size_t k = 0; k < n; k++) {
+    size_t k = 0;
+    for (; k < n && c->n % 8; k++) {  /* the word begun before */
         c->tail[c->n++ % 8] = p[k];
         if (c->n % 8 == 0) check_word(c, c->tail);
     }
+    for (; k + 8 <= n; k += 8, c->n += 8) check_word(c, p + k);  /* whole words */
+    for (; k < n; k++) c->tail[c->n++ % 8] = p[k];
 }
 
 uint64_t qrU_check_end(qrU_Check *c)
