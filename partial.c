@@ -430,7 +430,10 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
 
 /* ---- Merging ------------------------------------------------------------------- */
 
-int qrA_same(const qr_Solution *a, const qr_Solution *b)
+/* 1 if partials (or states) a and b are of the same scene and options,
+   whatever their N: the same hash, walk, sequence, unit and element rows
+   but for the sums. */
+static int same_solution(const qr_Solution *a, const qr_Solution *b)
 {
     if (a->scene_hash != b->scene_hash || a->sequence != b->sequence ||
         a->seed != b->seed || a->walk != b->walk || a->specular != b->specular ||
@@ -516,7 +519,7 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
             s = NULL;
             continue;
         }
-        if (!qrA_same(m, s)) {
+        if (!same_solution(m, s)) {
             rc = qrU_error(err, QR_EINPUT, "%s and %s are partials of different "
                            "solutions (scene or options)", paths[0], paths[k]);
             break;

@@ -660,13 +660,6 @@ typedef struct qrW_Tally {
     size_t nstops, cap;      /* in the order traced */
 } qrW_Tally;
 
-/* ---- partial.c ---------------------------------------------------------- */
-
-/* 1 if partials (or states) a and b are of the same scene and options,
-   whatever their N: the same hash, walk, sequence, unit and element rows
-   but for the sums. */
-int qrA_same(const qr_Solution *a, const qr_Solution *b);
-
 /* A zeroed tally for w's paths: 0, or -1 (out of memory; free it still).
    qrW_tally_free takes a zeroed or failed one too. */
 int qrW_tally_init(const qrW_Walk *w, qrW_Tally *t);

@@ -854,7 +854,10 @@ static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
 
 /* Adds power to a fixed-point sum; the rounding depends on power alone
    (and inv_unit is a power of two: power inv_unit is exact). */
-static void deposit(const qrW_Walk *w, qr_Sum sum[3], const double power[3])
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void deposit(const qrW_Walk *w, qr_Sum sum[3], const double power[3])
 {
     for (int c = 0; c < 3; c++)
         qrU_sum_add(&sum[c], qrU_sum_of(power[c] * w->inv_unit));
