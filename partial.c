@@ -370,20 +370,14 @@ static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err
     return rc;
 }
 
-int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
+int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size_t len,
+                     qr_Error *err)
 {
-    char *data;
-    size_t len;
     *sol = NULL;
-    int e = qrU_read(path, 0, 0, &data, &len);
-    if (e)
-        return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
-                         path, strerror(e));
     /* The first line names the format; the last is the checksum of all
-       before it. */
-    static const char v1[] = "# qmcrad partial v1\n", sum_key[] = "# checksum: ";
-    /* The trailer has a fixed length: binary stop records may hold any
+       before it, and has a fixed length: binary stop records may hold any
        byte, '\n' too, up to it. */
+    static const char v1[] = "# qmcrad partial v1\n", sum_key[] = "# checksum: ";
     size_t trailer = sizeof sum_key - 1 + 16 + 1, last = len >= trailer ? len - trailer : 0;
     uint64_t want = 0;
     int rc = QR_OK, used = 0;
@@ -396,7 +390,7 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
     else if (len < trailer || data[len - 1] != '\n' ||
              memcmp(data + last, sum_key, sizeof sum_key - 1) ||
              sscanf(data + last + sizeof sum_key - 1, "%16" SCNx64 "%n", &want, &used) != 1 ||
-             used != 16 || data[last + sizeof sum_key - 1 + 16] != '\n')
+             used != 16)
         rc = qrU_error(err, QR_EINPUT, "%s: truncated: its last line is not its "
                        "checksum", path);
     if (rc == QR_OK) {
@@ -417,7 +411,6 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
         rc = parse_partial(&p, data, last, err);
         qrU_locale_end(&loc);
     }
-    QR_FREE(data);
     if (rc == QR_OK) {
         p.sol->replicas = 1;
         qr_solution_resum(p.sol);
@@ -425,6 +418,20 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
     } else {
         qr_solution_free(p.sol);
     }
+    return rc;
+}
+
+int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
+{
+    char *data;
+    size_t len;
+    *sol = NULL;
+    int e = qrU_read(path, 0, 0, &data, &len);
+    if (e)
+        return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
+                         path, strerror(e));
+    int rc = qr_partial_parse(sol, path, data, len, err);
+    QR_FREE(data);
     return rc;
 }
 

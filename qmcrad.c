@@ -584,8 +584,8 @@ static int run_keep(Run *r, qr_Solution *sol, const qr_Scene *s)
 
 /* A state's checks against this run: the same scene and options, and an N
    at least its own. QR_OK or QR_EINPUT with the message. */
-static int state_check(const qr_Solution *st, const qr_Solution *sol, const qr_Scene *s,
-                       const qr_Options *opt, qr_Error *err)
+static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_Walk *w,
+                       const qr_Scene *s, const qr_Options *opt, qr_Error *err)
 {
     if (!st->sums || st->replicas > 1)
         return qrU_error(err, QR_EINPUT, "%s: the state keeps no sums", s->name);
@@ -605,6 +605,32 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qr_S
     if (opt->shard_end || opt->replicas >= 2)
         return qrU_error(err, QR_EINPUT, "%s: a continuation keeps the state's paths "
                          "(no --paths, no replicas)", s->name);
+    /* What the walk would trust: a file can pass its checksum and still be
+       made up. The schedule's untraced paths, and every stop a particle on
+       this scene could be. */
+    uint64_t untraced = 0;
+    if (st->walk == QR_WALK_PAPER) {
+        qr_Range *r = QR_MALLOC(QRW_LEVELS * sizeof *r);
+        if (!r) return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        if (qr_schedule(st->paths, st->rho_bar, r, QRW_LEVELS, &untraced) < 0) untraced = UINT64_MAX;
+        QR_FREE(r);
+    }
+    if (st->untraced != untraced)
+        return qrU_error(err, QR_EINPUT, "%s: the state's untraced_paths %llu are not "
+                         "its schedule's", s->name, (unsigned long long)st->untraced);
+    for (size_t k = 0; k < st->nstops; k++) {
+        const qr_Stop *p = &st->stops[k];
+        int ok = (size_t)p->tri < s->ntriangles && p->reflections <= p->segment &&
+                 p->segment < QR_MAX_REFLECTIONS && p->b[0] >= 0 && p->b[1] >= 0 &&
+                 p->b[0] + p->b[1] <= 1 + 1e-9 && p->survival > 0 && p->survival <= 1 &&
+                 fabs(p->d[0] * p->d[0] + p->d[1] * p->d[1] + p->d[2] * p->d[2] - 1) < 1e-6;
+        for (int c = 0; c < 3 && ok; c++)  /* a deposit below 2^120 units */
+            ok = p->power[c] >= 0 && p->power[c] * w->inv_unit < 0x1p120;
+        if (!ok)
+            return qrU_error(err, QR_EINPUT, "%s: the state's stop %zu (path %llu) is no "
+                             "particle of this scene", s->name, k,
+                             (unsigned long long)p->path);
+    }
     return QR_OK;
 }
 
@@ -705,7 +731,7 @@ static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     r.hi = opt->shard_end ? opt->shard_end : opt->paths;
     r.total = r.hi - r.lo;
     r.t0 = qrU_seconds();
-    if (state && (rc = state_check(state, sol, s, opt, err)) != QR_OK) goto done;
+    if (state && (rc = state_check(state, sol, &w, s, opt, err)) != QR_OK) goto done;
     rc = state ? run_resume(&r, state) : QR_OK;
     if (rc == QR_OK) rc = run_fresh(&r, sol);
     sol->trace_seconds = qrU_seconds() - r.t0 + (state ? state->trace_seconds : 0);

@@ -480,6 +480,9 @@ QR_API int qr_partial_save(const qr_Solution *sol, const char *path,
    ("file:line: ..."; a partial of an earlier version, a truncated or a
    corrupt file, by its checksum), QR_EIO, QR_ENOMEM, with *out NULL. */
 QR_API int qr_partial_load(qr_Solution **out, const char *path, qr_Error *err);
+/* The same from the len bytes at data; name is for messages. */
+QR_API int qr_partial_parse(qr_Solution **out, const char *name, const char *data,
+                            size_t len, qr_Error *err);
 /* The solution of n partials of one solution that together trace its
    paths 0 .. N-1 exactly once: their sums added, the rows computed as one
    run computes them, so that its table is the one run's byte for byte
