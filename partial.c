@@ -174,6 +174,7 @@ typedef struct Partial {
     const char *name;
     size_t ndone_max;
     int have_exp;        /* a sum_exp line was read */
+    size_t len;          /* the file's bytes: a bound on its rows */
 } Partial;
 
 static int bad(qr_Error *err, const char *name, int line, const char *what)
@@ -253,6 +254,10 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
         if (s->elements || sscanf(v, " %zu", &s->nelements) != 1 ||
             s->nelements > QR_MAX_ELEMENTS)
             return bad(err, p->name, ln, "bad element count");
+        /* A row is at least "0 0 0 0 0 0 0 0 0 0 0 0\n": no allocation
+           for rows the file cannot hold. */
+        if (s->nelements > p->len / 24)
+            return bad(err, p->name, ln, "more elements than the file has room for");
         s->elements = qrU_calloc(s->nelements + 1, sizeof *s->elements);
         s->sums = qrU_calloc(s->nelements + 2 + QRW_LEVELS, sizeof *s->sums);
         if (!s->elements || !s->sums)
@@ -402,7 +407,7 @@ int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size
             rc = qrU_error(err, QR_EINPUT, "%s: corrupt: its checksum is %016" PRIx64
                            ", its bytes give %016" PRIx64, path, want, got);
     }
-    Partial p = {NULL, path, 0, 0};
+    Partial p = {NULL, path, 0, 0, len};
     if (rc == QR_OK && !(p.sol = qrU_calloc(1, sizeof(qr_Solution))))
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (rc == QR_OK) {
