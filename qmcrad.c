@@ -609,16 +609,19 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_
        made up. The schedule's untraced paths, and every stop a particle on
        this scene could be. */
     uint64_t untraced = 0;
+    qr_Range *r = NULL;
+    int depths = 0;
     if (st->walk == QR_WALK_PAPER) {
-        qr_Range *r = QR_MALLOC(QRW_LEVELS * sizeof *r);
-        if (!r) return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-        if (qr_schedule(st->paths, st->rho_bar, r, QRW_LEVELS, &untraced) < 0) untraced = UINT64_MAX;
-        QR_FREE(r);
+        if (!(r = QR_MALLOC(QRW_LEVELS * sizeof *r)))
+            return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        depths = qr_schedule(st->paths, st->rho_bar, r, QRW_LEVELS, &untraced);
+        if (depths < 0) untraced = UINT64_MAX;
     }
+    int rc = QR_OK;
     if (st->untraced != untraced)
-        return qrU_error(err, QR_EINPUT, "%s: the state's untraced_paths %llu are not "
-                         "its schedule's", s->name, (unsigned long long)st->untraced);
-    for (size_t k = 0; k < st->nstops; k++) {
+        rc = qrU_error(err, QR_EINPUT, "%s: the state's untraced_paths %llu are not "
+                       "its schedule's", s->name, (unsigned long long)st->untraced);
+    for (size_t k = 0; k < st->nstops && rc == QR_OK; k++) {
         const qr_Stop *p = &st->stops[k];
         int ok = (size_t)p->tri < s->ntriangles && p->reflections <= p->segment &&
                  p->segment < QR_MAX_REFLECTIONS && p->b[0] >= 0 && p->b[1] >= 0 &&
@@ -626,12 +629,27 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_
                  fabs(p->d[0] * p->d[0] + p->d[1] * p->d[1] + p->d[2] * p->d[2] - 1) < 1e-6;
         for (int c = 0; c < 3 && ok; c++)  /* a deposit below 2^120 units */
             ok = p->power[c] >= 0 && p->power[c] * w->inv_unit < 0x1p120;
+        if (ok && r) {
+            /* The paper's walk stops path i at its j at the state's N, or
+               at a smaller one (a continuation stopped before it reached
+               the stop): ranges[j] = [begin, end), begin falling as j
+               grows. */
+            int lo = 0, hi = depths - 1, j = -1;
+            while (lo <= hi) {
+                int mid = (lo + hi) / 2;
+                if (p->path >= r[mid].end) hi = mid - 1;
+                else if (p->path < r[mid].begin) lo = mid + 1;
+                else { j = mid; break; }
+            }
+            ok = j >= 0 && p->reflections <= r[j].reflections;
+        }
         if (!ok)
-            return qrU_error(err, QR_EINPUT, "%s: the state's stop %zu (path %llu) is no "
-                             "particle of this scene", s->name, k,
-                             (unsigned long long)p->path);
+            rc = qrU_error(err, QR_EINPUT, "%s: the state's stop %zu (path %llu) is no "
+                           "particle of this scene", s->name, k,
+                           (unsigned long long)p->path);
     }
-    return QR_OK;
+    QR_FREE(r);
+    return rc;
 }
 
 /* The paper's schedule's j for path i at n paths; -1 if it never traces i. */

@@ -3715,26 +3715,36 @@ static void test_interrupted_states(void)
         free(got);
         qr_solution_free(end);
     }
-    /* Stopped among the stops: a state of 60000 continued to 100000. */
-    qr_Options o = opt;
-    o.paths = 60000;
-    qr_Solution *st = through_file(solved(s, &o, "60000"), "s6.p");
-    o.progress = stop_after;
-    o.progress_ud = &calls;
-    calls = 2;
-    size_t before = st ? st->nstops : 0;
-    qr_Solution *half = through_file(resumed(s, o, 100000, st, &rc), "s6b.p");
-    CHECK(rc == QR_ESTOPPED && half && half->paths == 100000 && half->nstops > 0,
-          "stopped among %zu stops: %d", before, rc);
-    o.progress = NULL;
-    qr_Solution *end = resumed(s, o, 100000, half, &rc);
-    char *got = sol_text(end);
-    CHECK(rc == QR_OK && want && got && !strcmp(want, got), "stopped among the stops: "
-          "resumed, not the direct table");
-    free(got);
-    qr_solution_free(end);
-
+    /* Stopped among the stops: a state of 60000 continued to 100000, in
+       both walks (the paper's stops not reached keep their smaller j). */
+    for (int walk = 0; walk < 2; walk++) {
+        qr_Options o = opt;
+        o.walk = (qr_Walk)walk;
+        o.keep_stops = 0;
+        char *direct = walk ? text_of(solved(s, &o, "paper direct")) : NULL;
+        o.keep_stops = 1;
+        o.paths = 60000;
+        qr_Solution *st = through_file(solved(s, &o, "60000"), "s6.p");
+        o.progress = stop_after;
+        o.progress_ud = &calls;
+        calls = 2;
+        size_t before = st ? st->nstops : 0;
+        qr_Solution *half = through_file(resumed(s, o, 100000, st, &rc), "s6b.p");
+        CHECK(rc == QR_ESTOPPED && half && half->paths == 100000 && half->nstops > 0,
+              "stopped among %zu stops: %d", before, rc);
+        o.progress = NULL;
+        qr_Solution *end = resumed(s, o, 100000, half, &rc);
+        char *got = sol_text(end);
+        const char *w = walk ? direct : want;
+        CHECK(rc == QR_OK && w && got && !strcmp(w, got), "%s walk, stopped among the "
+              "stops: resumed, not the direct table", qr_walk_name(o.walk));
+        free(got);
+        free(direct);
+        qr_solution_free(end);
+    }
     /* Shards of 40000 resumed to 100000 (the last grows to it), merged. */
+    qr_Options o;
+    char *got;
     static const uint64_t cut[4] = {0, 12345, 27000, 40000};
     const char *names[3] = {NULL, NULL, NULL};
     char nb[3][40];
