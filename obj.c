@@ -22,11 +22,14 @@
 #ifndef _XOPEN_SOURCE
 #define _XOPEN_SOURCE 700
 #endif
+#include <dirent.h>
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
 
 #include "qr_internal.h"
 
@@ -360,13 +363,18 @@ static int outside(const char *name)
     return 0;
 }
 
-/* qr_scene_load's reader (below) and its state: the scene's folder, and
-   whether the file asked for is binary (a texture: no line limit). */
+/* qr_scene_load's reader (below) and its state: the scene's folder,
+   whether the file asked for is binary (a texture: no line limit), and
+   the file read instead of the one named, if it was not found as written
+   (windows_name; from QR_MALLOC, for the caller's warning). */
 typedef struct Inside {
     const char *root;
     int binary;
+    char *used;
 } Inside;
 static int read_inside(void *ud, const char *path, char **data, size_t *len);
+static int warn_used(Parser *p, qr_ReadFn read, void *ud, const char *what,
+                     const char *name);
 
 /* Reads a texture file through the scene's reader: the loader's own one
    without its line limit (an image has no lines), any other as it is. */
@@ -458,6 +466,10 @@ static int add_texture(Parser *p, MtlState *st, const char *path,
     char *data = NULL;
     size_t len = 0;
     int e = outside(file) ? QR_READ_OUTSIDE : st->read ? binary_read(st, path, &data, &len) : ENOENT;
+    if (e == 0 && warn_used(p, st->read, st->ud, "texture", file) != QR_OK) {
+        QR_FREE(data);
+        return QR_ENOMEM;
+    }
     if (e == ENOMEM) return nomem(p);
     const char *why = e ? read_error(e) : NULL;
     qr_Texture t;
@@ -620,7 +632,15 @@ static int read_named(Parser *p, const char *dir, const char *name,
         return noted < 0 ? nomem(p) : QR_OK;
     }
     int e = read ? read(ud, *path, data, len) : ENOENT;
-    if (e == 0) return QR_OK;
+    if (e == 0) {
+        int rc = warn_used(p, read, ud, what, name);
+        if (rc != QR_OK) {
+            QR_FREE(*data);
+            QR_FREE(*path);
+            *data = NULL;
+        }
+        return rc;
+    }
     int rc = e == ENOMEM ? nomem(p)
            : e == QR_READ_OUTSIDE
            ? fail(p, QR_EINPUT, "%s '%.200s' is outside the scene's folder",
@@ -1015,18 +1035,109 @@ static int read_text(const char *path, int regular_only, size_t max_line,
     return 0;
 }
 
+/* A name as Windows exporters write it, found on this file system:
+   backslashes taken as slashes, then each part of the path that does not
+   exist matched in its folder without regard to case (the least such name
+   in byte order, if several). The path from QR_MALLOC, or NULL if there
+   is none (or it is the name itself). The caller's realpath check keeps
+   it inside the scene's folder. */
+static char *windows_name(const char *path)
+{
+    size_t n = strlen(path);
+    char *want = QR_MALLOC(n + 1), *got = QR_MALLOC(2 * n + 2);
+    struct stat st;
+    if (!want || !got) goto none;
+    for (size_t k = 0; k <= n; k++) want[k] = path[k] == '\\' ? '/' : path[k];
+    size_t at = 0;  /* got[0 .. at-1]: the folders found so far */
+    got[0] = 0;
+    for (char *part = want; *part;) {
+        size_t len = strcspn(part, "/");
+        if (len == 0) {  /* a leading or doubled slash */
+            got[at++] = '/';
+            got[at] = 0;
+            part++;
+            continue;
+        }
+        memcpy(got + at, part, len);
+        got[at + len] = 0;
+        if (lstat(got, &st) != 0) {
+            /* Not there as written: the folder's entries, case aside. */
+            got[at] = 0;
+            DIR *d = opendir(at ? got : ".");
+            const char *best = NULL;
+            char found[256];
+            if (!d) goto none;
+            for (struct dirent *e; (e = readdir(d));)
+                if (strlen(e->d_name) == len && !strncasecmp(e->d_name, part, len) &&
+                    (!best || strcmp(e->d_name, found) < 0)) {
+                    snprintf(found, sizeof found, "%s", e->d_name);
+                    best = found;
+                }
+            closedir(d);
+            if (!best) goto none;
+            memcpy(got + at, best, len);
+            got[at + len] = 0;
+        }
+        at += len;
+        part += len;
+        if (*part == '/') {
+            got[at++] = '/';
+            got[at] = 0;
+            part++;
+        }
+    }
+    QR_FREE(want);
+    if (!strcmp(got, path)) {
+        QR_FREE(got);
+        return NULL;
+    }
+    return got;
+none:
+    QR_FREE(want);
+    QR_FREE(got);
+    return NULL;
+}
+
 static int read_inside(void *ud, const char *path, char **data, size_t *len)
 {
-    const Inside *in = ud;
+    Inside *in = ud;
     const char *root = in->root;
     char *real = realpath(path, NULL);
-    if (!real) return errno ? errno : ENOENT;
+    if (!real && errno == ENOENT && (in->used = windows_name(path))) {
+        path = in->used;
+        real = realpath(path, NULL);
+    }
+    if (!real) {
+        QR_FREE(in->used);
+        in->used = NULL;
+        return errno ? errno : ENOENT;
+    }
     size_t n = strlen(root);
     int inside = !strncmp(real, root, n) && (real[n] == '/' || !strcmp(root, "/"));
     free(real);  /* realpath's own malloc */
-    if (!inside) return QR_READ_OUTSIDE;
-    if (in->binary) return qrU_read(path, 1, 0, data, len);
-    return read_text(path, 1, QR_MAX_LINE, data, len, NULL);
+    int e = !inside ? QR_READ_OUTSIDE
+          : in->binary ? qrU_read(path, 1, 0, data, len)
+          : read_text(path, 1, QR_MAX_LINE, data, len, NULL);
+    if (e) {
+        QR_FREE(in->used);
+        in->used = NULL;
+    }
+    return e;
+}
+
+/* After a read through read_inside: the warning that names the file used
+   where the one named was not found as written, and that file among the
+   scene's. QR_OK, or the failure (out of memory), reported. */
+static int warn_used(Parser *p, qr_ReadFn read, void *ud, const char *what,
+                     const char *name)
+{
+    Inside *in = read == read_inside ? ud : NULL;
+    if (!in || !in->used) return QR_OK;
+    warn(p, "%s '%.200s' not found as written; '%.300s' is used", what, name, in->used);
+    int noted = note_file(p, in->used);
+    QR_FREE(in->used);
+    in->used = NULL;
+    return noted < 0 ? nomem(p) : QR_OK;
 }
 
 int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
@@ -1058,7 +1169,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
         return qrU_error(err, errno == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot "
                          "resolve its folder: %s", path, strerror(errno));
     }
-    Inside in = {root, 0};
+    Inside in = {root, 0, NULL};
     int rc = qr_scene_parse(out, path, data, len, read_inside, &in, err);
     free(root);
     QR_FREE(data);

@@ -3513,6 +3513,69 @@ static void test_out_of_memory(void)
 
 /* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
 
+/* Names as Windows exporters write them: a material library and a texture
+   named with other case and backslashes are found in their folders, each
+   with one warning naming the file used; a name that would leave the
+   scene's folder is refused, backslashes or not, and so is a link whose
+   name matches but which points outside. */
+static void test_windows_names(void)
+{
+    char dir[400], cmd[2400];
+    snprintf(dir, sizeof dir, "%s/win", tmpdir);
+    snprintf(cmd, sizeof cmd, "mkdir -p %s/Textures %s/../winout && cp scenes/checker.png "
+             "%s/Textures/wall.png && printf 'newmtl w\\nKd 0.5 0.5 0.5\\n' > "
+             "%s/../winout/out.mtl && ln -sf ../winout/out.mtl %s/Out.mtl", dir, dir, dir,
+             dir, dir);
+    CHECK(system(cmd) == 0, "windows names: %s", cmd);
+    static const char *const mtl =
+        "newmtl light\nKd 0 0 0\nKe 5 5 5\nnewmtl wall\nKd 0.8 0.8 0.8\n"
+        "map_Kd textures\\WALL.png\n";
+    static const char *const geometry =
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\n"
+        "vt 0 0\nvt 1 0\nvt 1 1\nusemtl wall\nf 1/1 2/2 3/3\nf 1/1 3/3 4/2\n"
+        "usemtl light\nf 5 7 6\n";
+    char path[500], mtlpath[500];
+    snprintf(mtlpath, sizeof mtlpath, "%s/Scene.mtl", dir);
+    FILE *f = fopen(mtlpath, "w");
+    if (f) {
+        fputs(mtl, f);
+        fclose(f);
+    }
+    snprintf(path, sizeof path, "%s/box.obj", dir);
+    f = fopen(path, "w");
+    if (f) {
+        fprintf(f, "mtllib SCENE.MTL\n%s", geometry);
+        fclose(f);
+    }
+    qr_Scene *s = NULL;
+    qr_Error err;
+    int rc = qr_scene_load(&s, path, &err);
+    const char *w = s && s->warnings ? s->warnings : "";
+    CHECK(rc == QR_OK && s->ntextures == 1 &&
+          strstr(w, "box.obj:1: material library 'SCENE.MTL' not found as written; ") &&
+          strstr(w, "/Scene.mtl' is used") &&
+          strstr(w, "texture 'textures\\WALL.png' not found as written; ") &&
+          strstr(w, "/Textures/wall.png' is used"),
+          "windows names: %d, %zu textures, '%s'", rc, s ? s->ntextures : 0,
+          rc == QR_OK ? w : err.message);
+    qr_scene_free(s);
+    static const char *const refused[3] = {"..\\winout\\out.mtl", "..\\\\winout/out.mtl",
+                                           "OUT.MTL"};
+    for (int k = 0; k < 3; k++) {
+        f = fopen(path, "w");
+        if (f) {
+            fprintf(f, "mtllib %s\n%s", refused[k], geometry);
+            fclose(f);
+        }
+        s = NULL;
+        rc = qr_scene_load(&s, path, &err);
+        CHECK(rc == QR_EINPUT && strstr(err.message, "is outside the scene's folder"),
+              "windows name '%s' outside: %d '%s'", refused[k], rc,
+              rc ? err.message : "loaded");
+        qr_scene_free(s);
+    }
+}
+
 /* ---- Continuation ------------------------------------------------------------- */
 
 /* A solution's table as text, without its _seconds and threads lines. */
@@ -4976,6 +5039,7 @@ int main(void)
         {"glossy_lobe", test_glossy_lobe},
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
+        {"windows_names", test_windows_names},
         {"partials", test_partials},
         {"continuation", test_continuation},
         {"interrupted_states", test_interrupted_states},
