@@ -25,6 +25,7 @@ REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_im
                 tests/fuzz/replay_partial
 
 LIB_SRC  = util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
+           camera.c \
            mesh.c walk.c qmcrad.c table.c compare.c particles.c partial.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c

@@ -123,6 +123,8 @@ typedef struct Cli {
     const char *resume;      /* --resume FILE: the state it continues */
     int have_paths;          /* -n was given */
     const qr_Scene *loaded;  /* the scene, once read: its textures */
+    qr_Camera view;          /* the default camera (qr_camera_scene), once
+                                the scene is read, if a picture is asked for */
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
     double start, last;      /* progress */
@@ -266,9 +268,7 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
         if (rc != QR_OK) fprintf(stderr, "%s\n", err.message);
         return rc;
     }
-    qr_Camera def = qr_camera_default(sol, ro.camera.width, ro.camera.height,
-                                      ro.camera.fov);
-    camera_merge(cli, &ro, &def);
+    camera_merge(cli, &ro, &cli->view);
     /* Textures modulate the picture; a PPM averages what the display shows
        (each sample clamped at the exposure's white), a PFM radiance. */
     size_t n = strlen(cli->image);
@@ -724,13 +724,13 @@ static int outputs_writable(const Cli *c)
 }
 
 /* 2 if the picture asked for could not be drawn: its size, its camera. */
-static int picture_possible(const Cli *c, const qr_Scene *scene)
+static int picture_possible(Cli *c, const qr_Scene *scene)
 {
     if (!c->image || qr_mesh_format(c->image)) return 0;
     qr_RenderOptions ro = c->ropt;
-    qr_Camera def = qr_camera_scene(scene, ro.camera.width, ro.camera.height,
-                                    ro.camera.fov);
-    camera_merge(c, &ro, &def);
+    if (!c->have_eye || !c->have_at || !c->have_up)  /* it casts rays: only if needed */
+        c->view = qr_camera_scene(scene, ro.camera.width, ro.camera.height, ro.camera.fov);
+    camera_merge(c, &ro, &c->view);
     qr_Error err;
     if (qr_render_check(&ro, &err) == QR_OK) return 0;
     fprintf(stderr, "qmcrad: %s\n", err.message);
@@ -1150,9 +1150,17 @@ int main(int argc, char **argv)
         if (c.image && qr_mesh_format(c.image))
             fprintf(stderr, "qmcrad: wrote %s (%zu triangles, exposure %+.2f "
                     "stops)\n", c.image, sol->nelements, stops);
-        else if (c.image)
-            fprintf(stderr, "qmcrad: wrote %s (%dx%d, exposure %+.2f stops)\n",
-                    c.image, c.ropt.camera.width, c.ropt.camera.height, stops);
+        else if (c.image) {
+            qr_RenderOptions ro = c.ropt;
+            camera_merge(&c, &ro, &c.view);
+            const double *e = ro.camera.eye, *a = ro.camera.at, *u = ro.camera.up;
+            fprintf(stderr, "qmcrad: wrote %s (%dx%d, exposure %+.2f stops), camera "
+                    "--eye %.6g,%.6g,%.6g --at %.6g,%.6g,%.6g --up %.6g,%.6g,%.6g%s\n",
+                    c.image, c.ropt.camera.width, c.ropt.camera.height, stops,
+                    e[0], e[1], e[2], a[0], a[1], a[2], u[0], u[1], u[2],
+                    c.have_eye && c.have_at && c.have_up ? "" : " (chosen: README, "
+                    "\"Default camera\")");
+        }
     }
     qr_solution_free(sol);
     qr_scene_free(scene);

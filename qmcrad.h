@@ -569,9 +569,13 @@ QR_API qr_RenderOptions qr_render_options_default(void);
    enough for the box's front to fill the view (README). */
 QR_API qr_Camera qr_camera_default(const qr_Solution *sol, int width,
                                    int height, double fov);
-/* The default camera for the box of a scene's triangles: the same view
-   qr_camera_default gives its solution (to rounding), known before the
-   solve. */
+/* The default camera of the command line: a view that looks into the
+   scene (camera.c): of the six axis directions and their ten diagonals,
+   each from outside the scene's box as qr_camera_default fits it, the one
+   whose 32 x 32 rays see the most front faces (ties: the first, and the
+   first is qr_camera_default's along +z); for a closed room, seen from
+   outside only by its walls' backs, the best of the four horizontal views
+   across it from near a wall. Known before the solve; builds a BVH of its own. */
 QR_API qr_Camera qr_camera_scene(const qr_Scene *scene, int width, int height,
                                  double fov);
 /* Whether opt can be rendered, before any work: the size within

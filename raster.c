@@ -188,18 +188,6 @@ qr_Camera qr_camera_default(const qr_Solution *sol, int width, int height,
     return camera_for_box(lo, hi, width, height, fov);
 }
 
-qr_Camera qr_camera_scene(const qr_Scene *s, int width, int height, double fov)
-{
-    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL,
-                                                            -HUGE_VAL};
-    for (size_t t = 0; t < s->ntriangles; t++)
-        for (int k = 0; k < 3; k++)
-            box_add(lo, hi, s->vertices[s->triangles[t].v[k]]);
-    if (s->ntriangles == 0)
-        for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
-    return camera_for_box(lo, hi, width, height, fov);
-}
-
 int qr_render_check(const qr_RenderOptions *opt, qr_Error *err)
 {
     const qr_Camera *c = &opt->camera;

@@ -3513,6 +3513,54 @@ static void test_out_of_memory(void)
 
 /* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
 
+/* The default camera looks into a scene: the box open toward +z is seen
+   from +z, its mirror image from -z, the bundled Cornell box from where
+   qr_camera_default has always put it (bit for bit), and a closed room
+   (the furnace) from inside, across it. */
+static void test_default_camera(void)
+{
+    static const char *const scenes[4] = {"scenes/box-plus-z.obj", "scenes/box-minus-z.obj",
+                                          "scenes/cornell.obj", "scenes/furnace.obj"};
+    for (int k = 0; k < 4; k++) {
+        qr_Scene *s;
+        qr_Error err;
+        if (qr_scene_load(&s, scenes[k], &err) != QR_OK) {
+            CHECK(0, "%s", err.message);
+            continue;
+        }
+        qr_Camera c = qr_camera_scene(s, 512, 512, 40);
+        double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+        for (size_t v = 0; v < s->nvertices; v++)
+            for (int m = 0; m < 3; m++) {
+                lo[m] = fmin(lo[m], s->vertices[v][m]);
+                hi[m] = fmax(hi[m], s->vertices[v][m]);
+            }
+        int inside = 1;
+        for (int m = 0; m < 3; m++) inside &= c.eye[m] > lo[m] && c.eye[m] < hi[m];
+        if (k < 2) {
+            double dz = c.eye[2] - c.at[2];
+            CHECK((k == 0 ? dz > 0 : dz < 0) && c.eye[0] == c.at[0] && c.eye[1] == c.at[1] &&
+                  c.up[1] == 1, "%s: the camera at %g,%g,%g looks at %g,%g,%g", scenes[k],
+                  c.eye[0], c.eye[1], c.eye[2], c.at[0], c.at[1], c.at[2]);
+        } else if (k == 2) {
+            qr_Options opt = qr_options_default();
+            opt.paths = 1000;
+            qr_Solution *sol = solved(s, &opt, "camera");
+            qr_Camera old = sol ? qr_camera_default(sol, 512, 512, 40) : c;
+            CHECK(sol && !memcmp(&old, &c, sizeof c), "cornell: the default camera moved "
+                  "to %g,%g,%g", c.eye[0], c.eye[1], c.eye[2]);
+            qr_solution_free(sol);
+        } else {
+            CHECK(inside, "a closed room: the camera at %g,%g,%g is not inside", c.eye[0],
+                  c.eye[1], c.eye[2]);
+        }
+        printf("default camera, %s: --eye %g,%g,%g --at %g,%g,%g --up %g,%g,%g\n", scenes[k],
+               c.eye[0], c.eye[1], c.eye[2], c.at[0], c.at[1], c.at[2], c.up[0], c.up[1],
+               c.up[2]);
+        qr_scene_free(s);
+    }
+}
+
 /* Names as Windows exporters write them: a material library and a texture
    named with other case and backslashes are found in their folders, each
    with one warning naming the file used; a name that would leave the
@@ -4719,7 +4767,7 @@ static void test_checked_before_the_walk(void)
     /* With -n 1e9 any of these would run for minutes if the walk began. */
     static const struct { const char *args; int status; const char *want; } c[] = {
         {"--eye 1,2,3 --at 1,2,3 -o x.ppm", 2, "eye and at are the same point"},
-        {"--up 0,0,1 -o x.ppm", 2, "along its view direction"},
+        {"--eye 0,0,-5 --at 0,0,0 --up 0,0,1 -o x.ppm", 2, "along its view direction"},
         {"--size 99999999999x10 -o x.ppm", 2, "is not WxH"},
         {"--size 10x-5 -o x.ppm", 2, "is not WxH"},
         {"--size 16384x16384 -o x.ppm", 2, "samples"},
@@ -5040,6 +5088,7 @@ int main(void)
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
         {"windows_names", test_windows_names},
+        {"default_camera", test_default_camera},
         {"partials", test_partials},
         {"continuation", test_continuation},
         {"interrupted_states", test_interrupted_states},
