@@ -122,6 +122,8 @@ typedef struct Cli {
     const char *scene, *elements, *image, *particles, *partial, *save_state;
     const char *resume;      /* --resume FILE: the state it continues */
     int have_paths;          /* -n was given */
+    int have_mesh;           /* --subdiv or --max-edge was given */
+    double auto_edge;        /* > 0: the automatic display mesh's --max-edge */
     const qr_Scene *loaded;  /* the scene, once read: its textures */
     qr_Camera view;          /* the default camera (qr_camera_scene), once
                                 the scene is read, if a picture is asked for */
@@ -367,13 +369,16 @@ static int set_replicas(Cli *c, const char *v)
 
 static int set_subdiv(Cli *c, const char *v)
 {
+    c->have_mesh = 1;
     return set_small("--subdiv", v, 4096, &c->opt.subdiv);
 }
 
+/* --max-edge X; 0: the triangles as they are (no automatic display mesh). */
 static int set_max_edge(Cli *c, const char *v)
 {
-    if (parse_real(v, &c->opt.max_edge) || !(c->opt.max_edge > 0))
-        return usage_error("--max-edge: '%s' is not a positive length", v);
+    c->have_mesh = 1;
+    if (parse_real(v, &c->opt.max_edge) || !(c->opt.max_edge >= 0))
+        return usage_error("--max-edge: '%s' is not a length >= 0", v);
     return 0;
 }
 
@@ -721,6 +726,40 @@ static int outputs_writable(const Cli *c)
         }
     }
     return 0;
+}
+
+/* The automatic display mesh (README, "Shadows without flags"): where a
+   picture is asked for and neither --subdiv nor --max-edge is given, the
+   longest element edge m = sqrt(800 A / N), A the scene's area, so that
+   elements of about m^2 / 4 get 200 deposits each even at one hit a path
+   (an element's error is about 0.37 / sqrt(deposits), measured on
+   scenes/box-plus-z.obj: 2.6 % at 200, where 50 leave a visible mottle);
+   at most 2^21 elements. Not for shards and continuations, whose elements
+   must be the same in every run. */
+static void auto_mesh(Cli *c, const qr_Scene *s)
+{
+    if (!c->image || c->have_mesh || c->resume || c->save_state || c->partial ||
+        c->opt.shard_end || c->opt.replicas >= 2)
+        return;
+    double area = 0;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const double *a = s->vertices[s->triangles[t].v[0]],
+                     *b = s->vertices[s->triangles[t].v[1]],
+                     *d = s->vertices[s->triangles[t].v[2]];
+        double u[3], w[3];
+        for (int k = 0; k < 3; k++) {
+            u[k] = b[k] - a[k];
+            w[k] = d[k] - a[k];
+        }
+        double x = u[1] * w[2] - u[2] * w[1], y = u[2] * w[0] - u[0] * w[2],
+               z = u[0] * w[1] - u[1] * w[0];
+        area += sqrt(x * x + y * y + z * z) / 2;
+    }
+    double m = sqrt(800 * area / (double)c->opt.paths);
+    m = fmax(m, sqrt(4 * area / (double)(1 << 21)));
+    if (!(m > 0) || !isfinite(m)) return;
+    c->opt.max_edge = m;
+    c->auto_edge = m;
 }
 
 /* 2 if the picture asked for could not be drawn: its size, its camera. */
@@ -1138,6 +1177,11 @@ int main(int argc, char **argv)
     c.loaded = scene;
     rc = outputs_distinct(&c, (const char *const *)scene->files, scene->nfiles);
     if (!rc) rc = picture_possible(&c, scene);
+    auto_mesh(&c, scene);
+    if (c.auto_edge > 0 && !c.quiet)
+        fprintf(stderr, "qmcrad: display mesh --max-edge %.4g (chosen for %llu paths: "
+                "README, \"Shadows without flags\"; --max-edge 0: the triangles as they "
+                "are)\n", c.auto_edge, (unsigned long long)c.opt.paths);
     if (rc) {
         qr_scene_free(scene);
         return rc;

@@ -3561,6 +3561,63 @@ static void test_default_camera(void)
     }
 }
 
+/* The automatic display mesh: with a picture and no --subdiv or
+   --max-edge, each triangle is cut K x K, K = ceil(longest edge / m), m =
+   sqrt(800 A / N) (A the scene's area; main.c's rule, computed here again);
+   --max-edge 0 keeps the triangles as they are, and so does a table alone. */
+static void test_display_mesh(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/box-plus-z.obj", &err) != QR_OK) return;
+    double area = 0;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const double *a = s->vertices[s->triangles[t].v[0]], *b = s->vertices[s->triangles[t].v[1]],
+                     *c = s->vertices[s->triangles[t].v[2]];
+        double u[3], w[3];
+        for (int k = 0; k < 3; k++) {
+            u[k] = b[k] - a[k];
+            w[k] = c[k] - a[k];
+        }
+        double x = u[1] * w[2] - u[2] * w[1], y = u[2] * w[0] - u[0] * w[2],
+               z = u[0] * w[1] - u[1] * w[0];
+        area += sqrt(x * x + y * y + z * z) / 2;
+    }
+    double m = sqrt(800 * area / 1e5);
+    size_t want = 0;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        double longest = 0;
+        for (int e = 0; e < 3; e++) {
+            const double *a = s->vertices[s->triangles[t].v[e]],
+                         *b = s->vertices[s->triangles[t].v[(e + 1) % 3]];
+            longest = fmax(longest, sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) *
+                                         (a[1] - b[1]) + (a[2] - b[2]) * (a[2] - b[2])));
+        }
+        double K = ceil(longest / m);
+        want += (size_t)(K * K);
+    }
+    static const char *const how[3] = {"-o %s/dm.ppm", "-o %s/dm.ppm --max-edge 0", ""};
+    size_t expect[3] = {want, s->ntriangles, s->ntriangles};
+    for (int k = 0; k < 3; k++) {
+        char extra[500], args[1200], errs[4096];
+        snprintf(extra, sizeof extra, how[k], tmpdir);
+        snprintf(args, sizeof args, "-n 1e5 %s --elements %s/dm.el scenes/box-plus-z.obj",
+                 extra, tmpdir);
+        int st = run_cli(args, errs, sizeof errs);
+        char path[500];
+        snprintf(path, sizeof path, "%s/dm.el", tmpdir);
+        char *t = slurp(path), *e = t ? strstr(t, "# elements: ") : NULL;
+        size_t got = e ? strtoull(e + 12, NULL, 10) : 0;
+        CHECK(st == 0 && got == expect[k] && (k > 0 || strstr(errs, "display mesh --max-edge")),
+              "display mesh '%s': %zu elements, not %zu (%d '%s')", how[k], got, expect[k],
+              st, errs);
+        if (k == 0)
+            printf("display mesh: box-plus-z at 1e5 paths, --max-edge %.4g, %zu elements\n", m, got);
+        free(t);
+    }
+    qr_scene_free(s);
+}
+
 /* Names as Windows exporters write them: a material library and a texture
    named with other case and backslashes are found in their folders, each
    with one warning naming the file used; a name that would leave the
@@ -5089,6 +5146,7 @@ int main(void)
         {"particles", test_particles},
         {"windows_names", test_windows_names},
         {"default_camera", test_default_camera},
+        {"display_mesh", test_display_mesh},
         {"partials", test_partials},
         {"continuation", test_continuation},
         {"interrupted_states", test_interrupted_states},
