@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""mkboxes.py - writes scenes/box-plus-z.obj and scenes/box-minus-z.obj
-(with scenes/box.mtl): a Cornell box laid out as the boxes of public
+"""mkboxes.py - writes scenes/box-plus-z.obj, scenes/box-minus-z.obj and
+scenes/box-spheres.obj (with scenes/box.mtl): a Cornell box laid out as the boxes of public
 archives are (McGuire's Computer Graphics Archive, exported by 3ds Max):
 y up, 2 units wide, deep and high, every wall, the floor, the ceiling and
 each block face two triangles, the lamp a small quad just under the
 ceiling, the faces wound so that their fronts face into the room. One
 opens toward +z (as scenes authored for OpenGL do), the other toward -z
-(as scenes/cornell.obj does); they are mirror images in z. Written by
+(as scenes/cornell.obj does); they are mirror images in z. box-spheres
+opens toward +z with a mirror and a dark glass-like sphere where the
+blocks were (as McGuire's CornellBox-Sphere has them). Written by
 qmcrad's authors from the layout alone: the tests of the default camera
 and of the automatic display mesh, and the gallery of docs/, use them.
 
@@ -70,8 +72,38 @@ def room(sign):
     block(-0.34, -0.28, 0.3, 1.2, -0.3, 'tall')
     return faces
 
-def write(path, sign):
+def sphere(cx, cy, cz, r, mat, level=3):
+    """An icosphere of 20 * 4^level triangles, fronts outward."""
+    import math
+    t = (1 + 5 ** 0.5) / 2
+    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+         (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+         (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
+         (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    def norm(p):
+        l = math.sqrt(sum(c * c for c in p))
+        return tuple(c / l for c in p)
+    tris = [tuple(norm(v[i]) for i in t_) for t_ in f]
+    for _ in range(level):
+        out = []
+        for a, b, c in tris:
+            ab = norm([(a[i] + b[i]) / 2 for i in range(3)])
+            bc = norm([(b[i] + c[i]) / 2 for i in range(3)])
+            ca = norm([(c[i] + a[i]) / 2 for i in range(3)])
+            out += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        tris = out
+    return (mat, [tuple((cx + r * p[0], cy + r * p[1], cz + r * p[2]) for p in t_)
+                  for t_ in tris])
+
+def write(path, sign, spheres=False):
     faces = room(sign)
+    if spheres:
+        # McGuire's CornellBox-Sphere has a mirror and a glass sphere where
+        # the blocks are: both dark in the diffuse picture.
+        faces = [f for f in faces if f[0] not in ('short', 'tall')]
+        faces.append(sphere(-0.42, 0.33, -0.28 * sign, 0.33, 'mirror'))
+        faces.append(sphere(0.45, 0.33, 0.37 * sign, 0.33, 'glass'))
     verts, out = {}, []
     lines = ['# %s: written by tools/mkboxes.py; a Cornell box open toward %sz,'
              % (os.path.basename(path), '+' if sign > 0 else '-'),
@@ -110,10 +142,19 @@ Kd 0.725 0.71 0.68
 newmtl light
 Kd 0.78 0.78 0.78
 Ke 17 12 4
+newmtl mirror
+Kd 0.01 0.01 0.01
+Ks 0.95 0.95 0.95
+illum 3
+newmtl glass
+Kd 0.02 0.02 0.02
+Ks 0.05 0.05 0.05
+Ns 500
 """
 
 if __name__ == '__main__':
     write('scenes/box-plus-z.obj', 1)
     write('scenes/box-minus-z.obj', -1)
+    write('scenes/box-spheres.obj', 1, spheres=True)
     with open('scenes/box.mtl', 'w') as f:
         f.write(MTL)
