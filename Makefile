@@ -150,6 +150,10 @@ figures: experiments/figures
 	./experiments/figures --out docs/figures --scenes scenes
 	for f in docs/figures/*.ppm; do python3 tools/ppm2png.py $$f $${f%.ppm}.png && rm $$f; done
 
+# What a newcomer gets with no flags at all (docs/gallery; about 11 s).
+gallery: qmcrad
+	sh tools/gallery.sh
+
 experiments: experiments/converge experiments/sequences
 	./experiments/converge --out docs/experiments scenes/cornell.obj
 	./experiments/sequences --out docs/experiments --scenes scenes
@@ -216,4 +220,4 @@ clean:
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments figures validator mpi bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments figures gallery validator mpi bench fuzz valgrind clean
