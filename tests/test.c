@@ -3115,7 +3115,7 @@ static void test_partials(void)
                                         {0, 1, 4096, 4097, 20000, 50001, 99999, 100000}};
     static const int ncuts[3] = {2, 4, 8};
     qr_Error err;
-    for (int sc = 0; sc < 2; sc++) {
+    for (int sc = 0; sc < (quick ? 1 : 2); sc++) {  /* sanitizers: the Cornell box */
         qr_Scene *s;
         if (qr_scene_load(&s, scenes[sc], &err) != QR_OK) {
             CHECK(0, "%s", err.message);
@@ -3129,7 +3129,7 @@ static void test_partials(void)
             qr_solve(&one, s, &opt, &err);
             qr_solution_save(one, in_tmp("one.el"), &err);
             char *want = table_text(in_tmp("one.el"));
-            for (int k = 0; k < 3; k++) {
+            for (int k = quick; k < 3; k++) {  /* sanitizers: 3 and 7 shards */
                 const char *names[8];
                 char buf[8][64];
                 for (int p = 0; p + 1 < ncuts[k]; p++) {
@@ -3851,7 +3851,7 @@ static void test_interrupted_states(void)
     char *want = text_of(solved(s, &opt, "direct"));
     opt.keep_stops = 1;
     int rc, calls;
-    for (int preview = 0; preview < 2; preview++) {
+    for (int preview = 0; preview < (quick ? 1 : 2); preview++) {
         /* Stopped in the walk after 3 blocks (2 threads: 3 to 4 done). */
         qr_Options o = opt;
         o.progress = stop_after;
@@ -3885,7 +3885,7 @@ static void test_interrupted_states(void)
     }
     /* Stopped among the stops: a state of 60000 continued to 100000, in
        both walks (the paper's stops not reached keep their smaller j). */
-    for (int walk = 0; walk < 2; walk++) {
+    for (int walk = 0; walk < (quick ? 1 : 2); walk++) {
         qr_Options o = opt;
         o.walk = (qr_Walk)walk;
         o.keep_stops = 0;
