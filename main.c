@@ -767,8 +767,12 @@ static int picture_possible(Cli *c, const qr_Scene *scene)
 {
     if (!c->image || qr_mesh_format(c->image)) return 0;
     qr_RenderOptions ro = c->ropt;
-    if (!c->have_eye || !c->have_at || !c->have_up)  /* it casts rays: only if needed */
+    if (!c->have_eye || !c->have_at) {  /* it casts rays: only if needed */
         c->view = qr_camera_scene(scene, ro.camera.width, ro.camera.height, ro.camera.fov);
+    } else {
+        memset(&c->view, 0, sizeof c->view);
+        c->view.up[1] = 1;  /* y up, as the chosen views but those along y */
+    }
     camera_merge(c, &ro, &c->view);
     qr_Error err;
     if (qr_render_check(&ro, &err) == QR_OK) return 0;
@@ -1202,7 +1206,7 @@ int main(int argc, char **argv)
                     "--eye %.6g,%.6g,%.6g --at %.6g,%.6g,%.6g --up %.6g,%.6g,%.6g%s\n",
                     c.image, c.ropt.camera.width, c.ropt.camera.height, stops,
                     e[0], e[1], e[2], a[0], a[1], a[2], u[0], u[1], u[2],
-                    c.have_eye && c.have_at && c.have_up ? "" : " (chosen: README, "
+                    c.have_eye && c.have_at ? "" : " (chosen: README, "
                     "\"Default camera\")");
         }
     }
