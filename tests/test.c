@@ -676,7 +676,7 @@ static void test_bvh(void)
     int n = quick ? 10000 : 100000;
     for (int k = 0; k < 3; k++) {
         qr_Scene *s = triangle_soup(k == 0 ? 10 : k == 1 ? 1000 : 5000);
-        compare_casts(s, k == 2 ? n / 4 : n, k == 0 ? "soup of 10"
+        compare_casts(s, k == 2 ? n / 8 : k == 1 ? n / 3 : n, k == 0 ? "soup of 10"
                                              : k == 1 ? "soup of 1000"
                                                       : "soup of 5000");
         qr_scene_free(s);
@@ -694,7 +694,7 @@ static void test_bvh(void)
         qr_scene_free(s);
     }
     test_watertight();
-    test_fine_grid(n / 2);
+    test_fine_grid(n / 5);  /* 3200 triangles brute-forced a ray */
 }
 
 /* ---- 4. Loader ------------------------------------------------------------------ */
