@@ -1954,6 +1954,12 @@ static void particle_tracer(const qr_Scene *s, uint64_t n, double (*mean)[3],
    within 4 combined standard errors (the walk's own from 8 replicas). */
 static void test_independent_tracer(void)
 {
+    /* Numerics alone, the walk's code that the mirror and furnace tests run
+       too: the sanitizer run (quick) leaves it to the whole suite. */
+    if (quick) {
+        printf("independent tracer: in the whole suite only\n");
+        return;
+    }
     qr_Scene *s;
     qr_Error err;
     if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
@@ -2919,6 +2925,12 @@ static double glossy_sphere_reference(double kd, double ks, double n)
 
 static void test_glossy_furnace(void)
 {
+    /* Numerics alone, the walk's code that the mirror and furnace tests run
+       too: the sanitizer run (quick) leaves it to the whole suite. */
+    if (quick) {
+        printf("glossy furnace: in the whole suite only\n");
+        return;
+    }
     static const struct { double n; qr_Walk walk; } cases[] = {
         {10, QR_WALK_ABSORB}, {10, QR_WALK_PAPER}, {1, QR_WALK_ABSORB}, {40, QR_WALK_ABSORB}};
     /* The sanitizer run (quick) takes the first two. */
