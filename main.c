@@ -130,6 +130,7 @@ typedef struct Cli {
     int quiet, have_eye, have_at, have_up, have_exposure;
     double exposure;
     double start, last;      /* progress */
+    double t_load, t_solve, t_table, t_picture;  /* the job's parts, seconds */
     int tty;
 } Cli;
 
@@ -837,6 +838,13 @@ static void print_summary(const Cli *c, const qr_Scene *scene,
         fprintf(stderr, "qmcrad: the scheduler left paths 0..%llu untraced "
                         "(README, Departures)\n",
                 (unsigned long long)sol->untraced - 1);
+    /* The job's parts: the solve is the BVH, the walk and its set-up (the
+       walk's tables, the element means, the rows). */
+    double setup = fmax(0, c->t_solve - sol->build_seconds - sol->trace_seconds);
+    fprintf(stderr, "qmcrad: the job: load %.2f s, BVH %.2f s, set-up %.2f s, walk "
+                    "%.2f s, table %.2f s, picture %.2f s; the walk %.0f%% of %.2f s\n",
+            c->t_load, sol->build_seconds, setup, sol->trace_seconds, c->t_table,
+            c->t_picture, seconds > 0 ? 100 * sol->trace_seconds / seconds : 0.0, seconds);
 }
 
 static void catch_signals(void)
@@ -909,13 +917,17 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
 {
     qr_Error err;
     block_signals(1);
+    double t = now();
     int rc = c->elements ? qr_solution_save(sol, c->elements, &err) : QR_OK;
+    c->t_table = now() - t;
     block_signals(0);
     if (rc != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         return 1;
     }
+    t = now();
     if (c->image && render_and_save(c, sol, stops) != QR_OK) return 1;
+    c->t_picture = now() - t;
     const char *partials[2] = {c->partial, c->save_state};
     for (int k = 0; k < 2; k++) {
         if (!partials[k]) continue;
@@ -1190,7 +1202,10 @@ int main(int argc, char **argv)
         qr_scene_free(scene);
         return rc;
     }
+    c.t_load = now() - t0;
+    double ts = now();
     int status = solve(&c, scene, &sol);
+    c.t_solve = now() - ts;
     stage = "writing the outputs";
     if (status == 0) status = write_outputs(&c, sol, &stops);
     if (status == 0 && !c.quiet) {

@@ -7,11 +7,21 @@
    host chose, so that the bytes depend on the solution alone; read back
    (qr_solution_load) into a qr_Solution whose elements have no corners,
    for qmcrad diff. */
+/* pthreads, sysconf: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
+#include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "qr_internal.h"
+
+#define ROWS 8192   /* rows a thread formats at a time */
+#define THREADS 8   /* formatting threads at most */
 
 /* x, but 0 for -0: in round-to-nearest -0 + 0 is +0, and every other x
    is unchanged, so "-0" is never printed. */
@@ -25,6 +35,90 @@ static void put3(FILE *f, const double v[3])
 {
     fprintf(f, " %.9g %.9g %.9g", unsigned_zero(v[0]), unsigned_zero(v[1]),
             unsigned_zero(v[2]));
+}
+
+/* Rows a .. b-1 of the table, formatted by one thread into a buffer of
+   their own: printf's %.9g, so the bytes a serial fprintf would give. */
+typedef struct Chunk {
+    const qr_Solution *sol;
+    size_t a, b;
+    int v2;
+    char *text;
+    size_t len, cap;
+    int nomem;
+} Chunk;
+
+/* One row, " %.9g" for each number: at most 2 * 20 + 16 * 24 bytes. */
+static int format_row(const qr_Element *e, size_t i, int v2, char *row, size_t size)
+{
+    int n = snprintf(row, size, "%zu %d %.9g", i, e->tri, unsigned_zero(e->area));
+    const double *v[5] = {e->le, e->rho, e->phi, e->L, e->se_L};
+    for (int k = 0; k < (v2 ? 5 : 4); k++)
+        n += snprintf(row + n, size - (size_t)n, " %.9g %.9g %.9g", unsigned_zero(v[k][0]),
+                      unsigned_zero(v[k][1]), unsigned_zero(v[k][2]));
+    row[n++] = '\n';
+    return n;
+}
+
+static void *format_rows(void *arg)
+{
+    Chunk *c = arg;
+    qrU_Locale loc;
+    qrU_locale_begin(&loc);  /* this thread's numbers in the "C" locale */
+    c->len = 0;
+    for (size_t i = c->a; i < c->b; i++) {
+        char row[512];
+        int n = format_row(&c->sol->elements[i], i, c->v2, row, sizeof row - 1);
+        if (c->cap - c->len < (size_t)n) {
+            size_t cap = 2 * c->cap + sizeof row;
+            char *more = QR_REALLOC(c->text, cap);
+            if (!more) {
+                c->nomem = 1;
+                break;
+            }
+            c->text = more;
+            c->cap = cap;
+        }
+        memcpy(c->text + c->len, row, (size_t)n);
+        c->len += (size_t)n;
+    }
+    qrU_locale_end(&loc);
+    return NULL;
+}
+
+/* Every row to f in order, formatted ROWS at a time on up to THREADS
+   threads (the first on the caller's): the table's slowest part is
+   printf's conversion of doubles, and rows do not depend on each other.
+   0, or -1 (out of memory). */
+static int write_rows(const qr_Solution *sol, FILE *f, int v2)
+{
+    long online = sysconf(_SC_NPROCESSORS_ONLN);
+    int nt = online < 1 ? 1 : online > THREADS ? THREADS : (int)online, rc = 0;
+    Chunk c[THREADS];
+    memset(c, 0, sizeof c);
+    for (size_t at = 0; at < sol->nelements && rc == 0;) {
+        pthread_t tid[THREADS];
+        int started[THREADS] = {0};
+        for (int k = 0; k < nt; k++) {
+            c[k].sol = sol;
+            c[k].v2 = v2;
+            c[k].a = at;
+            c[k].b = at = sol->nelements - at > ROWS ? at + ROWS : sol->nelements;
+            if (k > 0 && c[k].a < c[k].b)
+                started[k] = pthread_create(&tid[k], NULL, format_rows, &c[k]) == 0;
+        }
+        format_rows(&c[0]);
+        for (int k = 1; k < nt; k++) {
+            if (started[k]) pthread_join(tid[k], NULL);
+            else if (c[k].a < c[k].b) format_rows(&c[k]);  /* no thread: here */
+        }
+        for (int k = 0; k < nt; k++) {
+            rc |= c[k].nomem ? -1 : 0;
+            if (!c[k].nomem && c[k].a < c[k].b) fwrite(c[k].text, 1, c[k].len, f);
+        }
+    }
+    for (int k = 0; k < nt; k++) QR_FREE(c[k].text);
+    return rc;
 }
 
 int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
@@ -62,15 +156,9 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
                "phi_r phi_g phi_b L_r L_g L_b%s\n",
             v2 ? " se_L_r se_L_g se_L_b" : "");
-    for (size_t i = 0; i < sol->nelements; i++) {
-        const qr_Element *e = &sol->elements[i];
-        fprintf(f, "%zu %d %.9g", i, e->tri, unsigned_zero(e->area));
-        put3(f, e->le);
-        put3(f, e->rho);
-        put3(f, e->phi);
-        put3(f, e->L);
-        if (v2) put3(f, e->se_L);
-        fputc('\n', f);
+    if (write_rows(sol, f, v2) != 0) {
+        qrU_out_abort(&o);
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     }
     return qrU_out_close(&o, err);
 }
