@@ -74,7 +74,12 @@
 #define QR_MALLOC(n) malloc(n)
 #define QR_REALLOC(p, n) realloc(p, n)
 #define QR_FREE(p) free(p)
+#define QR_CALLOC(n, size) calloc(n, size)
 #endif
+/* Optional: zeroed memory (qrU_calloc). Without it, QR_MALLOC and a
+   memset; with it (libc's calloc by default), large blocks come from the
+   system already zero, so the pages a run never writes are never touched
+   (the tallies of a large scene: 48 bytes an element a thread). */
 
 /* A broken invariant is a bug in qmcrad, not a user mistake. */
 #include <assert.h>

@@ -199,9 +199,13 @@ void *qrU_calloc(size_t n, size_t size)
 {
     if (size && n > SIZE_MAX / size) return NULL;
     size_t bytes = n * size;
+#ifdef QR_CALLOC
+    return QR_CALLOC(bytes > 0 ? bytes : 1, 1);
+#else
     void *p = QR_MALLOC(bytes > 0 ? bytes : 1);
     if (p) memset(p, 0, bytes);
     return p;
+#endif
 }
 
 /* The block from QR_MALLOC, rounded up to the alignment; the byte before

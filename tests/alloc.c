@@ -21,3 +21,8 @@ void *qr_test_realloc(void *p, size_t n)
 {
     return fail() ? NULL : realloc(p, n);
 }
+
+void *qr_test_calloc(size_t n, size_t size)
+{
+    return fail() ? NULL : calloc(n, size);
+}

@@ -10,9 +10,11 @@
 extern long qr_alloc_fail_at, qr_alloc_count;
 void *qr_test_malloc(size_t n);
 void *qr_test_realloc(void *p, size_t n);
+void *qr_test_calloc(size_t n, size_t size);
 
 #define QR_MALLOC(n) qr_test_malloc(n)
 #define QR_REALLOC(p, n) qr_test_realloc(p, n)
 #define QR_FREE(p) free(p)
+#define QR_CALLOC(n, size) qr_test_calloc(n, size)
 
 #endif
