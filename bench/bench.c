@@ -462,6 +462,65 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
            100 * cut[0], per[1], secs[1], 100 * cut[1], threads);
 }
 
+/* A scene as OBJ and MTL files at path (path.mtl beside it): 0 or -1. */
+static int write_obj(const qr_Scene *s, const char *path)
+{
+    char mtl[600];
+    snprintf(mtl, sizeof mtl, "%s.mtl", path);
+    FILE *f = fopen(mtl, "w"), *g = f ? fopen(path, "w") : NULL;
+    if (!g) {
+        if (f) fclose(f);
+        return -1;
+    }
+    for (size_t m = 0; m < s->nmaterials; m++)
+        fprintf(f, "newmtl %s\nKd %.17g %.17g %.17g\nKe %.17g %.17g %.17g\n",
+                s->materials[m].name, s->materials[m].kd[0], s->materials[m].kd[1],
+                s->materials[m].kd[2], s->materials[m].ke[0], s->materials[m].ke[1],
+                s->materials[m].ke[2]);
+    const char *base = strrchr(mtl, '/');
+    fprintf(g, "mtllib %s\n", base ? base + 1 : mtl);
+    for (size_t v = 0; v < s->nvertices; v++)
+        fprintf(g, "v %.17g %.17g %.17g\n", s->vertices[v][0], s->vertices[v][1],
+                s->vertices[v][2]);
+    int32_t m = -1;
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const qr_Triangle *tr = &s->triangles[t];
+        if (tr->material != m) fprintf(g, "usemtl %s\n", s->materials[m = tr->material].name);
+        fprintf(g, "f %d %d %d\n", tr->v[0] + 1, tr->v[1] + 1, tr->v[2] + 1);
+    }
+    int bad = ferror(f) | ferror(g);
+    bad |= fclose(f) | fclose(g);
+    return bad ? -1 : 0;
+}
+
+/* The whole job as a user runs it (issue 19): ./qmcrad on obj with 10^6
+   paths, 2 threads and a table, its own split of the time (the summary's
+   last line), and the target: load + BVH + set-up + table at most the
+   walk's time. */
+static void bench_job(const char *obj, const char *label)
+{
+    char cmd[1200], line[600], job[600] = "";
+    snprintf(cmd, sizeof cmd, "./qmcrad -n 1e6 -j 2 --elements /tmp/qmcrad-bench-job.el %s 2>&1",
+             obj);
+    FILE *p = popen(cmd, "r");
+    if (!p) return;
+    while (fgets(line, sizeof line, p))
+        if (strstr(line, "the job:")) snprintf(job, sizeof job, "%s", line);
+    pclose(p);
+    remove("/tmp/qmcrad-bench-job.el");
+    double load, bvh, setup, walk, table, picture, pct, all;
+    if (sscanf(job, "qmcrad: the job: load %lf s, BVH %lf s, set-up %lf s, walk %lf s, "
+                    "table %lf s, picture %lf s; the walk %lf%% of %lf s",
+               &load, &bvh, &setup, &walk, &table, &picture, &pct, &all) != 8) {
+        printf("\njob, %s: no summary from '%s'\n", label, cmd);
+        return;
+    }
+    printf("\njob, %s, qmcrad -n 1e6 -j 2 --elements: %.2f s in all: load %.2f, BVH %.2f, "
+           "set-up %.2f, walk %.2f, table %.2f s; the walk %.0f%%; (load + BVH + set-up + "
+           "table) / walk %.2f (target <= 1.0)\n", label, all, load, bvh, setup, walk, table,
+           pct, (load + bvh + setup + table) / walk);
+}
+
 /* Usage: bench [conference.obj [scene ...]]; scenes are cornell, room1e5,
    room1e6 and conference, all by default. */
 static int wanted(int argc, char **argv, const char *name)
@@ -496,12 +555,17 @@ int main(int argc, char **argv)
     if (wanted(argc, argv, "room1e6")) {
         s = procedural_room(1000000);
         bench_scene(s, nrays, 1000000, threads);
+        if (write_obj(s, "/tmp/qmcrad-bench-room1e6.obj") == 0)
+            bench_job("/tmp/qmcrad-bench-room1e6.obj", "room1e6");
+        remove("/tmp/qmcrad-bench-room1e6.obj");
+        remove("/tmp/qmcrad-bench-room1e6.obj.mtl");
         qr_scene_free(s);
     }
     if (!wanted(argc, argv, "conference")) return 0;
     if (qr_scene_load(&s, conf, &err) == QR_OK) {
         bench_scene(s, nrays, 1000000, threads);
         qr_scene_free(s);
+        bench_job(conf, "conference");
     } else {
         printf("\n(%s: skipped)\n", err.message);
     }
