@@ -3525,6 +3525,46 @@ static void test_out_of_memory(void)
 
 /* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
 
+/* The table's rows are formatted on several threads, 8192 at a time: the
+   file is the one a serial printf of every row gives, byte for byte, for
+   a table of several chunks (37,700 rows) and for one with error bars. */
+static void test_parallel_table(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    for (int v2 = 0; v2 < 2; v2++) {
+        qr_Options opt = qr_options_default();
+        opt.paths = 20000;
+        opt.subdiv = 5;
+        opt.replicas = v2 ? 2 : 0;
+        qr_Solution *sol = solved(s, &opt, "parallel table");
+        if (!sol) continue;
+        qr_solution_save(sol, in_tmp("par.el"), &err);
+        char *got = slurp(in_tmp("par.el"));
+        char *rows = got ? strstr(got, "L_r L_g L_b") : NULL;
+        if (rows) rows = strchr(rows, '\n') + 1;
+        size_t cap = sol->nelements * 400 + 1, at = 0;
+        char *want = malloc(cap);
+        for (size_t i = 0; want && i < sol->nelements; i++) {
+            const qr_Element *e = &sol->elements[i];
+            at += (size_t)snprintf(want + at, cap - at, "%zu %d %.9g", i, e->tri, e->area + 0.0);
+            const double *v[5] = {e->le, e->rho, e->phi, e->L, e->se_L};
+            for (int k = 0; k < (v2 ? 5 : 4); k++)
+                at += (size_t)snprintf(want + at, cap - at, " %.9g %.9g %.9g", v[k][0] + 0.0,
+                                       v[k][1] + 0.0, v[k][2] + 0.0);
+            want[at++] = '\n';
+            want[at] = 0;
+        }
+        CHECK(rows && want && sol->nelements > 3 * 8192 && !strcmp(rows, want),
+              "parallel table%s: %zu rows not printf's", v2 ? " (v2)" : "", sol->nelements);
+        free(want);
+        free(got);
+        qr_solution_free(sol);
+    }
+    qr_scene_free(s);
+}
+
 /* The default camera looks into a scene: the box open toward +z is seen
    from +z, its mirror image from -z, the bundled Cornell box from where
    qr_camera_default has always put it (bit for bit), and a closed room
@@ -5157,6 +5197,7 @@ int main(void)
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
         {"windows_names", test_windows_names},
+        {"parallel_table", test_parallel_table},
         {"default_camera", test_default_camera},
         {"display_mesh", test_display_mesh},
         {"partials", test_partials},
