@@ -67,7 +67,7 @@ examples/arrays: examples/arrays.c qmcrad.h libqmcrad.a
 	$(CC) $(ALL_CFLAGS) -I. -o $@ examples/arrays.c libqmcrad.a $(LDLIBS)
 
 tests/caster: tests/caster.c bvh.c util.c $(LIB_HDR)
-	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm
+	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm -lpthread
 
 # The program links the library's objects (those of libqmcrad.a).
 qmcrad: main.c $(LIB_OBJ) $(LIB_HDR)

@@ -35,10 +35,16 @@
    = LEAF(first, n) a leaf holding blocks[first .. first + n - 1], and EMPTY
    an unused lane whose box is empty (lo = +inf, hi = -inf); every box
    contains the corners of all triangles below it. */
+/* pthreads, sysconf: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
 #include <float.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "qr_internal.h"
 
@@ -53,6 +59,7 @@
 #define LEAF_MAX 8         /* a larger node is always split */
 #define TRAVERSAL_COST 0.5 /* SAH cost of a node visit, per block of four tested */
 #define MEDIAN_DEPTH 48    /* deeper than this: split at the median */
+#define PAR_MIN 4096       /* a subtree built on a thread of its own: at least */
 #define FAR_WIDEN (1 + 0x1p-20f) /* far slab distances, for rounding [Ize13] */
 #define WIDTH QRB_WIDTH
 #define STACK (7 * 96)     /* WIDTH - 1 per level of a tree at most ~80 deep */
@@ -90,12 +97,12 @@ typedef struct Builder {
     const qr_Scene *s;
     Prim *prim;
     BNode *bnodes;
-    size_t nb;
     qrB_Node *nodes;
     size_t nn;
     qrB_Tri4 *blocks;
     size_t nblocks;
     float margin;
+    int par_depth;         /* subtrees above this depth get threads */
 } Builder;
 
 static void box_empty(Box *b)
@@ -241,14 +248,40 @@ static void bounds(const Builder *B, size_t first, size_t n, Box *nb, Box *cb)
     }
 }
 
-/* Builds the subtree of prim[first .. first+n-1], whose box and centroid
-   box are nb and cb; returns its node or -1. The partition computes the
-   children's boxes on the way, so each level reads the triangles twice
-   (binning, partition), not three times. */
-static long build(Builder *B, size_t first, size_t n, int depth, const Box *nb,
-                  const Box *cb)
+static long build(Builder *B, size_t *next, size_t first, size_t n, int depth,
+                  const Box *nb, const Box *cb);
+
+/* A right subtree built on a thread of its own (build). */
+typedef struct Sub {
+    Builder *B;
+    size_t next, first, n;
+    int depth;
+    Box nb, cb;
+    long node;
+} Sub;
+
+static void *build_sub(void *arg)
 {
-    size_t me = B->nb++;
+    Sub *t = arg;
+    t->node = build(t->B, &t->next, t->first, t->n, t->depth, &t->nb, &t->cb);
+    return NULL;
+}
+
+/* Builds the subtree of prim[first .. first+n-1], whose box and centroid
+   box are nb and cb, its binary nodes numbered from *next on; returns its
+   node or -1. The partition computes the children's boxes on the way, so
+   each level reads the triangles twice (binning, partition), not three
+   times. Near the root the right child is built on a thread of its own:
+   a subtree of m triangles has at most 2m - 1 nodes, so the left one's
+   numbers are reserved and the right one's start after them. The
+   numbering then differs from a serial build's, but the tree does not
+   (each subtree is a function of its triangles alone), and the collapse
+   below follows the tree, not the numbers: the same BVH for any thread
+   count, byte for byte (tests: the bvh suite). */
+static long build(Builder *B, size_t *next, size_t first, size_t n, int depth,
+                  const Box *nb, const Box *cb)
+{
+    size_t me = (*next)++;
     B->bnodes[me] = (BNode){*nb, 0, 0, (uint32_t)first, (uint32_t)n};
     if (n <= 1) return (long)me;
 
@@ -290,10 +323,20 @@ static long build(Builder *B, size_t first, size_t n, int depth, const Box *nb,
         }
         nl = i - first;
     }
-    long l = build(B, first, nl, depth + 1, &lb, &lc);
-    if (l < 0) return -1;
-    long r = build(B, first + nl, n - nl, depth + 1, &rb, &rc);
-    if (r < 0) return -1;
+    long l, r;
+    pthread_t tid;
+    Sub right = {B, *next + 2 * nl - 1, first + nl, n - nl, depth + 1, rb, rc, -1};
+    if (depth < B->par_depth && n >= PAR_MIN && nl > 0 &&
+        pthread_create(&tid, NULL, build_sub, &right) == 0) {
+        l = build(B, next, first, nl, depth + 1, &lb, &lc);
+        pthread_join(tid, NULL);
+        r = right.node;
+        *next = right.next;
+    } else {
+        l = build(B, next, first, nl, depth + 1, &lb, &lc);
+        r = l < 0 ? -1 : build(B, next, first + nl, n - nl, depth + 1, &rb, &rc);
+    }
+    if (l < 0 || r < 0) return -1;
     B->bnodes[me].left = (uint32_t)l;
     B->bnodes[me].right = (uint32_t)r;
     return (long)me;
@@ -421,7 +464,8 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     if (n == 0) return 0;
     Box nb, cb;
     bounds(B, 0, n, &nb, &cb);
-    if (build(B, 0, n, 0, &nb, &cb) < 0) return -1;
+    size_t next = 0;
+    if (build(B, &next, 0, n, 0, &nb, &cb) < 0) return -1;
     /* The root: the binary root's children, or the root itself if it is a
        leaf (one lane used). At most one wide node per binary inner node
        plus this one, and at most one block per triangle: B->nodes and
@@ -440,9 +484,21 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
 
 int qrB_build(qrB_Bvh *bvh, const qr_Scene *scene, qr_Error *err)
 {
+    return qrB_build_threads(bvh, scene, 0, err);
+}
+
+int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error *err)
+{
     Builder B;
     memset(&B, 0, sizeof B);
     memset(bvh, 0, sizeof *bvh);
+    if (threads <= 0) {
+        long online = sysconf(_SC_NPROCESSORS_ONLN);
+        threads = online < 1 ? 1 : online > 64 ? 64 : (int)online;
+    }
+    /* Threads for the subtrees above depth d: 2^d of them at most, at
+       least as many as asked for (more than cores helps the balance). */
+    while (threads > 1 && (1 << B.par_depth) < 2 * threads) B.par_depth++;
     int rc = build_all(&B, scene, bvh);
     QR_FREE(B.prim);
     QR_FREE(B.bnodes);

@@ -349,6 +349,9 @@ typedef struct qrB_Hit {
    2^29 - 1 triangles, with a message. qrB_free releases it (and takes a
    zeroed or failed one). */
 int qrB_build(qrB_Bvh *bvh, const qr_Scene *scene, qr_Error *err);
+/* The same on threads threads (0: the online CPUs, 1: this one alone):
+   the same BVH, byte for byte, for any count. */
+int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error *err);
 void qrB_free(qrB_Bvh *bvh);
 size_t qrB_bytes(const qrB_Bvh *bvh);  /* nodes and triangle data */
 /* The closest hit along o + t d, 0 < t < tmax, ignoring triangle skip; of

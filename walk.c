@@ -575,7 +575,7 @@ int qrW_init(qrW_Walk *w, const qr_Scene *s, const qr_Options *opt,
     if (rc == QR_OK) rc = walk_elements(w, err);
     if (rc == QR_OK) {
         double t0 = qrU_seconds();
-        rc = qrB_build(&w->bvh, s, err);
+        rc = qrB_build_threads(&w->bvh, s, opt->threads, err);
         w->build_seconds = qrU_seconds() - t0;
         w->coplanar_t = ldexp(w->bvh.big, -12);
         w->coplanar_d = ldexp(w->bvh.big, -40);

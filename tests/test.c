@@ -671,9 +671,34 @@ static void test_axis_rays(const qr_Scene *s)
     qrB_free(&bvh);
 }
 
+/* The BVH built on 1, 2, 3 and 8 threads is the same, node for node and
+   block for block: its subtrees are functions of their triangles alone. */
+static void test_bvh_threads(const qr_Scene *s, const char *what)
+{
+    qrB_Bvh one, many;
+    qr_Error err;
+    if (qrB_build_threads(&one, s, 1, &err) != QR_OK) return;
+    static const int counts[3] = {2, 3, 8};
+    for (int k = 0; k < 3; k++) {
+        if (qrB_build_threads(&many, s, counts[k], &err) != QR_OK) continue;
+        CHECK(one.nnodes == many.nnodes && one.nblocks == many.nblocks &&
+              !memcmp(one.nodes, many.nodes, one.nnodes * sizeof *one.nodes) &&
+              !memcmp(one.blocks, many.blocks, one.nblocks * sizeof *one.blocks),
+              "%s: the BVH on %d threads is not the one on 1 (%zu, %zu nodes)", what,
+              counts[k], one.nnodes, many.nnodes);
+        qrB_free(&many);
+    }
+    qrB_free(&one);
+}
+
 static void test_bvh(void)
 {
     int n = quick ? 10000 : 100000;
+    {
+        qr_Scene *soup = triangle_soup(quick ? 20000 : 100000);
+        test_bvh_threads(soup, "soup");
+        qr_scene_free(soup);
+    }
     for (int k = 0; k < 3; k++) {
         qr_Scene *s = triangle_soup(k == 0 ? 10 : k == 1 ? 1000 : 5000);
         compare_casts(s, k == 2 ? n / 8 : k == 1 ? n / 3 : n, k == 0 ? "soup of 10"
