@@ -674,6 +674,7 @@ static int run_resume(Run *r, const qr_Solution *st)
 {
     const qrW_Walk *w = r->w;
     size_t n = w->nelements;
+    r->sum.zero = 0;
     memcpy(r->sum.phi, st->sums, n * sizeof *r->sum.phi);
     memcpy(r->sum.escaped, st->sums[n], sizeof r->sum.escaped);
     memcpy(r->sum.truncated, st->sums[n + 1], sizeof r->sum.truncated);

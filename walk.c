@@ -614,6 +614,7 @@ int qrW_tally_init(const qrW_Walk *w, qrW_Tally *t)
     memset(t, 0, sizeof *t);
     t->phi = qrU_calloc(w->nelements + 1, sizeof *t->phi);
     if (!w->absorb) t->level = qrU_calloc(QRW_LEVELS, sizeof *t->level);
+    t->zero = 1;
     return t->phi && (w->absorb || t->level) ? 0 : -1;
 }
 
@@ -634,6 +635,7 @@ void qrW_tally_clear(const qrW_Walk *w, qrW_Tally *t)
     t->rays = 0;
     t->deepest = 0;
     t->nstops = 0;
+    t->zero = 1;
 }
 
 static void sums_move(qr_Sum (*to)[3], qr_Sum (*from)[3], size_t n)
@@ -647,6 +649,26 @@ static void sums_move(qr_Sum (*to)[3], qr_Sum (*from)[3], size_t n)
 
 void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from)
 {
+    if (to->zero) {
+        /* Into an empty tally: the arrays swapped, not added (the conference
+           room's are 16 MB); from gets the zeros. */
+        qr_Sum(*phi)[3] = to->phi, (*level)[3] = to->level;
+        to->phi = from->phi;
+        to->level = from->level;
+        from->phi = phi;
+        from->level = level;
+        to->zero = 0;
+        sums_move(&to->escaped, &from->escaped, 1);
+        sums_move(&to->truncated, &from->truncated, 1);
+        to->rays += from->rays;
+        from->rays = 0;
+        if (from->deepest > to->deepest) to->deepest = from->deepest;
+        from->deepest = 0;
+        to->nomem |= from->nomem;
+        qrW_tally_keep(to, from->stops, from->nstops);
+        from->nstops = 0;
+        return;
+    }
     sums_move(to->phi, from->phi, w->nelements);
     sums_move(&to->escaped, &from->escaped, 1);
     sums_move(&to->truncated, &from->truncated, 1);
