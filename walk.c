@@ -658,21 +658,12 @@ void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from)
         from->phi = phi;
         from->level = level;
         to->zero = 0;
-        sums_move(&to->escaped, &from->escaped, 1);
-        sums_move(&to->truncated, &from->truncated, 1);
-        to->rays += from->rays;
-        from->rays = 0;
-        if (from->deepest > to->deepest) to->deepest = from->deepest;
-        from->deepest = 0;
-        to->nomem |= from->nomem;
-        qrW_tally_keep(to, from->stops, from->nstops);
-        from->nstops = 0;
-        return;
+    } else {
+        sums_move(to->phi, from->phi, w->nelements);
+        if (from->level) sums_move(to->level, from->level, QRW_LEVELS);
     }
-    sums_move(to->phi, from->phi, w->nelements);
     sums_move(&to->escaped, &from->escaped, 1);
     sums_move(&to->truncated, &from->truncated, 1);
-    if (from->level) sums_move(to->level, from->level, QRW_LEVELS);
     to->rays += from->rays;
     from->rays = 0;
     if (from->deepest > to->deepest) to->deepest = from->deepest;
