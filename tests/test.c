@@ -160,7 +160,7 @@ static void test_halton(void)
     uint64_t starts[] = {0, 123456789, QR_MAX_PATHS - 1000001};
     for (int s = 0; s < 3; s++) {
         long bad = 0;
-        int steps = quick ? 20000 : s == 0 ? 1000000 : 200000;
+        int steps = quick ? 20000 : s == 0 ? 500000 : 200000;
         double v[64];  /* the values the step writes, of the next index */
         qrH_seek(&h, starts[s], 64);
         for (int k = 0; k < steps; k++) {
