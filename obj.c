@@ -201,6 +201,7 @@ static int tokenize(char *s, char **tok, int max)
 
 static int parse_number(Parser *p, const char *s, double *x)
 {
+    if (qrU_decimal(s, x) == 0) return QR_OK;  /* finite, strtod's bits */
     char *end;
     errno = 0;
     *x = strtod(s, &end);

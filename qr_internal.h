@@ -169,6 +169,12 @@ char *qrU_sum_format(qr_Sum s, char buf[40]);
    character after them, or NULL if there are none or too many. */
 const char *qrU_sum_scan(const char *p, qr_Sum *s);
 
+/* The whole NUL-terminated decimal s ([+-]digits[.digits][e[+-]digits])
+   as strtod would read it, bit for bit, where that is one exact step
+   (at most 15 significant digits, a power of ten within 10^+-22): 0 and
+   *x; -1 for anything else, for strtod to read. */
+int qrU_decimal(const char *s, double *x);
+
 /* Seconds on a monotonic clock, for the timings a solution reports. */
 double qrU_seconds(void);
 

@@ -3550,6 +3550,63 @@ static void test_out_of_memory(void)
 
 /* ---- 14. Interrupts, full disks, hostile input ------------------------------------ */
 
+/* The loader's decimal fast path (qrU_decimal) gives strtod's double bit
+   for bit wherever it answers, and answers for the common numbers: random
+   strings of 1 to 20 digits, a point anywhere, exponents -40 .. 40, signs,
+   leading and trailing zeros (10^6 of them, 2 * 10^5 under the
+   sanitizers), and the hard cases by hand: halfway points between
+   doubles, 2^53 + 1, the smallest normal, -0, forms strtod reads but the
+   fast path leaves to it. */
+static void test_decimal(void)
+{
+    static const char *const hand[] = {
+        "0", "-0", "+0", "0.0", "-0.000", "1", "-1", "1.", ".5", "-.5", "0.1", "0.3",
+        "9007199254740993", "9007199254740992", "900719925474099.3", "1e22", "1e23",
+        "123456789012345e-22", "123456789012345e22", "4.9e-324", "2.2250738585072014e-308",
+        "1.7976931348623157e308", "0.000000000000000000000000000001", "5e-1", "5E+1",
+        "1e+0", "00001.50000", "3.14159265358979", "2.718281828459045", "1e", "1e+",
+        "e5", ".", "-", "+", "0x1p3", "inf", "nan", "1.2.3", "1e5.5", "--1", "1,5",
+        "0.1000000000000000055511151231257827", "1e-22", "1e-23", "999999999999999e-22"};
+    int bad = 0, answered = 0, total = 0;
+    for (size_t k = 0; k < sizeof hand / sizeof *hand; k++) {
+        double fast, slow;
+        char *end;
+        if (qrU_decimal(hand[k], &fast) != 0) continue;
+        answered++;
+        slow = strtod(hand[k], &end);
+        bad += *end || memcmp(&fast, &slow, sizeof fast) != 0;
+        if (*end || memcmp(&fast, &slow, sizeof fast)) printf("decimal: '%s' %.17g %.17g\n", hand[k], fast, slow);
+    }
+    int n = quick ? 200000 : 1000000;
+    for (int k = 0; k < n; k++) {
+        char buf[64];
+        int at = 0, nd = 1 + (int)(rnd() * 20), dot = (int)(rnd() * (nd + 2)) - 1;
+        if (rnd() < 0.3) buf[at++] = rnd() < 0.5 ? '-' : '+';
+        for (int d = 0; d < nd; d++) {
+            if (d == dot) buf[at++] = '.';
+            double r = rnd();
+            buf[at++] = (char)('0' + (r < 0.15 ? 0 : r < 0.2 ? 9 : (int)(rnd() * 10)));
+        }
+        if (rnd() < 0.5) at += snprintf(buf + at, sizeof buf - (size_t)at, "e%d",
+                                         (int)(rnd() * 81) - 40);
+        buf[at] = 0;
+        double fast, slow;
+        char *end;
+        total++;
+        if (qrU_decimal(buf, &fast) != 0) continue;
+        answered++;
+        slow = strtod(buf, &end);
+        if (*end || memcmp(&fast, &slow, sizeof fast)) {
+            if (bad < 5) printf("decimal: '%s' fast %.17g strtod %.17g\n", buf, fast, slow);
+            bad++;
+        }
+    }
+    CHECK(bad == 0 && answered > total / 3, "decimal fast path: %d of %d answers differ "
+          "from strtod", bad, answered);
+    printf("decimal fast path: %d of %d random strings answered, all strtod's bits\n",
+           answered, total);
+}
+
 /* The table's rows are formatted on several threads, 8192 at a time: the
    file is the one a serial printf of every row gives, byte for byte, for
    a table of several chunks (37,700 rows) and for one with error bars. */
@@ -5222,6 +5279,7 @@ int main(void)
         {"glossy_furnace", test_glossy_furnace},
         {"particles", test_particles},
         {"windows_names", test_windows_names},
+        {"decimal", test_decimal},
         {"parallel_table", test_parallel_table},
         {"default_camera", test_default_camera},
         {"display_mesh", test_display_mesh},
