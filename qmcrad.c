@@ -634,14 +634,8 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_
                at a smaller one (a continuation stopped before it reached
                the stop): ranges[j] = [begin, end), begin falling as j
                grows. */
-            int lo = 0, hi = depths - 1, j = -1;
-            while (lo <= hi) {
-                int mid = (lo + hi) / 2;
-                if (p->path >= r[mid].end) hi = mid - 1;
-                else if (p->path < r[mid].begin) lo = mid + 1;
-                else { j = mid; break; }
-            }
-            ok = j >= 0 && p->reflections <= r[j].reflections;
+            int j = qrW_range_of(r, depths, p->path);
+            ok = j >= 0 && p->reflections <= j;
         }
         if (!ok)
             rc = qrU_error(err, QR_EINPUT, "%s: the state's stop %zu (path %llu) is no "
@@ -650,18 +644,6 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_
     }
     QR_FREE(r);
     return rc;
-}
-
-/* The paper's schedule's j for path i at n paths; -1 if it never traces i. */
-static int schedule_j(uint64_t n, double rho_bar, uint64_t i)
-{
-    qr_Range *r = QR_MALLOC(QRW_LEVELS * sizeof *r);
-    uint64_t untraced;
-    int j = -1, depths = r ? qr_schedule(n, rho_bar, r, QRW_LEVELS, &untraced) : 0;
-    for (int k = 0; k < depths && j < 0; k++)
-        if (i >= r[k].begin && i < r[k].end) j = r[k].reflections;
-    QR_FREE(r);
-    return j;
 }
 
 /* The run from state st at the walk's N: its sums, rays and traced paths;
@@ -692,17 +674,21 @@ static int run_resume(Run *r, const qr_Solution *st)
     if (out_lo < out_hi) {
         /* Traced then, not now: their deposits taken back. */
         qrW_Tally back;
+        uint64_t untraced;
         double *v = QR_MALLOC((size_t)w->dims * sizeof *v);
+        qr_Range *then = QR_MALLOC(QRW_LEVELS * sizeof *then);  /* the old N's schedule */
         qrH_Vector h = {0};
-        int rc = !v || qrW_tally_init(w, &back) || qrH_init(&h, &w->halton, w->dims);
+        int rc = !v || !then || qrW_tally_init(w, &back) || qrH_init(&h, &w->halton, w->dims);
+        int depths = rc ? 0 : qr_schedule(st->paths, st->rho_bar, then, QRW_LEVELS, &untraced);
         for (uint64_t i = out_lo; !rc && i < out_hi; i++) {
-            if (paths_missing(&r->done, i, i + 1)) continue;  /* never traced */
-            int j = schedule_j(st->paths, st->rho_bar, i);
-            if (j >= 0) qrW_trace_range(w, &back, &h, v, i, i + 1, j);
+            int j = qrW_range_of(then, depths, i);
+            if (j >= 0 && !paths_missing(&r->done, i, i + 1))  /* traced then */
+                qrW_trace_range(w, &back, &h, v, i, i + 1, j);
         }
         if (!rc) qrW_tally_take(w, &r->sum, &back);
         qrW_tally_free(&back);
         qrH_free(&h);
+        QR_FREE(then);
         QR_FREE(v);
         if (rc) return QR_ENOMEM;
     }

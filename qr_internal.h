@@ -713,6 +713,10 @@ typedef struct qrW_Recorder {
    weight is Ks times 1 (mirror) or (n + 2) / (n + 1) times that cosine. */
 double qrW_specular_dir(const qrW_Spec *sp, const double d[3],
                         const double n[3], double u1, double u2, double out[3]);
+/* The reflections j of the range of ranges[0 .. n-1] (a schedule's or a
+   plan's: ranges[k] = [begin, end), begin falling as k grows) that holds
+   path i; -1 if none does (the paper's untraced lowest paths). */
+int qrW_range_of(const qr_Range *ranges, int n, uint64_t i);
 /* Continues the path that stopped at st (qr_Stop) at w's N, into t: its
    reflections, or -1 if w's schedule never traces the path (the paper's
    lowest paths: the caller's to take out). At the same N it stops at st

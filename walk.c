@@ -690,6 +690,20 @@ void qrW_tally_take(const qrW_Walk *w, qrW_Tally *to, const qrW_Tally *from)
 
 /* ---- The scheduler (ALGORITHM.md section 4) ------------------------------ */
 
+int qrW_range_of(const qr_Range *ranges, int n, uint64_t i)
+{
+    /* ranges[k] = [begin, end), begin falling as k grows, one after the
+       other (the schedule's and the plan's): a binary search. */
+    int lo = 0, hi = n - 1;
+    while (lo <= hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (i >= ranges[mid].end) hi = mid - 1;
+        else if (i < ranges[mid].begin) lo = mid + 1;
+        else return ranges[mid].reflections;
+    }
+    return -1;
+}
+
 /* [Kel96] 3.1, line by line; start is a double as in the paper. */
 int qr_schedule(uint64_t n, double rho_bar, qr_Range *ranges, int max,
                 uint64_t *untraced)
@@ -1269,12 +1283,8 @@ int qrW_trace_stop(const qrW_Walk *w, qrW_Tally *t, const qr_Stop *st)
 {
     uint64_t i = st->path;
     int j = QR_MAX_REFLECTIONS;
-    if (!w->absorb) {  /* the schedule's j for path i at this N */
-        j = -1;
-        for (int r = 0; r < w->nranges && j < 0; r++)
-            if (i >= w->ranges[r].begin && i < w->ranges[r].end) j = w->ranges[r].reflections;
-        if (j < 0) return -1;
-    }
+    if (!w->absorb && (j = qrW_range_of(w->ranges, w->nranges, i)) < 0)
+        return -1;  /* the schedule's j for path i at this N, or never traced */
     /* Its numbers from 2l + 4 on, computed as they are needed (number_at):
        drand48's stream where the path's block has them. */
     Numbers nb = {NULL, 0, i + w->halton.first, 0};
@@ -1295,34 +1305,31 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
                   qrH_Vector *h, double *v, uint64_t i,
                   const qrW_Recorder *rec)
 {
-    for (int r = 0; r < w->nranges; r++) {
-        if (i < w->ranges[r].begin || i >= w->ranges[r].end) continue;
-        int j = w->ranges[r].reflections, made;
-        uint64_t index = i + w->halton.first;  /* first is 0 but for -skip */
-        if (!w->absorb) {
-            Numbers nb = {v, 2 * j + 4, index, path_numbers(w, h, v, i, 2 * j + 4)};
-            made = trace_path_rec(w, t, &nb, j, i, rec, NULL);
-        } else if (rec && rec->ncoords < 0) {
-            /* Its numbers not told (the particle cloud): traced once, the
-               deeper numbers computed as needed, as in the bulk walk. */
-            Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
-            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec, NULL);
-        } else {
-            /* Every number it may use, then the path once unheard, to
-               learn how many it uses, then heard. */
-            int all = qrW_numbers_max(w);
-            Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
-            for (int d = w->dims; d < all; d++) v[d] = number_at(w, &nb, d);
-            nb.have = all;
-            made = trace_path_rec(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL, NULL);
-            qrW_Recorder told = *rec;
-            told.ncoords = 2 * made + 4;
-            made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, &told, NULL);
-        }
-        deeper(t, made);
-        return made;
+    int j = qrW_range_of(w->ranges, w->nranges, i), made;
+    if (j < 0) return -1;  /* below the scheduler's end: never traced */
+    uint64_t index = i + w->halton.first;  /* first is 0 but for -skip */
+    if (!w->absorb) {
+        Numbers nb = {v, 2 * j + 4, index, path_numbers(w, h, v, i, 2 * j + 4)};
+        made = trace_path_rec(w, t, &nb, j, i, rec, NULL);
+    } else if (rec && rec->ncoords < 0) {
+        /* Its numbers not told (the particle cloud): traced once, the
+           deeper numbers computed as needed, as in the bulk walk. */
+        Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
+        made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec, NULL);
+    } else {
+        /* Every number it may use, then the path once unheard, to
+           learn how many it uses, then heard. */
+        int all = qrW_numbers_max(w);
+        Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
+        for (int d = w->dims; d < all; d++) v[d] = number_at(w, &nb, d);
+        nb.have = all;
+        made = trace_path_rec(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL, NULL);
+        qrW_Recorder told = *rec;
+        told.ncoords = 2 * made + 4;
+        made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, &told, NULL);
     }
-    return -1;  /* below the scheduler's end: never traced */
+    deeper(t, made);
+    return made;
 }
 
 void qrW_trace_range(const qrW_Walk *w, qrW_Tally *t, qrH_Vector *h,
