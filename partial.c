@@ -375,8 +375,10 @@ static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err
     return rc;
 }
 
-int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size_t len,
-                     qr_Error *err)
+/* qr_partial_parse, the rows' phi and L computed from the sums if rows
+   (a merge adds the sums first and computes them once, at the end). */
+static int parse_bytes(qr_Solution **sol, const char *path, const char *data, size_t len,
+                       int rows, qr_Error *err)
 {
     *sol = NULL;
     /* The first line names the format; the last is the checksum of all
@@ -418,7 +420,7 @@ int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size
     }
     if (rc == QR_OK) {
         p.sol->replicas = 1;
-        qr_solution_resum(p.sol);
+        if (rows) qr_solution_resum(p.sol);
         *sol = p.sol;
     } else {
         qr_solution_free(p.sol);
@@ -426,7 +428,14 @@ int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size
     return rc;
 }
 
-int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
+int qr_partial_parse(qr_Solution **sol, const char *path, const char *data, size_t len,
+                     qr_Error *err)
+{
+    return parse_bytes(sol, path, data, len, 1, err);
+}
+
+/* qr_partial_load, the rows computed if rows (parse_bytes). */
+static int load(qr_Solution **sol, const char *path, int rows, qr_Error *err)
 {
     char *data;
     size_t len;
@@ -435,9 +444,14 @@ int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
     if (e)
         return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
                          path, strerror(e));
-    int rc = qr_partial_parse(sol, path, data, len, err);
+    int rc = parse_bytes(sol, path, data, len, rows, err);
     QR_FREE(data);
     return rc;
+}
+
+int qr_partial_load(qr_Solution **sol, const char *path, qr_Error *err)
+{
+    return load(sol, path, 1, err);
 }
 
 /* ---- Merging ------------------------------------------------------------------- */
@@ -519,7 +533,7 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
     int rc = QR_OK, threads = 0;
     uint64_t lowest = UINT64_MAX;
     for (size_t k = 0; k < n && rc == QR_OK; k++) {
-        if ((rc = qr_partial_load(&s, paths[k], err)) != QR_OK) break;
+        if ((rc = load(&s, paths[k], 0, err)) != QR_OK) break;
         if ((rc = check_whole(s, paths[k], err)) != QR_OK) break;
         r[k] = (Range){s->shard_begin, s->shard_end, paths[k]};
         if (s->shard_begin < lowest) {
