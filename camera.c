@@ -26,24 +26,6 @@
 #define PI 3.14159265358979323846
 #define GRID 32  /* rays a side of a candidate's view */
 
-static double dot(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static void cross(const double a[3], const double b[3], double c[3])
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-static void unit(double v[3])
-{
-    double l = sqrt(dot(v, v));
-    for (int k = 0; k < 3; k++) v[k] /= l;
-}
-
 /* A view looking along f (a unit vector) at the box lo .. hi from outside,
    far enough for the box to fill it: the box's half extents across the
    view (hx, hy) and along it (hz) fix the distance as qr_camera_default's
@@ -57,9 +39,9 @@ static qr_Camera outside_view(const double lo[3], const double hi[3], const doub
     c.width = width;
     c.height = height;
     double r[3], u[3], h[3];
-    cross(f, up, r);
-    unit(r);
-    cross(r, f, u);
+    qrU_cross3(f, up, r);
+    qrU_normalize3(r);
+    qrU_cross3(r, f, u);
     for (int m = 0; m < 3; m++) {
         c.at[m] = (lo[m] + hi[m]) / 2;
         h[m] = (hi[m] - lo[m]) / 2;
@@ -80,10 +62,10 @@ static int fronts_seen(const qrB_Bvh *bvh, const qr_Scene *s, const qr_Camera *c
 {
     double f[3], r[3], u[3];
     for (int m = 0; m < 3; m++) f[m] = c->at[m] - c->eye[m];
-    unit(f);
-    cross(f, c->up, r);
-    unit(r);
-    cross(r, f, u);
+    qrU_normalize3(f);
+    qrU_cross3(f, c->up, r);
+    qrU_normalize3(r);
+    qrU_cross3(r, f, u);
     double ty = tan(c->fov * PI / 360), tx = ty * c->width / c->height;
     int seen = 0;
     for (int j = 0; j < GRID; j++)
@@ -97,7 +79,7 @@ static int fronts_seen(const qrB_Bvh *bvh, const qr_Scene *s, const qr_Camera *c
             double n[3];
             qrU_unit_normal(s->vertices[t->v[0]], s->vertices[t->v[1]],
                             s->vertices[t->v[2]], n);
-            seen += dot(n, d) < 0;
+            seen += qrU_dot3(n, d) < 0;
         }
     return seen;
 }

@@ -44,6 +44,7 @@
 #error "qmcrad's library needs a C11 compiler (cc -std=c11): it uses _Alignas and _Static_assert"
 #endif
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include "qmcrad.h"
@@ -174,6 +175,26 @@ const char *qrU_sum_scan(const char *p, qr_Sum *s);
    (at most 15 significant digits, a power of ten within 10^+-22): 0 and
    *x; -1 for anything else, for strtod to read. */
 int qrU_decimal(const char *s, double *x);
+
+/* 3-vectors: a . b; a x b into c; v scaled to length 1 (0, or -1 and v
+   unchanged if its length is 0 or not finite). */
+static inline double qrU_dot3(const double a[3], const double b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+static inline void qrU_cross3(const double a[3], const double b[3], double c[3])
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+static inline int qrU_normalize3(double v[3])
+{
+    double l = sqrt(qrU_dot3(v, v));
+    if (!(l > 0) || !isfinite(l)) return -1;
+    for (int k = 0; k < 3; k++) v[k] /= l;
+    return 0;
+}
 
 /* Seconds on a monotonic clock, for the timings a solution reports. */
 double qrU_seconds(void);

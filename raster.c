@@ -113,34 +113,14 @@ int qrR_vertex_colours(const qr_Solution *sol, int flat, double crease,
 
 /* ---- Camera ---------------------------------------------------------------- */
 
-static double dot3(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static int normalize3(double v[3])
-{
-    double l = sqrt(dot3(v, v));
-    if (!(l > 0) || !isfinite(l)) return -1;
-    for (int k = 0; k < 3; k++) v[k] /= l;
-    return 0;
-}
-
-static void cross3(const double a[3], const double b[3], double c[3])
-{
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 int qrR_view_init(qrR_View *v, const qr_Camera *cam, double znear)
 {
     for (int k = 0; k < 3; k++) v->f[k] = cam->at[k] - cam->eye[k];
     memcpy(v->eye, cam->eye, sizeof v->eye);
-    cross3(v->f, cam->up, v->r);
-    if (normalize3(v->f) || normalize3(v->r) || !(cam->fov > 0 && cam->fov < 180))
+    qrU_cross3(v->f, cam->up, v->r);
+    if (qrU_normalize3(v->f) || qrU_normalize3(v->r) || !(cam->fov > 0 && cam->fov < 180))
         return -1;
-    cross3(v->r, v->f, v->u);
+    qrU_cross3(v->r, v->f, v->u);
     v->width = cam->width;
     v->height = cam->height;
     v->scale = 0.5 * cam->height / tan(cam->fov * 3.14159265358979323846 / 360);
@@ -206,11 +186,11 @@ int qr_render_check(const qr_RenderOptions *opt, qr_Error *err)
                          QR_MAX_SAMPLES);
     double f[3], r[3];
     for (int k = 0; k < 3; k++) f[k] = c->at[k] - c->eye[k];
-    cross3(f, c->up, r);
-    if (!(dot3(f, f) > 0) || !isfinite(dot3(f, f)))
+    qrU_cross3(f, c->up, r);
+    if (!(qrU_dot3(f, f) > 0) || !isfinite(qrU_dot3(f, f)))
         return qrU_error(err, QR_EINPUT, "the camera looks nowhere: eye and at "
                          "are the same point");
-    if (!(dot3(r, r) > 0) || !isfinite(dot3(r, r)))
+    if (!(qrU_dot3(r, r) > 0) || !isfinite(qrU_dot3(r, r)))
         return qrU_error(err, QR_EINPUT, "the camera's up (%g,%g,%g) is along "
                          "its view direction (or zero)", c->up[0], c->up[1],
                          c->up[2]);
@@ -374,9 +354,9 @@ void qrR_triangle_shaded(qrR_Raster *r, const qrR_View *v, const double p[3][3],
     for (int k = 0; k < 3; k++) {
         double d[3] = {p[k][0] - v->eye[0], p[k][1] - v->eye[1],
                        p[k][2] - v->eye[2]};
-        a[k].x = dot3(d, v->r);
-        a[k].y = dot3(d, v->u);
-        a[k].z = dot3(d, v->f);
+        a[k].x = qrU_dot3(d, v->r);
+        a[k].y = qrU_dot3(d, v->u);
+        a[k].z = qrU_dot3(d, v->f);
         memcpy(a[k].c, col[k], sizeof a[k].c);
         a[k].t[0] = sh ? sh->uv[k][0] : 0;
         a[k].t[1] = sh ? sh->uv[k][1] : 0;
