@@ -3708,14 +3708,8 @@ static void test_display_mesh(void)
     for (size_t t = 0; t < s->ntriangles; t++) {
         const double *a = s->vertices[s->triangles[t].v[0]], *b = s->vertices[s->triangles[t].v[1]],
                      *c = s->vertices[s->triangles[t].v[2]];
-        double u[3], w[3];
-        for (int k = 0; k < 3; k++) {
-            u[k] = b[k] - a[k];
-            w[k] = c[k] - a[k];
-        }
-        double x = u[1] * w[2] - u[2] * w[1], y = u[2] * w[0] - u[0] * w[2],
-               z = u[0] * w[1] - u[1] * w[0];
-        area += sqrt(x * x + y * y + z * z) / 2;
+        double n[3];
+        area += qrU_unit_normal(a, b, c, n) / 2;  /* twice the area */
     }
     double m = sqrt(800 * area / 1e5);
     size_t want = 0;
