@@ -24,7 +24,7 @@ REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_im
                 tests/fuzz/replay_cli tests/fuzz/replay_gzip tests/fuzz/replay_png \
                 tests/fuzz/replay_partial
 
-LIB_SRC  = util.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
+LIB_SRC  = util.c decimal.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
            camera.c \
            mesh.c walk.c qmcrad.c table.c compare.c particles.c partial.c
 LIB_HDR  = qmcrad.h qr_internal.h

@@ -176,6 +176,13 @@ const char *qrU_sum_scan(const char *p, qr_Sum *s);
    *x; -1 for anything else, for strtod to read. */
 int qrU_decimal(const char *s, double *x);
 
+/* x as printf's "%.9g" writes it in the "C" locale, NUL-terminated, into
+   out (32 bytes at least); its length. Nine digits by 64-bit integer
+   arithmetic where that decides the rounding; snprintf, in the caller's
+   locale (qrU_locale_begin for "C"), where x lies within 2^-31 of the
+   ninth digit's tie or is infinite or NaN (decimal.c). */
+int qrU_g9(double x, char *out);
+
 /* 3-vectors: a . b; a x b into c; v scaled to length 1 (0, or -1 and v
    unchanged if its length is 0 or not finite). */
 static inline double qrU_dot3(const double a[3], const double b[3])

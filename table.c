@@ -38,7 +38,8 @@ static void put3(FILE *f, const double v[3])
 }
 
 /* Rows a .. b-1 of the table, formatted by one thread into a buffer of
-   their own: printf's %.9g, so the bytes a serial fprintf would give. */
+   their own: printf's %.9g bytes (qrU_g9), so those a serial fprintf
+   would give. */
 typedef struct Chunk {
     const qr_Solution *sol;
     size_t a, b;
@@ -48,16 +49,36 @@ typedef struct Chunk {
     int nomem;
 } Chunk;
 
-/* One row, " %.9g" for each number: at most 2 * 20 + 16 * 24 bytes. */
-static int format_row(const qr_Element *e, size_t i, int v2, char *row, size_t size)
+/* n in decimal at p; the end. */
+static char *put_integer(char *p, long long n)
 {
-    int n = snprintf(row, size, "%zu %d %.9g", i, e->tri, unsigned_zero(e->area));
+    char d[24];
+    int k = 0;
+    unsigned long long u = n < 0 ? 0 - (unsigned long long)n : (unsigned long long)n;
+    if (n < 0) *p++ = '-';
+    do d[k++] = (char)('0' + u % 10);
+    while (u /= 10);
+    while (k) *p++ = d[--k];
+    return p;
+}
+
+/* One row: the index, the triangle, then " %.9g" for each number (qrU_g9:
+   printf's bytes), at most 2 * 21 + 16 * 17 bytes. */
+static int format_row(const qr_Element *e, size_t i, int v2, char *row)
+{
+    char *p = put_integer(row, (long long)i);
+    *p++ = ' ';
+    p = put_integer(p, e->tri);
+    *p++ = ' ';
+    p += qrU_g9(unsigned_zero(e->area), p);
     const double *v[5] = {e->le, e->rho, e->phi, e->L, e->se_L};
     for (int k = 0; k < (v2 ? 5 : 4); k++)
-        n += snprintf(row + n, size - (size_t)n, " %.9g %.9g %.9g", unsigned_zero(v[k][0]),
-                      unsigned_zero(v[k][1]), unsigned_zero(v[k][2]));
-    row[n++] = '\n';
-    return n;
+        for (int c = 0; c < 3; c++) {
+            *p++ = ' ';
+            p += qrU_g9(unsigned_zero(v[k][c]), p);
+        }
+    *p++ = '\n';
+    return (int)(p - row);
 }
 
 static void *format_rows(void *arg)
@@ -68,7 +89,7 @@ static void *format_rows(void *arg)
     c->len = 0;
     for (size_t i = c->a; i < c->b; i++) {
         char row[512];
-        int n = format_row(&c->sol->elements[i], i, c->v2, row, sizeof row - 1);
+        int n = format_row(&c->sol->elements[i], i, c->v2, row);
         if (c->cap - c->len < (size_t)n) {
             size_t cap = 2 * c->cap + sizeof row;
             char *more = QR_REALLOC(c->text, cap);
@@ -87,8 +108,8 @@ static void *format_rows(void *arg)
 }
 
 /* Every row to f in order, formatted ROWS at a time on up to THREADS
-   threads (the first on the caller's): the table's slowest part is
-   printf's conversion of doubles, and rows do not depend on each other.
+   threads (the first on the caller's): the table's slowest part is the
+   conversion of doubles, and rows do not depend on each other.
    0, or -1 (out of memory). */
 static int write_rows(const qr_Solution *sol, FILE *f, int v2)
 {

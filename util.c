@@ -130,56 +130,6 @@ uint64_t qrU_check_end(qrU_Check *c)
     return (c->h ^ c->n) * 0xc4ceb9fe1a85ec53ull;
 }
 
-/* ---- Decimal numbers ---------------------------------------------------------- */
-
-int qrU_decimal(const char *s, double *x)
-{
-    /* Clinger's fast path: at most 15 significant digits m (below 2^53,
-       exact in a double) and a power of ten 10^k with |k| <= 22 (exact
-       too), so that m * 10^k or m / 10^-k is one correctly rounded
-       operation: strtod's result, bit for bit. */
-    static const double ten[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
-                                   1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
-                                   1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
-    const char *p = s;
-    int neg = *p == '-', digits = 0, any = 0, point = 0, after = 0;
-    if (*p == '-' || *p == '+') p++;
-    uint64_t m = 0;
-    for (;; p++) {
-        if (*p >= '0' && *p <= '9') {
-            any = 1;
-            if (m == 0 && *p == '0') {  /* a leading zero: not significant */
-                after += point;
-                continue;
-            }
-            if (++digits > 15) return -1;
-            m = 10 * m + (uint64_t)(*p - '0');
-            after += point;
-        } else if (*p == '.' && !point) {
-            point = 1;
-        } else {
-            break;
-        }
-    }
-    if (!any) return -1;
-    int e = 0;
-    if (*p == 'e' || *p == 'E') {
-        int eneg = *++p == '-', edigits = 0;
-        if (*p == '-' || *p == '+') p++;
-        for (; *p >= '0' && *p <= '9'; p++)
-            if (++edigits > 4) return -1;  /* far outside the fast path anyway */
-            else e = 10 * e + (*p - '0');
-        if (!edigits) return -1;
-        if (eneg) e = -e;
-    }
-    if (*p) return -1;
-    int k = e - after;
-    if (k < -22 || k > 22) return m == 0 ? (*x = neg ? -0.0 : 0.0, 0) : -1;
-    double v = k >= 0 ? (double)m * ten[k] : (double)m / ten[-k];
-    *x = neg ? -v : v;
-    return 0;
-}
-
 /* ---- 128-bit sums ---------------------------------------------------------- */
 
 double qrU_sum_double(qr_Sum s)

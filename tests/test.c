@@ -3607,6 +3607,67 @@ static void test_decimal(void)
            answered, total);
 }
 
+/* The table's formatter (qrU_g9) writes printf's "%.9g" bytes: on 10^7
+   doubles (10^6 under the sanitizers) of every kind: random bit patterns
+   (every exponent), subnormals, the magnitudes of tables (10^-12 ..
+   10^12), exact ties of the ninth digit (r 2^-j with r odd has ten digits
+   ending in 5; integers 10 D + 5 times 10^k), the doubles either side of
+   those ties and of the powers of ten, and the extremes by hand. */
+static void test_g9(void)
+{
+    static const double hand[] = {
+        0.0, -0.0, 1.0, -1.0, 0.1, 1e9, 1e-5, 1e-4, 999999999.5, 999999998.5, 99999999.95,
+        9.9999999949999999e8, 0.000099999999950000001, 1e100, 1e-100, 1.7976931348623157e308,
+        2.2250738585072014e-308, 4.9406564584124654e-324, 123456789.0, 1234567890.0, 0.5,
+        1e21, 1e22, 1e23, 2.5e-5, 3.0e-310, 1.0 / 3.0, 2.0 / 3.0};
+    char fast[64], slow[64];
+    long bad = 0, total = 0;
+    for (size_t k = 0; k < sizeof hand / sizeof *hand; k++, total++) {
+        qrU_g9(hand[k], fast);
+        snprintf(slow, sizeof slow, "%.9g", hand[k]);
+        if (strcmp(fast, slow)) {
+            printf("g9: %a '%s', printf '%s'\n", hand[k], fast, slow);
+            bad++;
+        }
+    }
+    long n = quick ? 1000000 : 10000000;
+    for (long k = 0; k < n; k++, total++) {
+        double x, r = rnd();
+        uint64_t bits = (uint64_t)(rnd() * 0x1p53) << 11 ^ (uint64_t)(rnd() * 0x1p53);
+        if (k % 10 < 3) {  /* any bits but infinities and NaNs */
+            memcpy(&x, &bits, sizeof x);
+            if (!isfinite(x)) x = 0.75;
+        } else if (k % 10 == 3) {  /* subnormal */
+            bits &= 0x800fffffffffffffull;
+            memcpy(&x, &bits, sizeof x);
+        } else if (k % 10 < 6) {  /* a table's magnitudes */
+            x = pow(10, 24 * r - 12) * (1 + rnd());
+        } else if (k % 10 < 8) {  /* a tie: r 2^-j, r odd, ten digits */
+            int j = 1 + (int)(30 * r);
+            double t = pow(10, 9 - j) * (1 + 9 * rnd());
+            x = ldexp((double)((uint64_t)ldexp(t, j) | 1), -j);
+        } else if (k % 10 == 8) {  /* a tie: (10 D + 5) 10^k, exact below 2^53 */
+            uint64_t d = 100000000 + (uint64_t)(rnd() * 900000000);
+            x = (double)((10 * d + 5) * (uint64_t)pow(10, (int)(r * 6)));
+        } else {  /* a neighbour of a tie or of a power of ten */
+            int j = 1 + (int)(30 * rnd());
+            double t = pow(10, 9 - j) * (1 + 9 * rnd());
+            x = r < 0.3 ? ldexp((double)((uint64_t)ldexp(t, j) | 1), -j)
+                        : pow(10, (int)(600 * rnd()) - 300);
+            x = nextafter(x, r < 0.65 ? 0 : INFINITY);
+        }
+        if (bits & 1) x = -x;
+        qrU_g9(x, fast);
+        snprintf(slow, sizeof slow, "%.9g", x);
+        if (strcmp(fast, slow)) {
+            if (bad < 5) printf("g9: %a '%s', printf '%s'\n", x, fast, slow);
+            bad++;
+        }
+    }
+    CHECK(bad == 0, "g9: %ld of %ld doubles not printf's %%.9g", bad, total);
+    printf("g9: %ld doubles, printf's %%.9g bytes\n", total);
+}
+
 /* The table's rows are formatted on several threads, 8192 at a time: the
    file is the one a serial printf of every row gives, byte for byte, for
    a table of several chunks (37,700 rows) and for one with error bars. */
@@ -5274,6 +5335,7 @@ int main(void)
         {"particles", test_particles},
         {"windows_names", test_windows_names},
         {"decimal", test_decimal},
+        {"g9", test_g9},
         {"parallel_table", test_parallel_table},
         {"default_camera", test_default_camera},
         {"display_mesh", test_display_mesh},
