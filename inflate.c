@@ -2,12 +2,16 @@
    1950) as PNG images hold them: the DEFLATE data in them (RFC 1951)
    decoded, their CRC-32 or Adler-32 checked.
 
-   Written to be small and checkable rather than fast: a canonical Huffman
-   code is kept as the count of codes of each length and the symbols in
-   code order, exactly as RFC 1951 section 3.2.2 defines it, and decoded one
-   bit at a time. Every read is bounded by the input's end and every write
-   by the output's bound, so a truncated or hostile stream ends in an error
-   with a reason, never a read or write out of bounds. */
+   Written to be small and checkable first: a canonical Huffman code is
+   kept as the count of codes of each length and the symbols in code
+   order, exactly as RFC 1951 section 3.2.2 defines it, and decoded one bit
+   at a time. One table makes it fast without a second decoder to trust:
+   the codes of at most FASTBITS bits, the most frequent by construction,
+   looked up by the next FASTBITS bits at once; a longer code, or the last
+   bits of the input, take the bit-by-bit way. Every read is bounded by the
+   input's end and every write by the output's bound, so a truncated or
+   hostile stream ends in an error with a reason, never a read or write out
+   of bounds. */
 #include <string.h>
 
 #include "qr_internal.h"
@@ -15,12 +19,13 @@
 #define MAXBITS 15     /* the longest code */
 #define MAXLCODES 288  /* literal/length symbols, 286 used and 2 reserved */
 #define MAXDCODES 30   /* distance symbols */
+#define FASTBITS 9     /* the codes looked up at once: up to this length */
 
 typedef struct Inflate {
     const unsigned char *in;
     size_t n, pos;           /* input bytes, and the next one to read */
-    uint32_t bitbuf;         /* bits not yet used, the low ones first */
-    int bitcnt;
+    uint32_t bitbuf;         /* bits not yet used, the low ones first: */
+    int bitcnt;              /* up to 32, whole bytes read ahead among them */
     unsigned char *out;      /* QR_MALLOC'd, grown by doubling */
     size_t len, cap, max;    /* bytes written, allocated, allowed */
     const char *why;         /* set by the first error */
@@ -29,6 +34,10 @@ typedef struct Inflate {
 typedef struct Huffman {
     short count[MAXBITS + 1];  /* codes of each length; count[0] unused */
     short symbol[MAXLCODES];   /* the symbols, by code */
+    /* For the next FASTBITS bits b (the first in the lowest place), the
+       code they begin with if it has at most FASTBITS bits: its symbol
+       times 16 plus its length; 0 if it is longer or absent. */
+    unsigned short fast[1 << FASTBITS];
 } Huffman;
 
 static int fail(Inflate *s, const char *why)
@@ -54,26 +63,41 @@ static uint32_t bits(Inflate *s, int need)
     return v & (uint32_t)((1ull << need) - 1);
 }
 
+/* Room for need more bytes of output: 0, or -1 past the bound. */
+static int room(Inflate *s, size_t need)
+{
+    if (s->cap - s->len >= need) return 0;
+    if (need > s->max - s->len) return fail(s, "it expands past the size qmcrad reads");
+    size_t cap = s->cap ? 2 * s->cap : 1 << 16;
+    if (cap < s->len + need) cap = s->len + need;
+    if (cap > s->max) cap = s->max;
+    unsigned char *b = QR_REALLOC(s->out, cap);
+    if (!b) return fail(s, "out of memory");
+    s->out = b;
+    s->cap = cap;
+    return 0;
+}
+
 static int put(Inflate *s, unsigned char c)
 {
-    if (s->len == s->cap) {
-        if (s->len >= s->max) return fail(s, "it expands past the size qmcrad reads");
-        size_t cap = s->cap ? 2 * s->cap : 1 << 16;
-        if (cap > s->max) cap = s->max;
-        unsigned char *b = QR_REALLOC(s->out, cap);
-        if (!b) return fail(s, "out of memory");
-        s->out = b;
-        s->cap = cap;
-    }
+    if (room(s, 1)) return -1;
     s->out[s->len++] = c;
     return 0;
+}
+
+/* To the next byte boundary: the bits left of the current byte dropped,
+   the whole bytes read ahead given back. */
+static void to_byte(Inflate *s)
+{
+    s->pos -= (size_t)(s->bitcnt / 8);
+    s->bitbuf = 0;
+    s->bitcnt = 0;
 }
 
 /* A stored block: LEN, its complement NLEN, LEN bytes (3.2.4). */
 static int stored(Inflate *s)
 {
-    s->bitbuf = 0;  /* to the next byte */
-    s->bitcnt = 0;
+    to_byte(s);
     if (s->n - s->pos < 4) return fail(s, "the data ends inside a block");
     unsigned len = s->in[s->pos] | (unsigned)s->in[s->pos + 1] << 8;
     unsigned nlen = s->in[s->pos + 2] | (unsigned)s->in[s->pos + 3] << 8;
@@ -102,13 +126,38 @@ static int build(Huffman *h, const short *length, int n)
     for (int len = 1; len < MAXBITS; len++) offs[len + 1] = (short)(offs[len] + h->count[len]);
     for (int k = 0; k < n; k++)
         if (length[k]) h->symbol[offs[length[k]]++] = (short)k;
+    /* The short codes in order, as decode counts them: code is the next
+       code of length len (first bit highest); the stream sends it first
+       bit first, i.e. reversed in b, whose higher bits are any. */
+    memset(h->fast, 0, sizeof h->fast);
+    int code = 0, index = 0;
+    for (int len = 1; len <= FASTBITS; len++, code <<= 1)
+        for (int k = 0; k < h->count[len]; k++, code++, index++) {
+            int b = 0;
+            for (int i = 0; i < len; i++) b |= (code >> i & 1) << (len - 1 - i);
+            for (; b < 1 << FASTBITS; b += 1 << len)
+                h->fast[b] = (unsigned short)(h->symbol[index] << 4 | len);
+        }
     return 0;
 }
 
 /* One symbol: the codes of each length are consecutive integers, and the
-   first of length len + 1 is twice the one after the last of length len. */
+   first of length len + 1 is twice the one after the last of length len.
+   A short code comes from the table, once FASTBITS bits are at hand. */
 static int decode(Inflate *s, const Huffman *h)
 {
+    while (s->bitcnt <= 24 && s->pos < s->n) {  /* read ahead, whole bytes */
+        s->bitbuf |= (uint32_t)s->in[s->pos++] << s->bitcnt;
+        s->bitcnt += 8;
+    }
+    if (s->bitcnt >= FASTBITS) {
+        unsigned e = h->fast[s->bitbuf & ((1u << FASTBITS) - 1)];
+        if (e) {
+            s->bitbuf >>= e & 15;
+            s->bitcnt -= (int)(e & 15);
+            return (int)(e >> 4);
+        }
+    }
     int code = 0, first = 0, index = 0;
     for (int len = 1; len <= MAXBITS; len++) {
         code |= (int)bits(s, 1);
@@ -153,8 +202,13 @@ static int codes(Inflate *s, const Huffman *lit, const Huffman *dist)
             size_t back = (size_t)dbase[d] + bits(s, dext[d]);
             if (s->why) return -1;
             if (back > s->len) return fail(s, "a distance back past the start");
-            while (len--)
-                if (put(s, s->out[s->len - back])) return -1;
+            if (room(s, len)) return -1;
+            unsigned char *to = s->out + s->len;
+            const unsigned char *from = to - back;
+            if (back >= len) memcpy(to, from, len);
+            else  /* overlapping: forwards, a byte at a time, repeating them */
+                for (size_t k = 0; k < len; k++) to[k] = from[k];
+            s->len += len;
         }
     }
 }
@@ -230,21 +284,30 @@ static int inflate_stream(Inflate *s)
                : type == 2 ? dynamic(s) : fail(s, "a block of the reserved type 3");
         if (rc) return -1;
     } while (!last);
-    s->bitbuf = 0;  /* the rest of the last byte is padding */
-    s->bitcnt = 0;
+    to_byte(s);  /* the rest of the last byte is padding */
     return 0;
 }
 
 uint32_t qrZ_crc32(uint32_t crc, const unsigned char *p, size_t n)
 {
-    uint32_t table[256];
+    /* t[0]: the byte-at-a-time table of the reflected polynomial; t[j]: a
+       byte followed by j zero bytes, so that eight bytes take one step of
+       eight lookups ("slicing by 8"), the same CRC. */
+    uint32_t t[8][256];
     for (uint32_t k = 0; k < 256; k++) {
         uint32_t c = k;
         for (int b = 0; b < 8; b++) c = c & 1 ? 0xedb88320u ^ (c >> 1) : c >> 1;
-        table[k] = c;
+        t[0][k] = c;
     }
+    for (int j = 1; j < 8; j++)
+        for (int k = 0; k < 256; k++) t[j][k] = t[j - 1][k] >> 8 ^ t[0][t[j - 1][k] & 0xff];
     crc = ~crc;
-    for (size_t k = 0; k < n; k++) crc = table[(crc ^ p[k]) & 0xff] ^ (crc >> 8);
+    for (; n >= 8; n -= 8, p += 8) {
+        crc ^= p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+        crc = t[7][crc & 0xff] ^ t[6][crc >> 8 & 0xff] ^ t[5][crc >> 16 & 0xff] ^
+              t[4][crc >> 24] ^ t[3][p[4]] ^ t[2][p[5]] ^ t[1][p[6]] ^ t[0][p[7]];
+    }
+    for (; n; n--) crc = t[0][(crc ^ *p++) & 0xff] ^ (crc >> 8);
     return ~crc;
 }
 
