@@ -72,11 +72,19 @@
 #error "define all of QR_MALLOC, QR_REALLOC and QR_FREE, or none"
 #endif
 #ifndef QR_MALLOC
-#define QR_MALLOC(n) malloc(n)
-#define QR_REALLOC(p, n) realloc(p, n)
+#define QR_MALLOC(n) qrU_malloc(n)
+#define QR_REALLOC(p, n) qrU_realloc(p, n)
 #define QR_FREE(p) free(p)
-#define QR_CALLOC(n, size) calloc(n, size)
+#define QR_CALLOC(n, size) qrU_sys_calloc(n, size)
 #endif
+/* The defaults: libc's malloc, realloc and calloc, with blocks of 4 MB and
+   more marked for the kernel's huge pages where it has them (Linux's
+   MADV_HUGEPAGE): a large scene's job touches hundreds of megabytes for
+   the first time, and on a virtual machine a 4 KB page's first touch can
+   cost 10 us or more (docs/PERFORMANCE.md, "The job end to end"). */
+void *qrU_malloc(size_t n);
+void *qrU_realloc(void *p, size_t n);
+void *qrU_sys_calloc(size_t n, size_t size);
 /* Optional: zeroed memory (qrU_calloc). Without it, QR_MALLOC and a
    memset; with it (libc's calloc by default), large blocks come from the
    system already zero, so the pages a run never writes are never touched

@@ -13,9 +13,13 @@
    is standard output; a symlink, a device or a pipe is written through,
    in place, and never replaced: /dev/stdout stays a link, whatever it
    points to, and a link to a regular file stays a link to it. */
-/* clock_gettime, uselocale, newlocale: POSIX, not C11. */
+/* clock_gettime, uselocale, newlocale: POSIX, not C11; madvise's
+   MADV_HUGEPAGE: the BSD and Linux extensions of _DEFAULT_SOURCE. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
+#endif
+#ifndef _DEFAULT_SOURCE
+#define _DEFAULT_SOURCE
 #endif
 #include <errno.h>
 #include <fcntl.h>
@@ -26,6 +30,7 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -194,6 +199,38 @@ const char *qrU_sum_scan(const char *p, qr_Sum *s)
 }
 
 /* ---- Memory ------------------------------------------------------------- */
+
+/* Marks the huge pages wholly inside [p, p + n) for the kernel, if n is
+   large and the system knows MADV_HUGEPAGE; only a hint, never an error. */
+static void *huge_pages(void *p, size_t n)
+{
+#ifdef MADV_HUGEPAGE
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    if (p && n >= ((size_t)4 << 20)) {
+        uintptr_t a = ((uintptr_t)p + huge - 1) & ~(huge - 1);
+        uintptr_t b = ((uintptr_t)p + n) & ~(huge - 1);
+        if (b > a) (void)madvise((void *)a, b - a, MADV_HUGEPAGE);
+    }
+#else
+    (void)n;
+#endif
+    return p;
+}
+
+void *qrU_malloc(size_t n)
+{
+    return huge_pages(malloc(n), n);
+}
+
+void *qrU_realloc(void *p, size_t n)
+{
+    return huge_pages(realloc(p, n), n);
+}
+
+void *qrU_sys_calloc(size_t n, size_t size)
+{
+    return huge_pages(calloc(n, size), n * size);  /* calloc checked n * size */
+}
 
 void *qrU_calloc(size_t n, size_t size)
 {
