@@ -163,21 +163,42 @@ static double power_of(double sum, int sum_exp, double divisor)
     return ldexp(sum / divisor, sum_exp);
 }
 
-/* phi, L, escaped and truncated of sol from the sums: per element phi,
-   then escaped, truncated and the paper's per-depth sums level (nlevels
-   of them), divided by divisor. The one computation for a solve, its
-   previews, a merge, an MPI reduction and a continuation. */
-static void rows_from(qr_Solution *sol, const qr_Sum (*phi)[3], const qr_Sum *escaped,
-                      const qr_Sum *truncated, const qr_Sum (*level)[3], int nlevels,
-                      double divisor)
+static int online_cpus(void)
 {
-    for (size_t e = 0; e < sol->nelements; e++) {
-        qr_Element *el = &sol->elements[e];
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > MAX_THREADS ? MAX_THREADS : (int)n;
+}
+
+/* The element rows of a solution from their sums (rows_from). */
+typedef struct Rows {
+    qr_Solution *sol;
+    const qr_Sum (*phi)[3];
+    double divisor;
+} Rows;
+
+static void element_rows(void *ud, size_t a, size_t b)
+{
+    const Rows *r = ud;
+    for (size_t e = a; e < b; e++) {
+        qr_Element *el = &r->sol->elements[e];
         for (int c = 0; c < 3; c++) {
-            el->phi[c] = power_of(qrU_sum_double(phi[e][c]), sol->sum_exp, divisor);
+            el->phi[c] = power_of(qrU_sum_double(r->phi[e][c]), r->sol->sum_exp, r->divisor);
             el->L[c] = radiance(el, c);
         }
     }
+}
+
+/* phi, L, escaped and truncated of sol from the sums: per element phi
+   (on nthreads threads), then escaped, truncated and the paper's
+   per-depth sums level (nlevels of them), divided by divisor. The one
+   computation for a solve, its previews, a merge, an MPI reduction and a
+   continuation. */
+static void rows_from(qr_Solution *sol, const qr_Sum (*phi)[3], const qr_Sum *escaped,
+                      const qr_Sum *truncated, const qr_Sum (*level)[3], int nlevels,
+                      double divisor, int nthreads)
+{
+    Rows rows = {sol, phi, divisor};
+    qrU_parallel(nthreads, sol->nelements, element_rows, &rows);
     double lost[QRW_LEVELS];
     int depths = nlevels > 0 ? lost_shares(sol->paths, sol->rho_bar, lost) : 0;
     for (int c = 0; c < 3; c++) {
@@ -189,18 +210,23 @@ static void rows_from(qr_Solution *sol, const qr_Sum (*phi)[3], const qr_Sum *es
     }
 }
 
-/* The element rows from the sums, divided by divisor (N; previews: the
-   paths traced). */
-static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
-                          double divisor)
+/* The fixed part of the element rows of triangles a .. b-1: triangle,
+   material, corners, area, Le and rho. */
+typedef struct Fixed {
+    qr_Solution *sol;
+    const qrW_Walk *w;
+} Fixed;
+
+static void element_fixed(void *ud, size_t a, size_t b)
 {
+    const Fixed *f = ud;
+    const qrW_Walk *w = f->w;
     const qr_Scene *s = w->scene;
-    memset(sol->emitted, 0, sizeof sol->emitted);
-    for (size_t t = 0; t < s->ntriangles; t++) {
+    for (size_t t = a; t < b; t++) {
         const qr_Material *m = &s->materials[s->triangles[t].material];
         size_t K = w->face[t].ksub, first = w->face[t].first;
         for (size_t e = first; e < first + K * K; e++) {
-            qr_Element *el = &sol->elements[e];
+            qr_Element *el = &f->sol->elements[e];
             el->tri = (int32_t)t;
             el->material = s->triangles[t].material;
             qrE_corners(s, (int32_t)t, (uint32_t)K, e - first, el->p);
@@ -211,6 +237,22 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
                 el->rho[c] = w->el_rho ? w->el_rho[e][c] : m->kd[c];
             }
         }
+    }
+}
+
+/* The element rows from the sums, divided by divisor (N; previews: the
+   paths traced): their fixed part and phi, L on sol->threads threads, the
+   emitted power P0 in the triangles' order. */
+static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
+                          double divisor)
+{
+    const qr_Scene *s = w->scene;
+    Fixed fixed = {sol, w};
+    qrU_parallel(sol->threads, s->ntriangles, element_fixed, &fixed);
+    memset(sol->emitted, 0, sizeof sol->emitted);
+    for (size_t t = 0; t < s->ntriangles; t++) {
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        size_t K = w->face[t].ksub, first = w->face[t].first;
         for (int c = 0; c < 3; c++) {
             double le = m->ke[c];
             if (w->el_le) {  /* the mean over the triangle of its elements' */
@@ -222,7 +264,8 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
         }
     }
     rows_from(sol, (const qr_Sum(*)[3])sum->phi, sum->escaped, sum->truncated,
-              (const qr_Sum(*)[3])sum->level, sum->level ? QRW_LEVELS : 0, divisor);
+              (const qr_Sum(*)[3])sum->level, sum->level ? QRW_LEVELS : 0, divisor,
+              sol->threads);
     sol->rays = sum->rays;
     if (w->absorb) sol->max_reflections = sum->deepest;
 }
@@ -232,13 +275,8 @@ void qr_solution_resum(qr_Solution *sol)
     if (!sol->sums) return;
     size_t n = sol->nelements;
     rows_from(sol, (const qr_Sum(*)[3])sol->sums, sol->sums[n], sol->sums[n + 1],
-              (const qr_Sum(*)[3])sol->sums + n + 2, sol->nlevels, (double)sol->paths);
-}
-
-static int online_cpus(void)
-{
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_THREADS ? MAX_THREADS : (int)n;
+              (const qr_Sum(*)[3])sol->sums + n + 2, sol->nlevels, (double)sol->paths,
+              online_cpus());
 }
 
 static void workers_free(Worker *wk, int n)
@@ -556,9 +594,12 @@ static int run_keep(Run *r, qr_Solution *sol, const qr_Scene *s)
     const qrW_Walk *w = r->w;
     size_t n = w->nelements;
     solution_fill(sol, w, &r->sum, (double)w->opt->paths);
-    sol->sums = QR_MALLOC((n + 2 + (size_t)sol->nlevels) * sizeof *sol->sums);
-    if (!sol->sums || r->done.nomem || r->sum.nomem) return QR_ENOMEM;
-    memcpy(sol->sums, r->sum.phi, n * sizeof *sol->sums);
+    if (r->done.nomem || r->sum.nomem) return QR_ENOMEM;
+    /* The summed tally's phi becomes the sums, grown by the rows of
+       escaped, truncated and the levels: n rows not copied. */
+    sol->sums = QR_REALLOC(r->sum.phi, (n + 2 + (size_t)sol->nlevels) * sizeof *sol->sums);
+    if (!sol->sums) return QR_ENOMEM;
+    r->sum.phi = NULL;
     memcpy(sol->sums[n], r->sum.escaped, sizeof r->sum.escaped);
     memcpy(sol->sums[n + 1], r->sum.truncated, sizeof r->sum.truncated);
     if (sol->nlevels)

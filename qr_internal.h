@@ -222,6 +222,14 @@ void *qrU_calloc(size_t n, size_t size);
 void *qrU_aligned_alloc(size_t align, size_t n);
 void qrU_aligned_free(void *p);
 
+/* fn(ud, a, b) over [0, n) cut into nthreads (at most 64) consecutive
+   parts of near equal size, each on a thread of its own (the first on the
+   caller's; a part whose thread cannot start runs there too), all done on
+   return. For loops whose iterations are independent, so that the result
+   is the same for any nthreads. */
+void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
+                  void *ud);
+
 /* The calling thread's numbers in the "C" locale until the matching
    qrU_locale_end, whatever the host set with setlocale: a decimal point,
    never a comma, when parsing and printing. Thread-local (POSIX uselocale):

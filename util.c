@@ -26,6 +26,7 @@
 #include <inttypes.h>
 #include <locale.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -243,6 +244,42 @@ void *qrU_calloc(size_t n, size_t size)
     if (p) memset(p, 0, bytes);
     return p;
 #endif
+}
+
+/* ---- Parallel loops ------------------------------------------------------------ */
+
+typedef struct Part {
+    void (*fn)(void *ud, size_t a, size_t b);
+    void *ud;
+    size_t a, b;
+} Part;
+
+static void *run_part(void *arg)
+{
+    Part *p = arg;
+    p->fn(p->ud, p->a, p->b);
+    return NULL;
+}
+
+void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
+                  void *ud)
+{
+    enum { MAX_PARTS = 64 };
+    Part part[MAX_PARTS];
+    pthread_t tid[MAX_PARTS];
+    int started[MAX_PARTS] = {0};
+    int k, parts = nthreads < 1 ? 1 : nthreads > MAX_PARTS ? MAX_PARTS : nthreads;
+    if ((size_t)parts > n) parts = n ? (int)n : 1;
+    size_t q = n / (size_t)parts, r = n % (size_t)parts;  /* r k < 64^2 */
+    for (k = 0; k < parts; k++)
+        part[k] = (Part){fn, ud, q * (size_t)k + r * (size_t)k / (size_t)parts, 0};
+    for (k = 0; k < parts; k++) part[k].b = k + 1 < parts ? part[k + 1].a : n;
+    for (k = 1; k < parts; k++)
+        started[k] = pthread_create(&tid[k], NULL, run_part, &part[k]) == 0;
+    run_part(&part[0]);
+    for (k = 1; k < parts; k++)
+        if (started[k]) pthread_join(tid[k], NULL);
+        else run_part(&part[k]);
 }
 
 /* The block from QR_MALLOC, rounded up to the alignment; the byte before
