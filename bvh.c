@@ -102,6 +102,7 @@ typedef struct Builder {
     qrB_Tri4 *blocks;
     size_t nblocks;
     float margin;
+    int threads;           /* for the loops over all triangles */
     int par_depth;         /* subtrees above this depth get threads */
 } Builder;
 
@@ -165,29 +166,69 @@ static double blocks(size_t n)
     return (double)((n + 3) / 4);
 }
 
+/* The bins of all three axes over some triangles (best_split). */
+typedef struct Bins {
+    const Builder *B;
+    size_t first;
+    const Box *cb;
+    const float *scale;
+    Box box[3][BINS];
+    size_t count[3][BINS];
+    pthread_mutex_t lock;
+} Bins;
+
+/* Triangles first + a .. first + b - 1 into bins of their own, then added
+   to bn's under its lock: boxes merged and counts added, which give the
+   same bins in any order. */
+static void fill_bins(void *ud, size_t a, size_t b)
+{
+    Bins *bn = ud;
+    Box box[3][BINS];
+    size_t count[3][BINS] = {{0}};
+    for (int x = 0; x < 3; x++)
+        for (int k = 0; k < BINS; k++) box_empty(&box[x][k]);
+    for (size_t i = bn->first + a; i < bn->first + b; i++) {
+        const Prim *p = &bn->B->prim[i];
+        for (int x = 0; x < 3; x++) {
+            int k = bin_of(p->c[x], bn->cb->lo[x], bn->scale[x]);
+            box_merge(&box[x][k], &p->box);
+            count[x][k]++;
+        }
+    }
+    pthread_mutex_lock(&bn->lock);
+    for (int x = 0; x < 3; x++)
+        for (int k = 0; k < BINS; k++) {
+            box_merge(&bn->box[x][k], &box[x][k]);
+            bn->count[x][k] += count[x][k];
+        }
+    pthread_mutex_unlock(&bn->lock);
+}
+
 /* Best SAH split of prim[first .. first+n-1] over BINS bins per axis. Returns
    its cost in triangle tests (DBL_MAX: no split) and sets axis and bin.
-   One pass over the triangles fills the bins of all three axes. */
-static double best_split(const Builder *B, size_t first, size_t n,
+   One pass over the triangles, on threads threads, fills the bins of all
+   three axes. */
+static double best_split(const Builder *B, size_t first, size_t n, int threads,
                          const Box *cb, const Box *nb, int *axis, int *split)
 {
-    Box bins[3][BINS];
-    size_t count[3][BINS] = {{0}};
     float scale[3];
     double best = DBL_MAX, area = box_area(nb);
+    Bins bn;
+    memset(&bn, 0, sizeof bn);
+    bn.B = B;
+    bn.first = first;
+    bn.cb = cb;
+    bn.scale = scale;
+    pthread_mutex_init(&bn.lock, NULL);
     for (int a = 0; a < 3; a++) {
         double extent = (double)cb->hi[a] - cb->lo[a];
         scale[a] = extent > 0 ? (float)(BINS / extent) : 0;
-        for (int k = 0; k < BINS; k++) box_empty(&bins[a][k]);
+        for (int k = 0; k < BINS; k++) box_empty(&bn.box[a][k]);
     }
-    for (size_t i = first; i < first + n; i++) {
-        const Prim *p = &B->prim[i];
-        for (int a = 0; a < 3; a++) {
-            int k = bin_of(p->c[a], cb->lo[a], scale[a]);
-            box_merge(&bins[a][k], &p->box);
-            count[a][k]++;
-        }
-    }
+    qrU_parallel(n >= PAR_MIN ? threads : 1, n, fill_bins, &bn);
+    pthread_mutex_destroy(&bn.lock);
+    const Box (*bins)[BINS] = (const Box(*)[BINS])bn.box;
+    size_t (*count)[BINS] = bn.count;
     for (int a = 0; a < 3; a++) {
         if (scale[a] == 0) continue;  /* all centroids in one plane */
         /* Sweep from the right, then from the left over split positions. */
@@ -286,7 +327,9 @@ static long build(Builder *B, size_t *next, size_t first, size_t n, int depth,
     if (n <= 1) return (long)me;
 
     int axis = 0, split = 0;
-    double cost = best_split(B, first, n, cb, nb, &axis, &split);
+    /* Fewer subtrees than threads near the root: their binning on the rest. */
+    int threads = depth < 30 ? B->threads >> depth : 1;
+    double cost = best_split(B, first, n, threads > 1 ? threads : 1, cb, nb, &axis, &split);
     size_t nl;
     Box lb, lc, rb, rc;
     if (cost == DBL_MAX || depth >= MEDIAN_DEPTH) {
@@ -428,6 +471,44 @@ static uint32_t make_node(Builder *B, uint32_t kids[WIDTH], int n)
     return me;
 }
 
+/* The primitives of triangles a .. b-1 into prim[a .. b-1], on one of
+   build_all's threads: a triangle of zero area, never hit, gets the id
+   UINT32_MAX; big, the largest coordinate of the others, is merged under
+   the lock (a maximum: the same in any order). */
+typedef struct Prims {
+    Builder *B;
+    double big;
+    pthread_mutex_t lock;
+} Prims;
+
+static void make_prims(void *ud, size_t a, size_t b)
+{
+    Prims *pr = ud;
+    const qr_Scene *s = pr->B->s;
+    double big = 0;
+    for (size_t i = a; i < b; i++) {
+        const double *p[3];
+        double nrm[3];
+        Prim *q = &pr->B->prim[i];
+        for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
+        q->id = UINT32_MAX;
+        if (qrU_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
+        q->box.lo[3] = q->box.hi[3] = 0;
+        for (int k = 0; k < 3; k++) {
+            double lo = fmin(p[0][k], fmin(p[1][k], p[2][k]));
+            double hi = fmax(p[0][k], fmax(p[1][k], p[2][k]));
+            q->box.lo[k] = round_out(lo, 0, 0);
+            q->box.hi[k] = round_out(hi, 0, 1);
+            q->c[k] = (float)((p[0][k] + p[1][k] + p[2][k]) / 3);
+            big = fmax(big, fmax(fabs(lo), fabs(hi)));
+        }
+        q->id = (uint32_t)i;
+    }
+    pthread_mutex_lock(&pr->lock);
+    pr->big = fmax(pr->big, big);
+    pthread_mutex_unlock(&pr->lock);
+}
+
 /* 0, -1 out of memory, -2 too many triangles. */
 static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
 {
@@ -442,23 +523,12 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     B->nodes = qrU_aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
     B->blocks = qrU_aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
     if (!B->prim || !B->bnodes || !B->nodes || !B->blocks) return -1;
-    for (size_t i = 0; i < nt; i++) {
-        const double *p[3];
-        double nrm[3];
-        for (int c = 0; c < 3; c++) p[c] = s->vertices[s->triangles[i].v[c]];
-        if (qrU_unit_normal(p[0], p[1], p[2], nrm) == 0) continue;  /* never hit */
-        Prim *q = &B->prim[n++];
-        q->box.lo[3] = q->box.hi[3] = 0;
-        for (int k = 0; k < 3; k++) {
-            double lo = fmin(p[0][k], fmin(p[1][k], p[2][k]));
-            double hi = fmax(p[0][k], fmax(p[1][k], p[2][k]));
-            q->box.lo[k] = round_out(lo, 0, 0);
-            q->box.hi[k] = round_out(hi, 0, 1);
-            q->c[k] = (float)((p[0][k] + p[1][k] + p[2][k]) / 3);
-            big = fmax(big, fmax(fabs(lo), fabs(hi)));
-        }
-        q->id = (uint32_t)i;
-    }
+    Prims pr = {B, 0, PTHREAD_MUTEX_INITIALIZER};
+    qrU_parallel(B->threads, nt, make_prims, &pr);
+    pthread_mutex_destroy(&pr.lock);
+    big = pr.big;
+    for (size_t i = 0; i < nt; i++)  /* the triangles that can be hit, in order */
+        if (B->prim[i].id != UINT32_MAX) B->prim[n++] = B->prim[i];
     B->margin = (float)ldexp(big, -19);
     bvh->big = big;
     if (n == 0) return 0;
@@ -499,6 +569,7 @@ int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error
     /* Threads for the subtrees above depth d: 2^d of them at most, at
        least as many as asked for (more than cores helps the balance). */
     while (threads > 1 && (1 << B.par_depth) < 2 * threads) B.par_depth++;
+    B.threads = threads;
     int rc = build_all(&B, scene, bvh);
     QR_FREE(B.prim);
     QR_FREE(B.bnodes);
