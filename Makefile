@@ -165,10 +165,23 @@ bench/bench: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) $(LDLIBS) $(EMBREE) \
 	    -Wl,--wrap=qrB_intersect
 
+# The counting build: nodes, blocks and exact tests per ray (slower, so
+# apart from the timings).
+bench/counts: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
+	$(CC) $(ALL_CFLAGS) -DQRB_COUNT -I. -Ibench -o $@ bench/bench.c bench/embree.c $(LIB_SRC) \
+	    $(LDLIBS) $(EMBREE) -Wl,--wrap=qrB_intersect
+
 # The conference room of figure 6 is read from scenes/ (gzipped, lit by
-# scenes/conference-lit.obj's panels).
-bench: bench/bench
+# scenes/conference-lit.obj's panels). About 6 minutes.
+bench: bench/bench bench/counts qmcrad
 	./bench/bench scenes/conference-lit.obj
+	./bench/counts --rays 200000 scenes/conference-lit.obj
+
+# Instructions, cache and branch misses per ray, qmcrad against Embree,
+# counted by valgrind's callgrind where perf has no counters (docs/
+# PERFORMANCE.md, "Where the caster's time goes"). About 10 minutes.
+counters: bench/bench
+	sh tools/counters.sh
 
 # The same table bytes from gcc and clang at -O0, -O2, -O3 -march=native,
 # and from aarch64 under qemu where its tools are installed.
@@ -217,7 +230,7 @@ validator:
 
 clean:
 	rm -f qmcrad qmcrad-mpi tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
-	rm -f experiments/converge experiments/sequences experiments/figures bench/bench cornell.elements cornell.ppm
+	rm -f experiments/converge experiments/sequences experiments/figures bench/bench bench/counts cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments figures gallery validator mpi bench fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo experiments figures gallery validator mpi bench counters fuzz valgrind clean

@@ -790,14 +790,25 @@ static unsigned live4(const qrB_Tri4 *q, int32_t skip)
 }
 
 /* The blocks of a leaf: the pre-test, then the exact test where it passed. */
+#ifdef QRB_COUNT
+_Thread_local qrB_Counts qrB_counts;
+#define COUNT(what) (qrB_counts.what++)
+#else
+#define COUNT(what) ((void)0)
+#endif
+
 static void leaf_test(const Ray *r, const qrB_Bvh *bvh, int32_t leaf,
                       int32_t skip, qrB_Hit *hit)
 {
     const qrB_Tri4 *q = &bvh->blocks[LEAF_FIRST(leaf)];
     for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++) {
         unsigned m = live4(q, skip);
+        COUNT(blocks);
         if (!r->exact_only) m &= tri4_maybe(r, q);
-        for (; m; m &= m - 1) tri_test(r, bvh, q->id[lane_of(m)], hit);
+        for (; m; m &= m - 1) {
+            COUNT(exact);
+            tri_test(r, bvh, q->id[lane_of(m)], hit);
+        }
     }
 }
 
@@ -878,6 +889,7 @@ static inline int cast(const qrB_Bvh *bvh, const double o[3], const double d[3],
     hit->t = tmax;
     hit->tri = -1;
     if (bvh->nnodes == 0) return 0;
+    COUNT(rays);
     ray_setup(&r, bvh, o, d);
     r.tmin = tmin;
     float tf = float_above(tmax);   /* hit->t, rounded up to a float */
@@ -894,6 +906,7 @@ static inline int cast(const qrB_Bvh *bvh, const double o[3], const double d[3],
         } else {
             const qrB_Node *n = &bvh->nodes[c];
             float tn[WIDTH];
+            COUNT(nodes);
             unsigned mask = box_test(&r, n, tf_far, tn);
             if (mask != 0) {
                 int k = lane_of(mask);

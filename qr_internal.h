@@ -418,6 +418,17 @@ int qrB_intersect_brute(const qrB_Bvh *bvh, const double o[3],
                         const double d[3], double tmax, int32_t skip,
                         qrB_Hit *hit);
 
+#ifdef QRB_COUNT
+/* What the traversal did, counted on each thread when bvh.c is built with
+   -DQRB_COUNT (the bench's counting build only: the counts cost time). */
+typedef struct qrB_Counts {
+    uint64_t rays, nodes, blocks, exact;  /* casts, wide nodes visited, blocks
+                                             of four pre-tested, triangles
+                                             given the exact test */
+} qrB_Counts;
+extern _Thread_local qrB_Counts qrB_counts;
+#endif
+
 /* ---- png.c: PNG images ---------------------------------------------------- */
 
 /* A PNG's pixels as stored: channels samples a pixel (1 grey, 2 grey and

@@ -270,12 +270,14 @@ int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
 
 static BenchRays *recording;  /* set only around a walk on one thread */
 static size_t record_cap;
+static uint64_t wrapped_calls;  /* the library's own calls (--cast: callgrind) */
 
 int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
                             const double d[3], double tmax, int32_t skip,
                             qrB_Hit *hit)
 {
     BenchRays *r = recording;
+    wrapped_calls++;  /* racy on several threads: read after one-thread runs */
     if (r && r->n < record_cap) {
         memcpy(r->o[r->n], o, sizeof r->o[0]);
         memcpy(r->d[r->n], d, sizeof r->d[0]);
@@ -383,6 +385,93 @@ static qr_Solution *timed_walk(const qr_Scene *s, uint64_t paths, int threads,
     return best;
 }
 
+/* The rays of kind 0, 1 or 2 (the walk's: the first n of paths paths on
+   one thread) into r: 0, or -1 with a message. */
+static int rays_of(const qr_Scene *s, int kind, size_t n, uint64_t paths, BenchRays *r)
+{
+    if (kind < 2) {
+        make_rays(s, kind, n, r);
+        return 0;
+    }
+    if (record_walk(s, paths, n, r) == 0) return 0;
+    printf("walk: out of memory recording its rays\n");
+    free_rays(r);
+    return -1;
+}
+
+static const char *const kinds[3] = {"random rays in the box", "diffuse bounce rays",
+                                     "the walk's own rays"};
+
+#ifdef QRB_COUNT
+/* The counting build (bench/counts): per ray, the wide nodes the traversal
+   visits, the blocks of four it pre-tests in floats and the triangles it
+   gives the exact test, on each kind of ray and in the walk itself. */
+static void count_scene(qr_Scene *s, size_t nrays, uint64_t paths)
+{
+    qr_Error err;
+    qrB_Bvh bvh;
+    printf("\n== %s: %zu triangles\n", s->name, s->ntriangles);
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
+        printf("build: %s\n", err.message);
+        return;
+    }
+    for (int kind = 0; kind < 3; kind++) {
+        BenchRays r;
+        if (rays_of(s, kind, nrays, paths / 4, &r)) break;
+        Slice sl = {&bvh, &r, 0, r.n, 0};
+        memset(&qrB_counts, 0, sizeof qrB_counts);
+        cast_slice(&sl);
+        double n = (double)qrB_counts.rays;
+        printf("%-24s per ray: %.1f nodes, %.1f blocks of 4, %.2f exact triangle tests; "
+               "%.1f%% hit\n", kinds[kind], qrB_counts.nodes / n, qrB_counts.blocks / n,
+               qrB_counts.exact / n, 100.0 * (double)sl.hits / (double)r.n);
+        free_rays(&r);
+    }
+    qrB_free(&bvh);
+    qr_Options opt = qr_options_default();
+    qr_Solution *sol;
+    opt.paths = paths;
+    opt.threads = 1;  /* on this thread, whose counts these are */
+    memset(&qrB_counts, 0, sizeof qrB_counts);
+    if (qr_solve(&sol, s, &opt, &err) != QR_OK) {
+        printf("walk: %s\n", err.message);
+        return;
+    }
+    double n = (double)qrB_counts.rays;
+    printf("%-24s per ray: %.1f nodes, %.1f blocks of 4, %.2f exact triangle tests "
+           "(%llu paths, %.0f rays)\n", "the walk itself", qrB_counts.nodes / n,
+           qrB_counts.blocks / n, qrB_counts.exact / n, (unsigned long long)paths, n);
+    qr_solution_free(sol);
+}
+#endif
+
+/* --cast KIND (tools/counters.sh, under callgrind): the rays of one kind
+   cast once by qmcrad on this thread and twice by Embree in its default
+   mode, and how many calls each function had, to divide callgrind's
+   counts by. */
+static void cast_scene(qr_Scene *s, int kind, size_t nrays, uint64_t paths)
+{
+    qr_Error err;
+    qrB_Bvh bvh;
+    BenchRays r;
+    if (qrB_build(&bvh, s, &err) != QR_OK) {
+        printf("build: %s\n", err.message);
+        return;
+    }
+    wrapped_calls = 0;
+    if (rays_of(s, kind, nrays, paths, &r) == 0) {
+        Slice sl = {&bvh, &r, 0, r.n, 0};
+        cast_slice(&sl);
+        double me;
+        int embree = bench_embree(s, &r, &bvh, 0, &me, NULL) == 0;
+        printf("== %s, %s: calls qrB_intersect %llu rtcIntersect1 %llu\n", s->name,
+               kinds[kind], (unsigned long long)(wrapped_calls + r.n),
+               (unsigned long long)(embree ? 2 * r.n : 0));
+        free_rays(&r);
+    }
+    qrB_free(&bvh);
+}
+
 static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
 {
     qr_Error err;
@@ -397,19 +486,11 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
     size_t bytes = qrB_bytes(&bvh);
     printf("BVH build %.1f ms (1 thread), %zu nodes, %.1f bytes per triangle\n",
            1e3 * build, bvh.nnodes, (double)bytes / (double)s->ntriangles);
-    const char *kinds[3] = {"random rays in the box", "diffuse bounce rays",
-                            "the walk's own rays"};
     double walk_rays_m1 = 0;  /* the caster on the walk's rays, 1 thread */
     for (int kind = 0; kind < 3; kind++) {
         BenchRays r;
         size_t hits1, hitsT;
-        if (kind < 2) {
-            make_rays(s, kind, nrays, &r);
-        } else if (record_walk(s, paths / 4, nrays, &r) != 0) {
-            printf("walk: out of memory recording its rays\n");
-            free_rays(&r);
-            break;
-        }
+        if (rays_of(s, kind, nrays, paths / 4, &r)) break;
         double m1 = cast(&bvh, &r, 1, &hits1);
         double mt = cast(&bvh, &r, threads, &hitsT);
         if (kind == 2) walk_rays_m1 = m1;
@@ -494,35 +575,84 @@ static int write_obj(const qr_Scene *s, const char *path)
 }
 
 /* The whole job as a user runs it (issue 19): ./qmcrad on obj with 10^6
-   paths, 2 threads and a table, its own split of the time (the summary's
-   last line), and the target: load + BVH + set-up + table at most the
-   walk's time. */
-static void bench_job(const char *obj, const char *label)
+   paths, 2 threads and a table, and its own split of the time (the
+   summary's last line) into part[]: load, BVH, set-up, walk, table, all.
+   0, or -1 (and a message) without the summary. */
+static int run_job(const char *obj, double part[6])
 {
     char cmd[1200], line[600], job[600] = "";
     snprintf(cmd, sizeof cmd, "./qmcrad -n 1e6 -j 2 --elements /tmp/qmcrad-bench-job.el %s 2>&1",
              obj);
     FILE *p = popen(cmd, "r");
-    if (!p) return;
+    if (!p) return -1;
     while (fgets(line, sizeof line, p))
         if (strstr(line, "the job:")) snprintf(job, sizeof job, "%s", line);
     pclose(p);
     remove("/tmp/qmcrad-bench-job.el");
-    double load, bvh, setup, walk, table, picture, pct, all;
+    double picture, pct;
     if (sscanf(job, "qmcrad: the job: load %lf s, BVH %lf s, set-up %lf s, walk %lf s, "
                     "table %lf s, picture %lf s; the walk %lf%% of %lf s",
-               &load, &bvh, &setup, &walk, &table, &picture, &pct, &all) != 8) {
-        printf("\njob, %s: no summary from '%s'\n", label, cmd);
-        return;
+               &part[0], &part[1], &part[2], &part[3], &part[4], &picture, &pct,
+               &part[5]) != 8) {
+        printf("job: no summary from '%s'\n", cmd);
+        return -1;
     }
-    printf("\njob, %s, qmcrad -n 1e6 -j 2 --elements: %.2f s in all: load %.2f, BVH %.2f, "
-           "set-up %.2f, walk %.2f, table %.2f s; the walk %.0f%%; (load + BVH + set-up + "
-           "table) / walk %.2f (target <= 1.0)\n", label, all, load, bvh, setup, walk, table,
-           pct, (load + bvh + setup + table) / walk);
+    return 0;
 }
 
-/* Usage: bench [conference.obj [scene ...]]; scenes are cornell, room1e5,
-   room1e6 and conference, all by default. */
+static int by_value(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* The jobs on objs, in rounds rounds interleaved (each round runs every
+   job once, so that a slow spell of the machine touches all alike): each
+   round's split, then the medians of the parts and the range of the
+   target ratio, (load + BVH + set-up + table) / walk, whose target is at
+   most 1. */
+static void bench_jobs(const char *const *objs, const char *const *labels, int njobs,
+                       int rounds)
+{
+    enum { MAX_ROUNDS = 15 };
+    double part[4][MAX_ROUNDS][6];
+    int ok[4] = {0};
+    if (rounds > MAX_ROUNDS) rounds = MAX_ROUNDS;
+    printf("\n== the job: qmcrad -n 1e6 -j 2 --elements, %d rounds interleaved\n", rounds);
+    for (int r = 0; r < rounds; r++)
+        for (int j = 0; j < njobs; j++) {
+            double *p = part[j][r];
+            if (run_job(objs[j], p) != 0) continue;
+            ok[j]++;
+            printf("round %d, %-10s %.2f s in all: load %.2f, BVH %.2f, set-up %.2f, walk "
+                   "%.2f, table %.2f s; ratio %.2f\n", r + 1, labels[j], p[5], p[0], p[1],
+                   p[2], p[3], p[4], (p[0] + p[1] + p[2] + p[4]) / p[3]);
+        }
+    for (int j = 0; j < njobs; j++) {
+        if (ok[j] != rounds) continue;
+        double med[6], ratio[MAX_ROUNDS];
+        for (int k = 0; k < 6; k++) {
+            double v[MAX_ROUNDS];
+            for (int r = 0; r < rounds; r++) v[r] = part[j][r][k];
+            qsort(v, (size_t)rounds, sizeof *v, by_value);
+            med[k] = v[rounds / 2];
+        }
+        for (int r = 0; r < rounds; r++) {
+            const double *p = part[j][r];
+            ratio[r] = (p[0] + p[1] + p[2] + p[4]) / p[3];
+        }
+        qsort(ratio, (size_t)rounds, sizeof *ratio, by_value);
+        printf("job, %s, medians: %.2f s in all: load %.2f, BVH %.2f, set-up %.2f, walk "
+               "%.2f, table %.2f s; the walk %.0f%%; (load + BVH + set-up + table) / walk "
+               "%.2f .. %.2f (target <= 1.0)\n", labels[j], med[5], med[0], med[1], med[2],
+               med[3], med[4], 100 * med[3] / med[5], ratio[0], ratio[rounds - 1]);
+    }
+}
+
+/* Usage: bench [--rays N] [--rounds R] [--cast KIND] [conference.obj [scene
+   ...]]; scenes are cornell, room1e5, room1e6 and conference, all by
+   default. --cast 0, 1 or 2 only casts rays of that kind (random, bounce,
+   the walk's) once for callgrind (tools/counters.sh). */
 static int wanted(int argc, char **argv, const char *name)
 {
     if (argc <= 2) return 1;
@@ -531,43 +661,87 @@ static int wanted(int argc, char **argv, const char *name)
     return 0;
 }
 
+/* One scene as the mode asks: the counting build's counts, one kind cast
+   for callgrind, or the timings. */
+static void one_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads, int cast)
+{
+#ifdef QRB_COUNT
+    (void)threads, (void)cast, (void)bench_scene, (void)cast_scene;  /* not counted */
+    count_scene(s, nrays, paths);
+#else
+    if (cast >= 0) cast_scene(s, cast, nrays, paths);
+    else bench_scene(s, nrays, paths, threads);
+#endif
+}
+
 int main(int argc, char **argv)
 {
-    int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
+    int threads = (int)sysconf(_SC_NPROCESSORS_ONLN), rounds = 3, cast = -1;
     size_t nrays = 2000000;
+    uint64_t paths = 1000000;
+    while (argc > 2 && !strncmp(argv[1], "--", 2)) {
+        if (!strcmp(argv[1], "--rays")) nrays = (size_t)atol(argv[2]);
+        else if (!strcmp(argv[1], "--rounds")) rounds = atoi(argv[2]);
+        else if (!strcmp(argv[1], "--cast")) cast = atoi(argv[2]);
+        else break;
+        argv[2] = argv[0];
+        argv += 2;
+        argc -= 2;
+    }
+    if (nrays < 1000 || rounds < 1 || cast > 2) {
+        fprintf(stderr, "bench: --rays at least 1000, --rounds at least 1, --cast 0 .. 2\n");
+        return 2;
+    }
+    if (cast >= 0) paths = nrays / 2;  /* enough for nrays of the walk's rays */
     const char *conf = argc > 1 ? argv[1] : "scenes/conference-lit.obj";
     if (threads < 1) threads = 1;
     if (threads > 64) threads = 64;
-    printf("qmcrad %s bench, %d threads; %zu rays per kind\n", QR_VERSION,
+    printf("qmcrad %s bench%s, %d threads; %zu rays per kind\n", QR_VERSION,
+#ifdef QRB_COUNT
+           " (counting build)",
+#else
+           "",
+#endif
            threads, nrays);
     qr_Scene *s;
     qr_Error err;
+    const char *objs[2], *labels[2];
+    int njobs = 0, jobs = cast < 0;
+#ifdef QRB_COUNT
+    jobs = 0;
+#endif
     if (wanted(argc, argv, "cornell") &&
         qr_scene_load(&s, "scenes/cornell.obj", &err) == QR_OK) {
-        bench_scene(s, nrays, 1000000, threads);
+        one_scene(s, nrays, paths, threads, cast);
         qr_scene_free(s);
     }
     if (wanted(argc, argv, "room1e5")) {
         s = procedural_room(100000);
-        bench_scene(s, nrays, 1000000, threads);
+        one_scene(s, nrays, paths, threads, cast);
         qr_scene_free(s);
     }
+    const char *room = "/tmp/qmcrad-bench-room1e6.obj";
     if (wanted(argc, argv, "room1e6")) {
         s = procedural_room(1000000);
-        bench_scene(s, nrays, 1000000, threads);
-        if (write_obj(s, "/tmp/qmcrad-bench-room1e6.obj") == 0)
-            bench_job("/tmp/qmcrad-bench-room1e6.obj", "room1e6");
-        remove("/tmp/qmcrad-bench-room1e6.obj");
-        remove("/tmp/qmcrad-bench-room1e6.obj.mtl");
+        one_scene(s, nrays, paths, threads, cast);
+        if (jobs && write_obj(s, room) == 0) {
+            objs[njobs] = room;
+            labels[njobs++] = "room1e6";
+        }
         qr_scene_free(s);
     }
-    if (!wanted(argc, argv, "conference")) return 0;
-    if (qr_scene_load(&s, conf, &err) == QR_OK) {
-        bench_scene(s, nrays, 1000000, threads);
-        qr_scene_free(s);
-        bench_job(conf, "conference");
-    } else {
-        printf("\n(%s: skipped)\n", err.message);
+    if (wanted(argc, argv, "conference")) {
+        if (qr_scene_load(&s, conf, &err) == QR_OK) {
+            one_scene(s, nrays, paths, threads, cast);
+            qr_scene_free(s);
+            objs[njobs] = conf;
+            labels[njobs++] = "conference";
+        } else {
+            printf("\n(%s: skipped)\n", err.message);
+        }
     }
+    if (jobs && njobs) bench_jobs(objs, labels, njobs, rounds);
+    remove(room);
+    remove("/tmp/qmcrad-bench-room1e6.obj.mtl");
     return 0;
 }
