@@ -374,6 +374,15 @@ int qrZ_gunzip(const unsigned char *in, size_t n, size_t max, unsigned char **ou
                size_t *len, const char **why)
 {
     Inflate s = {in, n, 0, 0, 0, NULL, 0, 0, max, NULL};
+    /* The last member's size field, ISIZE, as a hint for the first block
+       (one member: the whole output, never grown and copied), if it is
+       within what DEFLATE can expand n bytes to (1032:1). Only a hint: a
+       wrong one costs memory or a regrowth, never a wrong answer. */
+    if (n >= 18) {
+        size_t hint = le32(in + n - 4);
+        if (hint > 0 && hint <= max && hint / 1032 <= n && (s.out = QR_MALLOC(hint)))
+            s.cap = hint;
+    }
     while (s.pos < n && !s.why) {
         size_t start = s.len;
         if (gzip_header(&s) || inflate_stream(&s)) break;
