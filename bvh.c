@@ -35,7 +35,7 @@
    = LEAF(first, n) a leaf holding blocks[first .. first + n - 1], and EMPTY
    an unused lane whose box is empty (lo = +inf, hi = -inf); every box
    contains the corners of all triangles below it. */
-/* pthreads, sysconf: POSIX, not C11. */
+/* pthreads: POSIX, not C11. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
@@ -44,7 +44,6 @@
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "qr_internal.h"
 
@@ -562,10 +561,7 @@ int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error
     Builder B;
     memset(&B, 0, sizeof B);
     memset(bvh, 0, sizeof *bvh);
-    if (threads <= 0) {
-        long online = sysconf(_SC_NPROCESSORS_ONLN);
-        threads = online < 1 ? 1 : online > 64 ? 64 : (int)online;
-    }
+    if (threads <= 0) threads = qrU_cpus();
     /* Threads for the subtrees above depth d: 2^d of them at most, at
        least as many as asked for (more than cores helps the balance). */
     while (threads > 1 && (1 << B.par_depth) < 2 * threads) B.par_depth++;

@@ -36,14 +36,13 @@
    [LW94]   E. P. Lafortune, Y. D. Willems, Using the modified Phong
             reflectance model for physically based rendering, report
             CW 197, KU Leuven, 1994 (walk.c: the glossy lobe). */
-/* sysconf: POSIX, not C11. */
+/* pthreads: POSIX, not C11. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
 #include <math.h>
 #include <pthread.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "qr_internal.h"
 
@@ -163,12 +162,6 @@ static double power_of(double sum, int sum_exp, double divisor)
     return ldexp(sum / divisor, sum_exp);
 }
 
-static int online_cpus(void)
-{
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_THREADS ? MAX_THREADS : (int)n;
-}
-
 /* The element rows of a solution from their sums (rows_from). */
 typedef struct Rows {
     qr_Solution *sol;
@@ -276,7 +269,7 @@ void qr_solution_resum(qr_Solution *sol)
     size_t n = sol->nelements;
     rows_from(sol, (const qr_Sum(*)[3])sol->sums, sol->sums[n], sol->sums[n + 1],
               (const qr_Sum(*)[3])sol->sums + n + 2, sol->nlevels, (double)sol->paths,
-              online_cpus());
+              qrU_cpus());
 }
 
 static void workers_free(Worker *wk, int n)
@@ -761,7 +754,7 @@ static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     qrW_Walk w;
     Run r = {0};
     qr_Solution *sol = NULL;
-    int rc, nthreads = opt->threads > 0 ? opt->threads : online_cpus();
+    int rc, nthreads = opt->threads > 0 ? opt->threads : qrU_cpus();
     *out = NULL;
     if ((rc = qrW_init(&w, s, opt, err)) != QR_OK) return rc;
     r.w = &w;

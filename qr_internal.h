@@ -222,6 +222,9 @@ void *qrU_calloc(size_t n, size_t size);
 void *qrU_aligned_alloc(size_t align, size_t n);
 void qrU_aligned_free(void *p);
 
+/* The online CPUs, 1 .. 64. */
+int qrU_cpus(void);
+
 /* fn(ud, a, b) over [0, n) cut into nthreads (at most 64) consecutive
    parts of near equal size, each on a thread of its own (the first on the
    caller's; a part whose thread cannot start runs there too), all done on

@@ -237,40 +237,83 @@ static void sorted_corners(const qr_Scene *s, size_t t, double c[9])
     for (int k = 0; k < 9; k++) c[k] = p[k / 3][k % 3] + 0.0;
 }
 
+/* A hash of triangle t's sorted corners with its top bit set, or 0 if t
+   has zero area; for triangles a .. b-1 into hash[a .. b-1], on one of
+   qrS_survey's threads. A word at a time: a multiply and a shift per
+   double. */
+typedef struct Hashes {
+    const qr_Scene *s;
+    uint64_t *hash;
+} Hashes;
+
+static void corner_hashes(void *ud, size_t a, size_t b)
+{
+    const Hashes *x = ud;
+    for (size_t t = a; t < b; t++) {
+        double c[9], nrm[3];
+        const int32_t *v = x->s->triangles[t].v;
+        x->hash[t] = 0;
+        if (qrU_unit_normal(x->s->vertices[v[0]], x->s->vertices[v[1]],
+                            x->s->vertices[v[2]], nrm) == 0)
+            continue;  /* never hit, never left */
+        sorted_corners(x->s, t, c);
+        uint64_t h = 0;
+        for (int k = 0; k < 9; k++) {
+            uint64_t w;
+            memcpy(&w, &c[k], sizeof w);
+            h = (h ^ w) * 0x9e3779b97f4a7c15ull;
+            h ^= h >> 32;
+        }
+        x->hash[t] = h | 1ull << 63;
+    }
+}
+
 long qrS_survey(const qr_Scene *s, size_t *ndegenerate, int32_t ex[2])
 {
+    /* The hashes on all threads; then, in triangle order, a table of the
+       first triangle of each position (open addressing, the hash kept
+       beside it so that corners are compared only where hashes agree). */
     size_t cap = 64;
     while (cap < 2 * s->ntriangles) cap *= 2;
-    int32_t *slot = qrU_calloc(cap, sizeof *slot);  /* triangle + 1, 0: free */
-    if (!slot) return -1;
-    long count = 0;
+    uint64_t *hash = QR_MALLOC((s->ntriangles + 1) * sizeof *hash);
+    uint64_t *held = qrU_calloc(cap, sizeof *held);  /* the slot's hash, 0: free */
+    int32_t *slot = QR_MALLOC(cap * sizeof *slot);
+    long count = -1;
+    if (!hash || !held || !slot) goto done;
+    Hashes x = {s, hash};
+    qrU_parallel(qrU_cpus(), s->ntriangles, corner_hashes, &x);
+    count = 0;
     *ndegenerate = 0;
     ex[0] = ex[1] = -1;
     for (size_t t = 0; t < s->ntriangles; t++) {
-        double c[9], d[9], nrm[3];
-        const int32_t *v = s->triangles[t].v;
-        if (qrU_unit_normal(s->vertices[v[0]], s->vertices[v[1]],
-                            s->vertices[v[2]], nrm) == 0) {
+        uint64_t h = hash[t];
+        if (!h) {
             ++*ndegenerate;
-            continue;  /* never hit, never left */
-        }
-        sorted_corners(s, t, c);
-        size_t k = (size_t)qrU_hash(c, sizeof c) & (cap - 1);
-        for (; slot[k]; k = (k + 1) & (cap - 1)) {
-            sorted_corners(s, (size_t)slot[k] - 1, d);
-            if (!memcmp(c, d, sizeof c)) break;
-        }
-        if (!slot[k]) {
-            slot[k] = (int32_t)t + 1;
             continue;
         }
-        int32_t first = slot[k] - 1;
+        double c[9], d[9];
+        size_t k = (size_t)h & (cap - 1);
+        int twin = 0;
+        for (; held[k]; k = (k + 1) & (cap - 1))
+            if (held[k] == h) {
+                sorted_corners(s, t, c);
+                sorted_corners(s, (size_t)slot[k], d);
+                if ((twin = !memcmp(c, d, sizeof c))) break;
+            }
+        if (!twin) {
+            held[k] = h;
+            slot[k] = (int32_t)t;
+            continue;
+        }
         count++;
         if (ex[0] < 0) {
-            ex[0] = first;
+            ex[0] = slot[k];
             ex[1] = (int32_t)t;
         }
     }
+done:
+    QR_FREE(hash);
+    QR_FREE(held);
     QR_FREE(slot);
     return count;
 }

@@ -7,7 +7,7 @@
    host chose, so that the bytes depend on the solution alone; read back
    (qr_solution_load) into a qr_Solution whose elements have no corners,
    for qmcrad diff. */
-/* pthreads, sysconf: POSIX, not C11. */
+/* pthreads: POSIX, not C11. */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
@@ -16,7 +16,6 @@
 #include <pthread.h>
 #include <stdio.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "qr_internal.h"
 
@@ -113,8 +112,7 @@ static void *format_rows(void *arg)
    0, or -1 (out of memory). */
 static int write_rows(const qr_Solution *sol, FILE *f, int v2)
 {
-    long online = sysconf(_SC_NPROCESSORS_ONLN);
-    int nt = online < 1 ? 1 : online > THREADS ? THREADS : (int)online, rc = 0;
+    int nt = qrU_cpus() < THREADS ? qrU_cpus() : THREADS, rc = 0;
     Chunk c[THREADS];
     memset(c, 0, sizeof c);
     for (size_t at = 0; at < sol->nelements && rc == 0;) {

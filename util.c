@@ -261,6 +261,12 @@ static void *run_part(void *arg)
     return NULL;
 }
 
+int qrU_cpus(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 64 ? 64 : (int)n;
+}
+
 void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
                   void *ud)
 {
