@@ -9,15 +9,17 @@
 # (D1 and LL as the host reports them), not the hardware's.
 set -e
 rays=${RAYS:-20000}
+bench=${BENCH:-./bench/bench}    # another build of the bench to count
+casters=${CASTERS:-"qrB_intersect rtcIntersect1"}
 out=${TMPDIR:-/tmp}/qmcrad-counters.$$
 mkdir -p "$out"
 trap 'rm -rf "$out"' EXIT
 printf '%-11s %-7s %-8s %9s %9s %9s %9s %9s\n' scene rays caster instr D1-miss LL-miss br-miss branches
 for scene in cornell room1e6 conference; do
     for kind in 0 1 2; do
-        for fn in qrB_intersect rtcIntersect1; do
+        for fn in $casters; do
             valgrind --tool=callgrind --callgrind-out-file="$out/cg" --toggle-collect=$fn \
-                --cache-sim=yes --branch-sim=yes ./bench/bench --rays "$rays" --cast $kind \
+                --cache-sim=yes --branch-sim=yes "$bench" --rays "$rays" --cast $kind \
                 scenes/conference-lit.obj $scene > "$out/stdout" 2> "$out/stderr"
             calls=$(sed -n "s/.*calls qrB_intersect \([0-9]*\) rtcIntersect1 \([0-9]*\).*/\1 \2/p" "$out/stdout")
             n=$(echo $calls | cut -d' ' -f$([ $fn = qrB_intersect ] && echo 1 || echo 2))
