@@ -19,12 +19,15 @@
 
 /* ---- Reading ---------------------------------------------------------------- */
 
+static int eisel_lemire(uint64_t m, int k, double *v);
+
 int qrU_decimal(const char *s, double *x)
 {
     /* Clinger's fast path: at most 15 significant digits m (below 2^53,
        exact in a double) and a power of ten 10^k with |k| <= 22 (exact
        too), so that m * 10^k or m / 10^-k is one correctly rounded
-       operation: strtod's result, bit for bit. */
+       operation: strtod's result, bit for bit. Up to 19 digits, or a
+       power beyond: eisel_lemire. */
     static const double ten[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
                                    1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
                                    1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
@@ -39,7 +42,7 @@ int qrU_decimal(const char *s, double *x)
                 after += point;
                 continue;
             }
-            if (++digits > 15) return -1;
+            if (++digits > 19) return -1;  /* m < 10^19 < 2^64 */
             m = 10 * m + (uint64_t)(*p - '0');
             after += point;
         } else if (*p == '.' && !point) {
@@ -61,8 +64,10 @@ int qrU_decimal(const char *s, double *x)
     }
     if (*p) return -1;
     int k = e - after;
-    if (k < -22 || k > 22) return m == 0 ? (*x = neg ? -0.0 : 0.0, 0) : -1;
-    double v = k >= 0 ? (double)m * ten[k] : (double)m / ten[-k];
+    double v;
+    if (m == 0) v = 0;
+    else if (digits <= 15 && k >= -22 && k <= 22) v = k >= 0 ? (double)m * ten[k] : (double)m / ten[-k];
+    else if (eisel_lemire(m, k, &v)) return -1;
     *x = neg ? -v : v;
     return 0;
 }
@@ -169,8 +174,6 @@ static void make_powers(void)
     }
 }
 
-/* ---- Writing ---------------------------------------------------------------- */
-
 /* a b as hi 2^64 + lo, exactly, in 32-bit pieces. */
 static void mul64(uint64_t a, uint64_t b, uint64_t *hi, uint64_t *lo)
 {
@@ -180,6 +183,45 @@ static void mul64(uint64_t a, uint64_t b, uint64_t *hi, uint64_t *lo)
     *lo = (mid << 32) | (p00 & 0xffffffffu);
     *hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
 }
+
+/* m 10^k correctly rounded (to nearest, ties to even) into *v, m > 0,
+   where one 64 x 64-bit product decides it (Eisel and Lemire's way, with
+   a 64-bit power): 0, or -1 for strtod (a possible tie or carry, a power
+   outside the table, a result that is not a normal double).
+
+   M = m 2^z has its top bit set, 10^k = c 2^f (1 + d) with 0 <= d < 2^-63,
+   so m 10^k = T 2^(f - z) with T in [P, P + M), P = M c: the error is
+   below 2^64, in P's low word, and moves P's high word hi by at most one.
+   The 53 bits of the result and the rounding bit are the top 54 of hi;
+   the sh bits below them decide, unless they are all ones (a carry could
+   reach the rounding bit) or, with the rounding bit set, all zero (T
+   could be exactly half way). */
+static int eisel_lemire(uint64_t m, int k, double *v)
+{
+    if (k < P_MIN || k > P_MAX) return -1;
+    pthread_once(&pow_once, make_powers);
+    int z = 0;
+    while (!(m >> 63)) {
+        m <<= 1;
+        z++;
+    }
+    uint64_t hi, lo;
+    mul64(m, pow_c[k - P_MIN], &hi, &lo);
+    int sh = hi >> 63 ? 10 : 9;
+    uint64_t low = hi & ((1ull << sh) - 1), top = hi >> sh;  /* top: 54 bits */
+    if (low == (1ull << sh) - 1 || ((top & 1) && low == 0)) return -1;
+    uint64_t mant = (top >> 1) + (top & 1);  /* up, if the rounding bit is set */
+    int e2 = 64 + sh + 1 + pow_f[k - P_MIN] - z;
+    if (mant >> 53) {  /* rounded up to 2^53 */
+        mant >>= 1;
+        e2++;
+    }
+    if (e2 < -1074 || e2 > 971) return -1;  /* not normal, or not finite */
+    *v = ldexp((double)mant, e2);
+    return 0;
+}
+
+/* ---- Writing ---------------------------------------------------------------- */
 
 /* The nine significant digits of |x| = M 2^e (M with its top bit set) at
    the decimal exponent *E: D = round(|x| 10^(8 - E)) in [10^8, 10^9),

@@ -179,9 +179,11 @@ char *qrU_sum_format(qr_Sum s, char buf[40]);
 const char *qrU_sum_scan(const char *p, qr_Sum *s);
 
 /* The whole NUL-terminated decimal s ([+-]digits[.digits][e[+-]digits])
-   as strtod would read it, bit for bit, where that is one exact step
-   (at most 15 significant digits, a power of ten within 10^+-22): 0 and
-   *x; -1 for anything else, for strtod to read. */
+   as strtod would read it, bit for bit, where a short exact computation
+   decides it (decimal.c: at most 15 significant digits and a power of ten
+   within 10^+-22, one correctly rounded operation; else up to 19 digits,
+   one 64-bit product whose bits decide the rounding): 0 and *x; -1 for
+   anything else (more digits, a near tie, a subnormal), for strtod. */
 int qrU_decimal(const char *s, double *x);
 
 /* x as printf's "%.9g" writes it in the "C" locale, NUL-terminated, into

@@ -3554,7 +3554,9 @@ static void test_out_of_memory(void)
    for bit wherever it answers, and answers for the common numbers: random
    strings of 1 to 20 digits, a point anywhere, exponents -40 .. 40, signs,
    leading and trailing zeros (10^6 of them, 2 * 10^5 under the
-   sanitizers), and the hard cases by hand: halfway points between
+   sanitizers); 16 to 19 digits with exponents -350 .. 350, %.17g of
+   random doubles and the decimals next to the midpoints between doubles
+   (3 * 10^5, 6 * 10^4); and the hard cases by hand: halfway points between
    doubles, 2^53 + 1, the smallest normal, -0, forms strtod reads but the
    fast path leaves to it. */
 static void test_decimal(void)
@@ -3598,6 +3600,39 @@ static void test_decimal(void)
         slow = strtod(buf, &end);
         if (*end || memcmp(&fast, &slow, sizeof fast)) {
             if (bad < 5) printf("decimal: '%s' fast %.17g strtod %.17g\n", buf, fast, slow);
+            bad++;
+        }
+    }
+    /* Eisel-Lemire's domain: 16 to 19 digits, any exponent; every double's
+       shortest round trip (%.17g); the decimal near the midpoint between a
+       double and the next (in long double, where it holds it exactly), the
+       hardest for rounding. */
+    int m = quick ? 60000 : 300000;
+    for (int k = 0; k < m; k++) {
+        char buf[64];
+        uint64_t bits = (uint64_t)(rnd() * 0x1p53) << 11 ^ (uint64_t)(rnd() * 0x1p53);
+        double x;
+        memcpy(&x, &bits, sizeof x);
+        if (!isfinite(x) || x == 0) x = 1.5;
+        if (k % 3 == 0) {
+            int at = 0, nd = 16 + (int)(rnd() * 4);
+            for (int d = 0; d < nd; d++)
+                buf[at++] = (char)('0' + (d == 0 ? 1 + (int)(rnd() * 9) : (int)(rnd() * 10)));
+            snprintf(buf + at, sizeof buf - (size_t)at, "e%d", (int)(rnd() * 700) - 350);
+        } else if (k % 3 == 1) {
+            snprintf(buf, sizeof buf, "%.17g", x);
+        } else {
+            long double mid = ((long double)x + (long double)nextafter(x, INFINITY)) / 2;
+            snprintf(buf, sizeof buf, "%.*Lg", 17 + (int)(rnd() * 5), mid);
+        }
+        double fast, slow;
+        char *end;
+        total++;
+        if (qrU_decimal(buf, &fast) != 0) continue;
+        answered++;
+        slow = strtod(buf, &end);
+        if (*end || memcmp(&fast, &slow, sizeof fast)) {
+            if (bad < 5) printf("decimal: '%s' fast %a strtod %a\n", buf, fast, slow);
             bad++;
         }
     }
