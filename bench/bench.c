@@ -270,14 +270,15 @@ int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
 
 static BenchRays *recording;  /* set only around a walk on one thread */
 static size_t record_cap;
-static uint64_t wrapped_calls;  /* the library's own calls (--cast: callgrind) */
+static int count_calls;         /* --cast only, on one thread: */
+static uint64_t wrapped_calls;  /* the library's own calls (callgrind's divisor) */
 
 int __wrap_qrB_intersect(const qrB_Bvh *bvh, const double o[3],
                             const double d[3], double tmax, int32_t skip,
                             qrB_Hit *hit)
 {
     BenchRays *r = recording;
-    wrapped_calls++;  /* racy on several threads: read after one-thread runs */
+    if (count_calls) wrapped_calls++;  /* never on threads: a shared line */
     if (r && r->n < record_cap) {
         memcpy(r->o[r->n], o, sizeof r->o[0]);
         memcpy(r->d[r->n], d, sizeof r->d[0]);
@@ -459,6 +460,7 @@ static void cast_scene(qr_Scene *s, int kind, size_t nrays, uint64_t paths)
         return;
     }
     wrapped_calls = 0;
+    count_calls = 1;
     if (rays_of(s, kind, nrays, paths, &r) == 0) {
         Slice sl = {&bvh, &r, 0, r.n, 0};
         cast_slice(&sl);
