@@ -172,14 +172,14 @@ bench/counts: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
 	    $(LDLIBS) $(EMBREE) -Wl,--wrap=qrB_intersect
 
 # The conference room of figure 6 is read from scenes/ (gzipped, lit by
-# scenes/conference-lit.obj's panels). About 6 minutes.
+# scenes/conference-lit.obj's panels). About 3 minutes.
 bench: bench/bench bench/counts qmcrad
 	./bench/bench scenes/conference-lit.obj
 	./bench/counts --rays 200000 scenes/conference-lit.obj
 
 # Instructions, cache and branch misses per ray, qmcrad against Embree,
 # counted by valgrind's callgrind where perf has no counters (docs/
-# PERFORMANCE.md, "Where the caster's time goes"). About 10 minutes.
+# PERFORMANCE.md, "Where the caster's time goes"). About 25 minutes.
 counters: bench/bench
 	sh tools/counters.sh
 
