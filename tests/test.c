@@ -8,6 +8,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <locale.h>
+#include <pthread.h>
 #include <math.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -3647,7 +3648,73 @@ static void test_decimal(void)
    (every exponent), subnormals, the magnitudes of tables (10^-12 ..
    10^12), exact ties of the ninth digit (r 2^-j with r odd has ten digits
    ending in 5; integers 10 D + 5 times 10^k), the doubles either side of
-   those ties and of the powers of ten, and the extremes by hand. */
+   those ties and of the powers of ten, and the extremes by hand. Case k
+   is a function of k alone (its own generator), so the cases are cut
+   over two threads: the whole suite runs this last, when the sanitizer
+   run beside it has left a core free. */
+static uint64_t g9_next(uint64_t *s)  /* splitmix64 */
+{
+    uint64_t z = (*s += 0x9e3779b97f4a7c15ull);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return z ^ (z >> 31);
+}
+
+static double g9_unit(uint64_t *s)
+{
+    return (double)(g9_next(s) >> 11) * 0x1p-53;
+}
+
+/* Case k's double. */
+static double g9_case(long k)
+{
+    uint64_t st = (uint64_t)k, bits = g9_next(&st);
+    double x, r = g9_unit(&st);
+    if (k % 10 < 3) {  /* any bits but infinities and NaNs */
+        memcpy(&x, &bits, sizeof x);
+        if (!isfinite(x)) x = 0.75;
+    } else if (k % 10 == 3) {  /* subnormal */
+        bits &= 0x800fffffffffffffull;
+        memcpy(&x, &bits, sizeof x);
+    } else if (k % 10 < 6) {  /* a table's magnitudes */
+        x = pow(10, 24 * r - 12) * (1 + g9_unit(&st));
+    } else if (k % 10 < 8) {  /* a tie: r 2^-j, r odd, ten digits */
+        int j = 1 + (int)(30 * r);
+        double t = pow(10, 9 - j) * (1 + 9 * g9_unit(&st));
+        x = ldexp((double)((uint64_t)ldexp(t, j) | 1), -j);
+    } else if (k % 10 == 8) {  /* a tie: (10 D + 5) 10^k, exact below 2^53 */
+        uint64_t d = 100000000 + (uint64_t)(g9_unit(&st) * 900000000);
+        x = (double)((10 * d + 5) * (uint64_t)pow(10, (int)(r * 6)));
+    } else {  /* a neighbour of a tie or of a power of ten */
+        int j = 1 + (int)(30 * g9_unit(&st));
+        double t = pow(10, 9 - j) * (1 + 9 * g9_unit(&st));
+        x = r < 0.3 ? ldexp((double)((uint64_t)ldexp(t, j) | 1), -j)
+                    : pow(10, (int)(600 * g9_unit(&st)) - 300);
+        x = nextafter(x, r < 0.65 ? 0 : INFINITY);
+    }
+    return bits & 1 ? -x : x;
+}
+
+typedef struct G9Part {
+    long a, b, bad;
+} G9Part;
+
+static void *g9_part(void *arg)
+{
+    G9Part *p = arg;
+    for (long k = p->a; k < p->b; k++) {
+        char fast[64], slow[64];
+        double x = g9_case(k);
+        qrU_g9(x, fast);
+        snprintf(slow, sizeof slow, "%.9g", x);
+        if (strcmp(fast, slow)) {
+            if (p->bad < 5) printf("g9: %a '%s', printf '%s'\n", x, fast, slow);
+            p->bad++;
+        }
+    }
+    return NULL;
+}
+
 static void test_g9(void)
 {
     static const double hand[] = {
@@ -3656,8 +3723,8 @@ static void test_g9(void)
         2.2250738585072014e-308, 4.9406564584124654e-324, 123456789.0, 1234567890.0, 0.5,
         1e21, 1e22, 1e23, 2.5e-5, 3.0e-310, 1.0 / 3.0, 2.0 / 3.0};
     char fast[64], slow[64];
-    long bad = 0, total = 0;
-    for (size_t k = 0; k < sizeof hand / sizeof *hand; k++, total++) {
+    long bad = 0, total = sizeof hand / sizeof *hand;
+    for (size_t k = 0; k < sizeof hand / sizeof *hand; k++) {
         qrU_g9(hand[k], fast);
         snprintf(slow, sizeof slow, "%.9g", hand[k]);
         if (strcmp(fast, slow)) {
@@ -3666,39 +3733,14 @@ static void test_g9(void)
         }
     }
     long n = quick ? 1000000 : 10000000;
-    for (long k = 0; k < n; k++, total++) {
-        double x, r = rnd();
-        uint64_t bits = (uint64_t)(rnd() * 0x1p53) << 11 ^ (uint64_t)(rnd() * 0x1p53);
-        if (k % 10 < 3) {  /* any bits but infinities and NaNs */
-            memcpy(&x, &bits, sizeof x);
-            if (!isfinite(x)) x = 0.75;
-        } else if (k % 10 == 3) {  /* subnormal */
-            bits &= 0x800fffffffffffffull;
-            memcpy(&x, &bits, sizeof x);
-        } else if (k % 10 < 6) {  /* a table's magnitudes */
-            x = pow(10, 24 * r - 12) * (1 + rnd());
-        } else if (k % 10 < 8) {  /* a tie: r 2^-j, r odd, ten digits */
-            int j = 1 + (int)(30 * r);
-            double t = pow(10, 9 - j) * (1 + 9 * rnd());
-            x = ldexp((double)((uint64_t)ldexp(t, j) | 1), -j);
-        } else if (k % 10 == 8) {  /* a tie: (10 D + 5) 10^k, exact below 2^53 */
-            uint64_t d = 100000000 + (uint64_t)(rnd() * 900000000);
-            x = (double)((10 * d + 5) * (uint64_t)pow(10, (int)(r * 6)));
-        } else {  /* a neighbour of a tie or of a power of ten */
-            int j = 1 + (int)(30 * rnd());
-            double t = pow(10, 9 - j) * (1 + 9 * rnd());
-            x = r < 0.3 ? ldexp((double)((uint64_t)ldexp(t, j) | 1), -j)
-                        : pow(10, (int)(600 * rnd()) - 300);
-            x = nextafter(x, r < 0.65 ? 0 : INFINITY);
-        }
-        if (bits & 1) x = -x;
-        qrU_g9(x, fast);
-        snprintf(slow, sizeof slow, "%.9g", x);
-        if (strcmp(fast, slow)) {
-            if (bad < 5) printf("g9: %a '%s', printf '%s'\n", x, fast, slow);
-            bad++;
-        }
-    }
+    G9Part part[2] = {{0, n / 2, 0}, {n / 2, n, 0}};
+    pthread_t tid;
+    int started = pthread_create(&tid, NULL, g9_part, &part[1]) == 0;
+    g9_part(&part[0]);
+    if (started) pthread_join(tid, NULL);
+    else g9_part(&part[1]);
+    bad += part[0].bad + part[1].bad;
+    total += n;
     CHECK(bad == 0, "g9: %ld of %ld doubles not printf's %%.9g", bad, total);
     printf("g9: %ld doubles, printf's %%.9g bytes\n", total);
 }
@@ -5370,7 +5412,6 @@ int main(void)
         {"particles", test_particles},
         {"windows_names", test_windows_names},
         {"decimal", test_decimal},
-        {"g9", test_g9},
         {"parallel_table", test_parallel_table},
         {"default_camera", test_default_camera},
         {"display_mesh", test_display_mesh},
@@ -5396,6 +5437,7 @@ int main(void)
         {"linear_work", test_linear_work},
         {"finite_at_every_scale", test_finite_at_every_scale},
         {"coincident_surfaces", test_coincident_surfaces},
+        {"g9", test_g9},  /* last: on two threads (see there) */
     };
     int timing = getenv("QR_TEST_TIMES") != NULL;
     for (size_t k = 0; k < sizeof tests / sizeof tests[0]; k++) {
