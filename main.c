@@ -64,8 +64,9 @@ static const char *usage_text =
     "                    sqrt(800 A / N), A the scene's area, and printed)\n"
     "  --max-edge X      instead, cut each triangle until no element edge is\n"
     "                    longer than X scene units; 0: the triangles as they are\n"
-    "  -j T              threads (default: the online CPUs); the results are\n"
-    "                    the same bytes for every T\n"
+    "  -j T              threads of the BVH build and the walk (default: the\n"
+    "                    online CPUs; loading and writing the table use them\n"
+    "                    all); the results are the same bytes for every T\n"
     "\n"
     ;
 /* The rest of --help (a string of over 4095 bytes is past what C requires
