@@ -3560,6 +3560,22 @@ static void test_out_of_memory(void)
    (3 * 10^5, 6 * 10^4); and the hard cases by hand: halfway points between
    doubles, 2^53 + 1, the smallest normal, -0, forms strtod reads but the
    fast path leaves to it. */
+/* One string for test_decimal: counted, and where the fast path answers,
+   its answer against strtod's, bit for bit. */
+static void decimal_case(const char *buf, int *total, int *answered, int *bad)
+{
+    double fast, slow;
+    char *end;
+    ++*total;
+    if (qrU_decimal(buf, &fast) != 0) return;
+    ++*answered;
+    slow = strtod(buf, &end);
+    if (*end || memcmp(&fast, &slow, sizeof fast)) {
+        if (*bad < 5) printf("decimal: '%s' fast %a strtod %a\n", buf, fast, slow);
+        ++*bad;
+    }
+}
+
 static void test_decimal(void)
 {
     static const char *const hand[] = {
@@ -3593,16 +3609,7 @@ static void test_decimal(void)
         if (rnd() < 0.5) at += snprintf(buf + at, sizeof buf - (size_t)at, "e%d",
                                          (int)(rnd() * 81) - 40);
         buf[at] = 0;
-        double fast, slow;
-        char *end;
-        total++;
-        if (qrU_decimal(buf, &fast) != 0) continue;
-        answered++;
-        slow = strtod(buf, &end);
-        if (*end || memcmp(&fast, &slow, sizeof fast)) {
-            if (bad < 5) printf("decimal: '%s' fast %.17g strtod %.17g\n", buf, fast, slow);
-            bad++;
-        }
+        decimal_case(buf, &total, &answered, &bad);
     }
     /* Eisel-Lemire's domain: 16 to 19 digits, any exponent; every double's
        shortest round trip (%.17g); the decimal near the midpoint between a
@@ -3626,16 +3633,7 @@ static void test_decimal(void)
             long double mid = ((long double)x + (long double)nextafter(x, INFINITY)) / 2;
             snprintf(buf, sizeof buf, "%.*Lg", 17 + (int)(rnd() * 5), mid);
         }
-        double fast, slow;
-        char *end;
-        total++;
-        if (qrU_decimal(buf, &fast) != 0) continue;
-        answered++;
-        slow = strtod(buf, &end);
-        if (*end || memcmp(&fast, &slow, sizeof fast)) {
-            if (bad < 5) printf("decimal: '%s' fast %a strtod %a\n", buf, fast, slow);
-            bad++;
-        }
+        decimal_case(buf, &total, &answered, &bad);
     }
     CHECK(bad == 0 && answered > total / 3, "decimal fast path: %d of %d answers differ "
           "from strtod", bad, answered);
