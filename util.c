@@ -267,6 +267,8 @@ int qrU_cpus(void)
     return n < 1 ? 1 : n > 64 ? 64 : (int)n;
 }
 
+#define PARALLEL_MIN 16384  /* iterations below which a loop stays on one thread */
+
 void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
                   void *ud)
 {
@@ -275,7 +277,7 @@ void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t 
     pthread_t tid[MAX_PARTS];
     int started[MAX_PARTS] = {0};
     int k, parts = nthreads < 1 ? 1 : nthreads > MAX_PARTS ? MAX_PARTS : nthreads;
-    if ((size_t)parts > n) parts = n ? (int)n : 1;
+    if (n < PARALLEL_MIN) parts = 1;  /* a thread costs more than it saves */
     size_t q = n / (size_t)parts, r = n % (size_t)parts;  /* r k < 64^2 */
     for (k = 0; k < parts; k++)
         part[k] = (Part){fn, ud, q * (size_t)k + r * (size_t)k / (size_t)parts, 0};
