@@ -233,11 +233,10 @@ static void element_fixed(void *ud, size_t a, size_t b)
     }
 }
 
-/* The element rows from the sums, divided by divisor (N; previews: the
-   paths traced): their fixed part and phi, L on sol->threads threads, the
-   emitted power P0 in the triangles' order. */
-static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
-                          double divisor)
+/* What of the rows does not depend on the sums, once a run: the fixed
+   part (on sol->threads threads) and the emitted power P0, summed in the
+   triangles' order. */
+static void solution_fixed(qr_Solution *sol, const qrW_Walk *w)
 {
     const qr_Scene *s = w->scene;
     Fixed fixed = {sol, w};
@@ -256,6 +255,13 @@ static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *
             sol->emitted[c] += PI * w->area[t] * le;
         }
     }
+}
+
+/* The rows' phi and L from the sums, divided by divisor (N; previews: the
+   paths traced), on sol->threads threads; the rays and reflections. */
+static void solution_fill(qr_Solution *sol, const qrW_Walk *w, const qrW_Tally *sum,
+                          double divisor)
+{
     rows_from(sol, (const qr_Sum(*)[3])sum->phi, sum->escaped, sum->truncated,
               (const qr_Sum(*)[3])sum->level, sum->level ? QRW_LEVELS : 0, divisor,
               sol->threads);
@@ -764,6 +770,7 @@ static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
         goto done;
     }
     solution_header(sol, &w, nthreads);
+    solution_fixed(sol, &w);
     r.sum.keep = opt->keep_stops;
     for (int k = 0; k < nthreads; k++) r.wk[k].tally.keep = opt->keep_stops;
     r.lo = opt->shard_begin;
