@@ -731,8 +731,10 @@ typedef struct qrW_Tally {
     int deepest;             /* the most reflections of a path traced */
     int keep;                /* 1: keep the stops (qr_Options.keep_stops) */
     int nomem;               /* 1: a stop could not be kept */
-    int zero;                /* 1: every sum is 0 (init, clear; a move into
-                                it swaps the arrays) */
+    int zero;                /* 1: every sum is 0 (after init, clear or a
+                                move out of it; a path traced into it or a
+                                take clears it); a move into it swaps the
+                                arrays */
     qr_Stop *stops;          /* where paths stopped because of N, */
     size_t nstops, cap;      /* in the order traced */
 } qrW_Tally;

@@ -666,6 +666,7 @@ void qrW_tally_move(const qrW_Walk *w, qrW_Tally *to, qrW_Tally *from)
     sums_move(&to->truncated, &from->truncated, 1);
     to->rays += from->rays;
     from->rays = 0;
+    from->zero = 1;
     if (from->deepest > to->deepest) to->deepest = from->deepest;
     from->deepest = 0;
     to->nomem |= from->nomem;
@@ -681,6 +682,7 @@ static void sums_take(qr_Sum (*to)[3], const qr_Sum (*from)[3], size_t n)
 
 void qrW_tally_take(const qrW_Walk *w, qrW_Tally *to, const qrW_Tally *from)
 {
+    to->zero = 0;
     sums_take(to->phi, (const qr_Sum(*)[3])from->phi, w->nelements);
     sums_take(&to->escaped, (const qr_Sum(*)[3])&from->escaped, 1);
     sums_take(&to->truncated, (const qr_Sum(*)[3])&from->truncated, 1);
@@ -1046,6 +1048,7 @@ static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
     double prod = 1, n_paths = (double)w->opt->paths;  /* q_0 ... q_l, N */
     int32_t tri;
     int l = 0, seg = 0;
+    tally->zero = 0;  /* deposits follow */
     if (from) {
         /* A continuation: the particle as it arrived where N stopped it. */
         memcpy(power, from->power, sizeof power);
