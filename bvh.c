@@ -224,7 +224,7 @@ static double best_split(const Builder *B, size_t first, size_t n, int threads,
         scale[a] = extent > 0 ? (float)(BINS / extent) : 0;
         for (int k = 0; k < BINS; k++) box_empty(&bn.box[a][k]);
     }
-    qrU_parallel(n >= PAR_MIN ? threads : 1, n, fill_bins, &bn);
+    qrU_parallel(threads, n, fill_bins, &bn);  /* one thread for a small node */
     pthread_mutex_destroy(&bn.lock);
     const Box (*bins)[BINS] = (const Box(*)[BINS])bn.box;
     size_t (*count)[BINS] = bn.count;
@@ -327,8 +327,8 @@ static long build(Builder *B, size_t *next, size_t first, size_t n, int depth,
 
     int axis = 0, split = 0;
     /* Fewer subtrees than threads near the root: their binning on the rest. */
-    int threads = depth < 30 ? B->threads >> depth : 1;
-    double cost = best_split(B, first, n, threads > 1 ? threads : 1, cb, nb, &axis, &split);
+    double cost = best_split(B, first, n, depth < 30 ? B->threads >> depth : 1, cb, nb,
+                             &axis, &split);
     size_t nl;
     Box lb, lc, rb, rc;
     if (cost == DBL_MAX || depth >= MEDIAN_DEPTH) {
@@ -512,7 +512,6 @@ static void make_prims(void *ud, size_t a, size_t b)
 static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
-    double big = 0;
     B->s = s;
     bvh->vertices = (const double(*)[3])s->vertices;
     bvh->triangles = s->triangles;
@@ -525,11 +524,10 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     Prims pr = {B, 0, PTHREAD_MUTEX_INITIALIZER};
     qrU_parallel(B->threads, nt, make_prims, &pr);
     pthread_mutex_destroy(&pr.lock);
-    big = pr.big;
     for (size_t i = 0; i < nt; i++)  /* the triangles that can be hit, in order */
         if (B->prim[i].id != UINT32_MAX) B->prim[n++] = B->prim[i];
-    B->margin = (float)ldexp(big, -19);
-    bvh->big = big;
+    B->margin = (float)ldexp(pr.big, -19);
+    bvh->big = pr.big;
     if (n == 0) return 0;
     Box nb, cb;
     bounds(B, 0, n, &nb, &cb);
@@ -785,7 +783,7 @@ static unsigned live4(const qrB_Tri4 *q, int32_t skip)
 #endif
 }
 
-/* The blocks of a leaf: the pre-test, then the exact test where it passed. */
+/* The counting build's counts (qrB_Counts), nothing otherwise. */
 #ifdef QRB_COUNT
 _Thread_local qrB_Counts qrB_counts;
 #define COUNT(what) (qrB_counts.what++)
@@ -793,6 +791,7 @@ _Thread_local qrB_Counts qrB_counts;
 #define COUNT(what) ((void)0)
 #endif
 
+/* The blocks of a leaf: the pre-test, then the exact test where it passed. */
 static void leaf_test(const Ray *r, const qrB_Bvh *bvh, int32_t leaf,
                       int32_t skip, qrB_Hit *hit)
 {

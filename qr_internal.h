@@ -227,12 +227,12 @@ void qrU_aligned_free(void *p);
 /* The online CPUs, 1 .. 64. */
 int qrU_cpus(void);
 
-/* fn(ud, a, b) over [0, n) cut into nthreads (at most 64) consecutive
-   parts of near equal size, each on a thread of its own (the first on the
-   caller's; a part whose thread cannot start runs there too), all done on
-   return; below 16384 iterations, one call on the caller's thread. For
-   loops whose iterations are independent, so that the result is the same
-   for any nthreads. */
+/* fn(ud, a, b) over [0, n) cut into nthreads consecutive parts of near
+   equal size, each on a thread of its own (the first on the caller's; a
+   part whose thread cannot start runs there too), all done on return.
+   nthreads is taken as 1 below 1 and as 64 above it, and as 1 where n is
+   below 16384. For loops whose iterations are independent, so that the
+   result is the same for any nthreads. */
 void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
                   void *ud);
 

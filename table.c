@@ -112,7 +112,8 @@ static void *format_rows(void *arg)
    0, or -1 (out of memory). */
 static int write_rows(const qr_Solution *sol, FILE *f, int v2)
 {
-    int nt = qrU_cpus() < THREADS ? qrU_cpus() : THREADS, rc = 0;
+    int nt = qrU_cpus(), rc = 0;
+    if (nt > THREADS) nt = THREADS;
     Chunk c[THREADS];
     memset(c, 0, sizeof c);
     for (size_t at = 0; at < sol->nelements && rc == 0;) {
