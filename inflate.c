@@ -12,6 +12,11 @@
    input's end and every write by the output's bound, so a truncated or
    hostile stream ends in an error with a reason, never a read or write out
    of bounds. */
+/* pthread_once: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
+#include <pthread.h>
 #include <string.h>
 
 #include "qr_internal.h"
@@ -288,12 +293,16 @@ static int inflate_stream(Inflate *s)
     return 0;
 }
 
-uint32_t qrZ_crc32(uint32_t crc, const unsigned char *p, size_t n)
+/* t[0]: the byte-at-a-time table of the reflected polynomial; t[j]: a
+   byte followed by j zero bytes, so that eight bytes take one step of
+   eight lookups ("slicing by 8"), the same CRC. Made once (a PNG checks
+   every chunk). */
+static uint32_t crc_table[8][256];
+static pthread_once_t crc_once = PTHREAD_ONCE_INIT;
+
+static void make_crc_table(void)
 {
-    /* t[0]: the byte-at-a-time table of the reflected polynomial; t[j]: a
-       byte followed by j zero bytes, so that eight bytes take one step of
-       eight lookups ("slicing by 8"), the same CRC. */
-    uint32_t t[8][256];
+    uint32_t (*t)[256] = crc_table;
     for (uint32_t k = 0; k < 256; k++) {
         uint32_t c = k;
         for (int b = 0; b < 8; b++) c = c & 1 ? 0xedb88320u ^ (c >> 1) : c >> 1;
@@ -301,6 +310,12 @@ uint32_t qrZ_crc32(uint32_t crc, const unsigned char *p, size_t n)
     }
     for (int j = 1; j < 8; j++)
         for (int k = 0; k < 256; k++) t[j][k] = t[j - 1][k] >> 8 ^ t[0][t[j - 1][k] & 0xff];
+}
+
+uint32_t qrZ_crc32(uint32_t crc, const unsigned char *p, size_t n)
+{
+    pthread_once(&crc_once, make_crc_table);
+    const uint32_t (*t)[256] = (const uint32_t(*)[256])crc_table;
     crc = ~crc;
     for (; n >= 8; n -= 8, p += 8) {
         crc ^= p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
