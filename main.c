@@ -20,7 +20,7 @@
 
 static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
-    "       qmcrad diff [--tol X] [--sigma K] A.elements B.elements\n"
+    "       qmcrad diff [--tol X] [--alpha A | --sigma K] A.elements B.elements\n"
     "       qmcrad merge -o TABLE P1 P2 ... (partials of one solution: its table)\n"
     "       qmcrad trace --path I [-n N --seq ... --walk ... --subdiv ...] scene.obj\n"
     "                    (path I of an N-path solve, a JSON line a step)\n"
@@ -977,17 +977,30 @@ static int write_outputs(Cli *c, const qr_Solution *sol, double *stops)
 /* ---- qmcrad diff ---------------------------------------------------------- */
 
 static const char *diff_usage =
-    "usage: qmcrad diff [--tol X] [--sigma K] A.elements B.elements\n"
+    "usage: qmcrad diff [--tol X] [--alpha A | --sigma K] A.elements B.elements\n"
     "\n"
     "Compares two element tables of one scene, B the reference: the\n"
     "area-weighted relative L1 and RMS of the radiance L over every element\n"
     "and channel, and the largest relative error with its element and\n"
-    "channel. Where either table has error bars (--replicas, table v2): the\n"
-    "z-score of every element and channel, (L_A - L_B) over their combined\n"
-    "standard error, the worst, and how many exceed K (default 4).\n"
-    "Exit status: 0 if they agree (with error bars: no z beyond K; without:\n"
-    "the L1 norm at most X, default 0.01), 1 if not, 2 for bad usage or\n"
-    "tables that do not describe the same elements.\n";
+    "channel. Tables may be gzipped.\n"
+    "\n"
+    "Where either table has error bars (--replicas, table v2), each value is\n"
+    "tested: t = (L_A - L_B) over the combined standard error, on Student's\n"
+    "t with Welch-Satterthwaite degrees of freedom from the replica counts,\n"
+    "and so are the area-weighted totals sum A L (where both tables give\n"
+    "their se). The table is decided by Holm's step-down over all of them at\n"
+    "--alpha A (default 0.01): two independent correct runs are called\n"
+    "different at most a fraction A of the time, whatever the element count.\n"
+    "It prints the counts beyond 2, 3 and 4 standard errors beside those\n"
+    "expected if the tables agree, the smallest adjusted p-value and where.\n"
+    "Values with no error bar on a replicated side (no replica hit them) are\n"
+    "counted, not tested.\n"
+    "  --sigma K   decide instead by a plain cut: differ if any |t| > K (with\n"
+    "              thousands of values, a fixed K raises false alarms)\n"
+    "\n"
+    "Exit status: 0 if they agree (with error bars: as above; without: the\n"
+    "L1 norm at most X, default 0.01), 1 if not, 2 for bad usage or tables\n"
+    "that do not describe the same elements.\n";
 
 /* qmcrad merge -o TABLE P1 P2 ...: the table of the solution the partials
    are of; 0, 1 (a bad partial, a gap or overlap, a failed write) or 2. */
@@ -1020,11 +1033,48 @@ static int run_merge(int argc, char **argv)
     return rc == QR_OK ? 0 : 1;
 }
 
+/* What diff says of the error bars, and its decision: 0 agree, 1 differ. */
+static int diff_report(const qr_Difference *d, const qr_Solution *const s[2],
+                       double sigma, int plain)
+{
+    printf("  error bars: %d and %d replicas; Student's t, %.3g to %.3g degrees "
+           "of freedom\n", s[0]->replicas, s[1]->replicas,
+           d->tested ? d->dof_min : 0.0, d->tested ? d->dof_max : 0.0);
+    printf("  values tested:                %zu of %zu", d->tested, 3 * s[0]->nelements);
+    if (d->unhit)
+        printf(" (%zu not: no error bar where a replica table has L unequal, "
+               "hit by one run only)", d->unhit);
+    printf("\n  beyond 2, 3, 4 se:            %zu, %zu, %zu (expected if they agree: "
+           "%.3g, %.3g, %.3g)\n", d->observed[0], d->observed[1], d->observed[2],
+           d->expected[0], d->expected[1], d->expected[2]);
+    printf("  worst |t|:                    %.3g (element %zu, channel %c)\n",
+           d->worst_z, d->worst_z_element, "rgb"[d->worst_z_channel]);
+    if (d->have_totals)
+        printf("  t of the totals sum A L:      %.3g, %.3g, %.3g (r, g, b)\n",
+               d->total_t[0], d->total_t[1], d->total_t[2]);
+    if (d->min_is_total)
+        printf("  smallest adjusted p:          %.3g (the total, channel %c)\n",
+               d->min_adjusted, "rgb"[d->min_channel]);
+    else
+        printf("  smallest adjusted p:          %.3g (element %zu, channel %c)\n",
+               d->min_adjusted, d->min_element, "rgb"[d->min_channel]);
+    if (plain) {
+        int status = d->beyond > 0;
+        printf("%s: %zu of %zu values beyond %g sigma (a plain cut: --sigma)\n",
+               status ? "differ" : "agree", d->beyond, d->tested, sigma);
+        return status;
+    }
+    printf("%s: %zu of %zu hypotheses rejected at alpha %g (Holm)\n",
+           d->differ ? "differ" : "agree", d->rejected,
+           d->tested + (d->have_totals ? 3 : 0), d->alpha);
+    return d->differ;
+}
+
 static int run_diff(int argc, char **argv)
 {
-    double tol = 0.01, sigma = 4;
+    double tol = 0.01, sigma = 4, alpha = 0.01;
     const char *file[2] = {NULL, NULL};
-    int nfiles = 0;
+    int nfiles = 0, plain = 0, have_alpha = 0;
     for (int i = 2; i < argc; i++) {
         if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
             fputs(diff_usage, stdout);
@@ -1035,23 +1085,32 @@ static int run_diff(int argc, char **argv)
         } else if (!strcmp(argv[i], "--sigma")) {
             if (i + 1 >= argc || parse_real(argv[++i], &sigma) || !(sigma > 0))
                 return usage_error("diff: --sigma takes a number > 0%s", "");
-        } else if (nfiles < 2 && argv[i][0]) {
+            plain = 1;
+        } else if (!strcmp(argv[i], "--alpha")) {
+            if (i + 1 >= argc || parse_real(argv[++i], &alpha) || !(alpha > 0 && alpha < 1))
+                return usage_error("diff: --alpha takes a number in (0, 1)%s", "");
+            have_alpha = 1;
+        } else if (nfiles < 2 && argv[i][0] && argv[i][0] != '-') {
             file[nfiles++] = argv[i];
         } else {
-            return usage_error("diff: '%s': two tables, and --tol X", argv[i]);
+            return usage_error("diff: '%s': two tables, and --tol, --alpha or --sigma",
+                               argv[i]);
         }
     }
     if (nfiles != 2) return usage_error("diff: two tables needed%s", "");
+    if (plain && have_alpha)
+        return usage_error("diff: --alpha (Holm's test) or --sigma (a plain cut), "
+                           "not both%s", "");
     qr_Solution *s[2] = {NULL, NULL};
     qr_Error err;
     qr_Difference d;
     int status = 2;
     for (int k = 0; k < 2; k++)
         if (qr_solution_load(&s[k], file[k], &err) != QR_OK) {
-            fprintf(stderr, "%s\n", err.message);
+            fprintf(stderr, "qmcrad diff: %s\n", err.message);
             goto done;
         }
-    if (qr_solution_compare(s[0], s[1], sigma, &d, &err) != QR_OK) {
+    if (qr_solution_compare_at(s[0], s[1], sigma, alpha, &d, &err) != QR_OK) {
         fprintf(stderr, "qmcrad diff: %s and %s: %s\n", file[0], file[1],
                 err.message);
         goto done;
@@ -1064,11 +1123,7 @@ static int run_diff(int argc, char **argv)
     if (d.zero_mismatch)
         printf("  elements black in B, not in A: %zu\n", d.zero_mismatch);
     if (d.have_se) {
-        printf("  worst z-score:                %.3g (element %zu, channel %c)\n",
-               d.worst_z, d.worst_z_element, "rgb"[d.worst_z_channel]);
-        status = d.beyond > 0;
-        printf("%s: %zu of %zu values beyond %g sigma\n", status ? "differ" : "agree",
-               d.beyond, 3 * s[0]->nelements, sigma);
+        status = diff_report(&d, (const qr_Solution *const *)s, sigma, plain);
     } else {
         status = d.l1 <= tol ? 0 : 1;
         printf("%s: L1 %.3g %s --tol %g\n", status ? "differ" : "agree", d.l1,

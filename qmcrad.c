@@ -862,7 +862,8 @@ static int overall_progress(void *ud, uint64_t done, uint64_t total)
    with the seeds seed .. seed + R - 1. The solution is their mean weighted
    by N_r / N (so it is a solution of N paths); se_L is the standard error
    of that mean, sqrt(sum_r (L_r - mean_r L_r)^2 / (R (R - 1))), the
-   replicas taken as equal (their N_r differ by one path at most). */
+   replicas taken as equal (their N_r differ by one path at most); the
+   same for the area-weighted total sum_k A_k L_k (se_area_L). */
 static int solve_replicas(qr_Solution **out, const qr_Scene *s,
                           const qr_Options *opt, qr_Error *err)
 {
@@ -870,6 +871,7 @@ static int solve_replicas(qr_Solution **out, const qr_Scene *s,
     uint64_t n = opt->paths;
     qr_Solution *sum = NULL;
     double (*mean)[3] = NULL, (*m2)[3] = NULL;
+    double tmean[3] = {0, 0, 0}, tm2[3] = {0, 0, 0};  /* sum_k A_k L_k */
     Overall overall = {opt, 0};
     for (int r = 0; r < R && rc == QR_OK; r++) {
         qr_Options o = *opt;
@@ -911,6 +913,15 @@ static int solve_replicas(qr_Solution **out, const qr_Scene *s,
                 sum->truncated[c] += w * one->truncated[c];
             }
         }
+        double total[3] = {0, 0, 0};
+        for (size_t e = 0; e < one->nelements; e++)
+            for (int c = 0; c < 3; c++)
+                total[c] += one->elements[e].area * one->elements[e].L[c];
+        for (int c = 0; c < 3; c++) {
+            double delta = total[c] - tmean[c];
+            tmean[c] += delta / (r + 1);
+            tm2[c] += delta * (total[c] - tmean[c]);
+        }
         for (size_t e = 0; e < one->nelements; e++)
             for (int c = 0; c < 3; c++) {
                 qr_Element *x = &sum->elements[e];
@@ -930,6 +941,12 @@ static int solve_replicas(qr_Solution **out, const qr_Scene *s,
                 x->L[c] = radiance(x, c);  /* on the mean phi */
                 x->se_L[c] = sqrt(m2[e][c] / ((double)R * (R - 1)));
             }
+        for (int c = 0; c < 3; c++) {  /* on the mean L, as the rows' sum */
+            sum->area_L[c] = 0;
+            for (size_t e = 0; e < sum->nelements; e++)
+                sum->area_L[c] += sum->elements[e].area * sum->elements[e].L[c];
+            sum->se_area_L[c] = sqrt(tm2[c] / ((double)R * (R - 1)));
+        }
         sum->paths = n;
         sum->seed = opt->seed;
         sum->replicas = R;

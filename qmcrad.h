@@ -375,6 +375,11 @@ struct qr_Solution {
     double build_seconds;    /* the BVH */
     double trace_seconds;    /* the walk alone */
     int replicas;            /* 1, or R: the mean of R solves, with se_L */
+    double area_L[3];        /* sum_k A_k L_k of the replicas' mean, and */
+    double se_area_L[3];     /* its standard error over the replicas (one
+                                number whose se needs no covariances: what
+                                qmcrad diff tests a shift of every L by);
+                                0 for one solve */
     /* What a partial keeps (qr_partial_save, qmcrad merge): the integer
        power sums, phi = sum 2^sum_exp / N; NULL for replicas. Rows: one
        per element, then escaped, truncated, and nlevels more (the paper's
@@ -511,23 +516,57 @@ QR_API int qr_solution_parse(qr_Solution **out, const char *name,
    relative to B, sum_k A_k sum_c |L_a - L_b| / sum_k A_k sum_c |L_b| and
    the same in squares; max the largest |L_a - L_b| / |L_b| (L_b != 0), at
    element max_element, channel max_channel; zero_mismatch the elements
-   where L_b = 0 and L_a is not. Where either has error bars (se_L):
-   z = (L_a - L_b) / sqrt(se_a^2 + se_b^2) per element and channel, the
-   largest |z| and where, and how many exceed sigma (a difference where both
-   se are 0 counts as beyond). */
+   where L_b = 0 and L_a is not.
+   Where either has error bars (replicas >= 2, se_L), every element and
+   channel is a test of "the two are estimates of one value": t = (L_a -
+   L_b) / sqrt(se_a^2 + se_b^2), two-sided p from Student's t with the
+   Welch-Satterthwaite degrees of freedom of the replica counts. Only where
+   every replicated table has se > 0: a value with se 0 on a replicated side
+   (no replica hit it) and unequal L is counted in unhit, not tested. The
+   area-weighted totals area_L are three more tests where both tables
+   carry their se (se_area_L). The family is decided by Holm's step-down
+   at alpha, weighted: the totals 1/6 of alpha each (if present), the
+   values the rest equally, so that two independent correct runs are
+   called different with probability at most alpha, whatever the count.
+   beyond counts |t| > sigma: the plain per-value cut. */
 typedef struct qr_Difference {
     double l1, rms, max;
     size_t max_element;
     int max_channel;
     size_t zero_mismatch;
     int have_se;
-    double worst_z;
+    double worst_z;          /* the largest |t| of a value, and where */
     size_t worst_z_element;
     int worst_z_channel;
-    size_t beyond;
+    size_t beyond;           /* values with |t| > sigma */
+    size_t tested;           /* values tested (se > 0 where replicated) */
+    size_t unhit;            /* values with se 0 on a replicated side and
+                                unequal L: hit by one run only, not tested */
+    double dof_min, dof_max; /* the values' degrees of freedom */
+    size_t observed[3];      /* values with |t| beyond 2, 3 and 4 */
+    double expected[3];      /* the same expected if the tables agree:
+                                sum of P(|T_nu| > k) over the values */
+    int have_totals;         /* both have se_area_L (or one, one solve) */
+    double total_t[3];       /* t of the area-weighted totals, per channel */
+    double alpha;
+    double min_adjusted;     /* the family's smallest adjusted p-value */
+    int min_is_total;        /* 1: it is a total's (channel min_channel) */
+    size_t min_element;
+    int min_channel;
+    size_t rejected;         /* hypotheses Holm rejects at alpha */
+    int differ;              /* rejected > 0 */
 } qr_Difference;
+/* qr_solution_compare at alpha = 0.01. */
 QR_API int qr_solution_compare(const qr_Solution *a, const qr_Solution *b,
                                double sigma, qr_Difference *d, qr_Error *err);
+/* The same at the family-wise false-alarm rate alpha, in (0, 1). */
+QR_API int qr_solution_compare_at(const qr_Solution *a, const qr_Solution *b,
+                                  double sigma, double alpha, qr_Difference *d,
+                                  qr_Error *err);
+/* Two-sided p-value of Student's t with nu > 0 degrees of freedom,
+   P(|T| >= |t|), by the regularized incomplete beta I_x(nu/2, 1/2),
+   x = nu / (nu + t^2); relative error about 1e-13 down to 1e-300. */
+QR_API double qr_student_p(double t, double nu);
 
 /* ---- Images ------------------------------------------------------------ */
 

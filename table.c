@@ -171,6 +171,13 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "\n# truncated:");
     put3(f, sol->truncated);
     fputc('\n', f);
+    if (v2) {
+        fprintf(f, "# area_L:");
+        put3(f, sol->area_L);
+        fprintf(f, "\n# se_area_L:");
+        put3(f, sol->se_area_L);
+        fputc('\n', f);
+    }
     fprintf(f, "# growth: %.9g\n", sol->growth);
     fprintf(f, "# power_unit: %.9g\n", sol->unit);
     fprintf(f, "# index tri area Le_r Le_g Le_b rho_r rho_g rho_b "
@@ -252,6 +259,10 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
         if (numbers(v, x, 1)) return bad(r, "bad number");
         *(KEY("# rho_bar") ? &sol->rho_bar : KEY("# growth") ? &sol->growth
                                                              : &sol->unit) = x[0];
+    } else if (KEY("# area_L") || KEY("# se_area_L")) {
+        if (numbers(v, x, 3) || (KEY("# se_area_L") && !(x[0] >= 0 && x[1] >= 0 && x[2] >= 0)))
+            return bad(r, "bad area_L");
+        memcpy(KEY("# area_L") ? sol->area_L : sol->se_area_L, x, sizeof x);
     } else if (KEY("# emitted") || KEY("# escaped") || KEY("# truncated")) {
         if (numbers(v, x, 3)) return bad(r, "bad power");
         memcpy(KEY("# emitted") ? sol->emitted : KEY("# escaped") ? sol->escaped
@@ -297,6 +308,7 @@ static int rows(Reader *r, qr_Solution *sol, int v2, char *line, size_t cap)
             e->phi[c] = x[9 + c];
             e->L[c] = x[12 + c];
             e->se_L[c] = v2 ? x[15 + c] : 0;
+            if (e->se_L[c] < 0) return bad(r, "a negative standard error");
         }
     }
     while (next_line(r, line, cap))

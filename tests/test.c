@@ -4631,6 +4631,117 @@ static void test_diff(void)
     qr_scene_free(s);
 }
 
+/* Student's t: closed forms for 1 and 2 degrees of freedom (Cauchy:
+   p = 2 atan(1/t) / pi; nu = 2: p = 1 - t / sqrt(2 + t^2)), the printed
+   tables' quantiles for nu = 30, and for nu = 7.5 the density integrated
+   by Simpson's rule (10^5 intervals of the substitution t = tan u). */
+static void test_student_t(void)
+{
+    double worst = 0;
+    for (double t = 0.01; t < 1e6; t *= 1.7) {
+        double e1 = 2 * atan(1 / t) / PI, e2 = 2 / (sqrt(2 + t * t) * (sqrt(2 + t * t) + t));
+        worst = fmax(worst, fabs(qr_student_p(t, 1) / e1 - 1));
+        worst = fmax(worst, fabs(qr_student_p(-t, 2) / e2 - 1));
+    }
+    CHECK(worst < 1e-13, "Student's t, nu = 1 and 2: relative error %g", worst);
+    static const double q30[3][2] = {{2.042272456, 0.05}, {2.749995654, 0.01},
+                                     {3.645958635, 0.001}};
+    for (int k = 0; k < 3; k++)
+        CHECK(fabs(qr_student_p(q30[k][0], 30) / q30[k][1] - 1) < 1e-7,
+              "t(30) at %g: p %.10g, not %g", q30[k][0], qr_student_p(q30[k][0], 30),
+              q30[k][1]);
+    double nu = 7.5, c = exp(lgamma((nu + 1) / 2) - lgamma(nu / 2)) / sqrt(nu * PI);
+    double bad = 0;
+    for (double t = 0.5; t <= 8; t += 2.5) {
+        /* P(|T| > t) = 2 int_{atan t}^{pi/2} f(tan u) / cos^2 u du */
+        int n = 100000;
+        double a = atan(t), h = (PI / 2 - a) / n, sum = 0;
+        for (int i = 0; i <= n; i++) {
+            double u = a + i * h, x = tan(u), cu = cos(u);
+            double f = i == n ? 0 : c * pow(1 + x * x / nu, -(nu + 1) / 2) / (cu * cu);
+            sum += f * (i == 0 || i == n ? 1 : i % 2 ? 4 : 2);
+        }
+        double p = 2 * sum * h / 3;
+        bad = fmax(bad, fabs(qr_student_p(t, nu) / p - 1));
+    }
+    CHECK(bad < 1e-9, "t(7.5) against Simpson: relative error %g", bad);
+    CHECK(qr_student_p(0, 5) == 1 && qr_student_p(INFINITY, 5) == 0 &&
+          isnan(qr_student_p(1, 0)), "Student's t at 0, infinity, nu 0");
+}
+
+/* qmcrad diff's test has the false-alarm rate it states: 20 pairs of
+   independent replicated runs of the Cornell box (R = 16, N = 32000; 4
+   pairs under the sanitizers), none called different at alpha = 0.01
+   (each pair at most 1 %: seeds fixed, so the count is fixed too); one
+   value moved by 10 standard errors of the difference is caught; so is a shift of
+   every L by 1 % at N = 2*10^5, which no single value shows (each
+   element's se is a few %), by the area-weighted totals. */
+static void test_diff_calibrated(void)
+{
+    qr_Scene *s;
+    qr_Error err;
+    if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.replicas = 16;
+    opt.paths = 32000;
+    int pairs = quick ? 4 : 20, flagged = 0, caught = 0, tried = 0;
+    double worst_p = 1;
+    for (int k = 0; k < pairs; k++) {
+        opt.seed = 500000 + 32 * (uint64_t)k;
+        qr_Solution *a = solved(s, &opt, "diff pair a");
+        opt.seed += 16;
+        qr_Solution *b = solved(s, &opt, "diff pair b");
+        qr_Difference d;
+        if (!a || !b || qr_solution_compare(a, b, 4, &d, &err) != QR_OK) {
+            CHECK(0, "diff pair %d", k);
+        } else {
+            flagged += d.differ;
+            worst_p = fmin(worst_p, d.min_adjusted);
+            /* The first value of both se > 0 and nu >= 25 after element
+               100 + k, moved by 10 standard errors of the difference. */
+            for (size_t e = 100 + (size_t)k; e < a->nelements; e++) {
+                qr_Element *x = &a->elements[e];
+                const qr_Element *y = &b->elements[e];
+                double va = x->se_L[1] * x->se_L[1], vb = y->se_L[1] * y->se_L[1];
+                if (!(va > 0 && vb > 0) || (va + vb) * (va + vb) / (va * va / 15 + vb * vb / 15) < 25)
+                    continue;
+                x->L[1] = y->L[1] + 10 * sqrt(va + vb);
+                caught += qr_solution_compare(a, b, 4, &d, &err) == QR_OK && d.differ &&
+                          !d.min_is_total && d.min_element == e && d.min_channel == 1;
+                tried++;
+                break;
+            }
+        }
+        qr_solution_free(a);
+        qr_solution_free(b);
+    }
+    printf("diff: %d of %d pairs of independent runs called different at alpha "
+           "0.01 (smallest adjusted p %.3g); a value 10 se off caught %d of %d\n",
+           flagged, pairs, worst_p, caught, tried);
+    CHECK(flagged == 0, "diff: %d of %d independent pairs flagged", flagged, pairs);
+    CHECK(caught == tried && tried == pairs, "diff: 10 se caught %d of %d", caught, tried);
+
+    opt.paths = 200000;
+    opt.seed = 7000;
+    qr_Solution *a = solved(s, &opt, "diff shift a");
+    opt.seed = 7016;
+    qr_Solution *b = solved(s, &opt, "diff shift b");
+    qr_Difference d, d0;
+    if (a && b && qr_solution_compare(a, b, 4, &d0, &err) == QR_OK) {
+        for (size_t e = 0; e < a->nelements; e++)
+            for (int c = 0; c < 3; c++) a->elements[e].L[c] *= 1.01;
+        int ok = qr_solution_compare(a, b, 4, &d, &err) == QR_OK;
+        printf("diff: every L 1 %% up at N = 2e5: totals' t %.3g %.3g %.3g (unshifted "
+               "%.3g %.3g %.3g), %zu values beyond 4 se\n", d.total_t[0], d.total_t[1],
+               d.total_t[2], d0.total_t[0], d0.total_t[1], d0.total_t[2], d.observed[2]);
+        CHECK(ok && !d0.differ && d.differ && d.min_is_total,
+              "diff: a 1 %% shift of every L not caught by the totals");
+    }
+    qr_solution_free(a);
+    qr_solution_free(b);
+    qr_scene_free(s);
+}
+
 /* Error bars: R replicas on the closed furnace, whose L = 2 is exact:
    the share of the 720 values within 2 se and 3 se of it; the v2 table
    read back; qmcrad diff's z-scores; N not a multiple of R. */
@@ -5425,6 +5536,8 @@ int main(void)
         {"reference_bytes", test_reference_bytes},
         {"diff", test_diff},
         {"error_bars", test_error_bars},
+        {"student_t", test_student_t},
+        {"diff_calibrated", test_diff_calibrated},
         {"trace", test_trace},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
@@ -5438,8 +5551,16 @@ int main(void)
         {"g9", test_g9},  /* last: on two threads (see there) */
     };
     int timing = getenv("QR_TEST_TIMES") != NULL;
+    const char *only = getenv("QR_TEST_ONLY");  /* "a,b": those tests alone */
     for (size_t k = 0; k < sizeof tests / sizeof tests[0]; k++) {
         struct timespec t0, t1;
+        char name[80];
+        snprintf(name, sizeof name, ",%s,", tests[k].name);
+        if (only) {
+            char list[1024];
+            snprintf(list, sizeof list, ",%s,", only);
+            if (!strstr(list, name)) continue;
+        }
         clock_gettime(CLOCK_MONOTONIC, &t0);
         tests[k].fn();
         clock_gettime(CLOCK_MONOTONIC, &t1);
