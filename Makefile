@@ -70,7 +70,7 @@ tests/caster: tests/caster.c bvh.c util.c $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm -lpthread
 
 # The program links the library's objects (those of libqmcrad.a).
-qmcrad: main.c $(LIB_OBJ) $(LIB_HDR)
+qmcrad: main.c cli.h $(LIB_OBJ) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_OBJ) $(LDLIBS)
 
 tests/run: $(TEST_SRC) tests/alloc.h experiments/study.h $(LIB_SRC) $(LIB_HDR)
@@ -193,7 +193,7 @@ crosscheck:
 # findings go to tests/fuzz/work/. The replay binaries (gcc, sanitizers)
 # run tests/corpus through the same harnesses in `make test`.
 
-tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h main.c $(LIB_SRC) $(LIB_HDR)
+tests/fuzz/fuzz_%: tests/fuzz/fuzz_%.c tests/fuzz/solve.h main.c cli.h $(LIB_SRC) $(LIB_HDR)
 	$(FUZZ_CC) $(FUZZ_FLAGS) -o $@ $< $(LIB_SRC) -lm -lpthread
 
 # The replays and tests/run-san share one sanitized build of the library,
@@ -203,7 +203,7 @@ build/san/%.o: %.c $(LIB_HDR) tests/alloc.h
 	@mkdir -p build/san
 	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -c -o $@ $<
 
-tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c $(SAN_OBJ) $(LIB_HDR)
+tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h main.c cli.h $(SAN_OBJ) $(LIB_HDR)
 	$(CC) $(WARN) -D_POSIX_C_SOURCE=200809L $(SAN) $(TEST_DEF) -DQR_PORTABLE -I. -o $@ $< tests/fuzz/replay.c tests/alloc.c $(SAN_OBJ) $(LDLIBS)
 
 fuzz: $(FUZZERS)
@@ -217,8 +217,8 @@ fuzz: $(FUZZERS)
 # The walk on several processes (Open MPI's mpicc; Debian: libopenmpi-dev,
 # openmpi-bin). Optional: nothing else needs it.
 MPICC ?= mpicc
-qmcrad-mpi: mpi/qmcrad-mpi.c $(LIB_OBJ) $(LIB_HDR)
-	$(MPICC) $(ALL_CFLAGS) -I. -o $@ mpi/qmcrad-mpi.c $(LIB_OBJ) $(LDLIBS)
+qmcrad-mpi: mpi/qmcrad-mpi.c main.c cli.h $(LIB_OBJ) $(LIB_HDR)
+	$(MPICC) $(ALL_CFLAGS) -I. -DQRC_NO_MAIN -o $@ mpi/qmcrad-mpi.c main.c $(LIB_OBJ) $(LDLIBS)
 
 mpi: qmcrad-mpi
 

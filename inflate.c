@@ -16,6 +16,7 @@
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
 #endif
+#include <errno.h>
 #include <pthread.h>
 #include <string.h>
 
@@ -436,4 +437,38 @@ int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
         }
     }
     return finish(&s, out, len, why);
+}
+
+/* ---- Files that may be gzipped --------------------------------------------- */
+
+int qrZ_read_text(const char *path, int regular_only, size_t max_line, const char *magic,
+                  char **buf, size_t *n, const char **reason)
+{
+    int e = qrU_read(path, regular_only, max_line, magic, buf, n);
+    if (e || !buf || *n < 2 || (unsigned char)(*buf)[0] != 0x1f ||
+        (unsigned char)(*buf)[1] != 0x8b)
+        return e;
+    unsigned char *out;
+    size_t len;
+    const char *why;
+    int rc = qrZ_gunzip((const unsigned char *)*buf, *n, QR_MAX_UNZIPPED, &out,
+                        &len, &why);
+    QR_FREE(*buf);
+    *buf = NULL;
+    if (rc == QR_ENOMEM) return ENOMEM;
+    if (reason) *reason = why;
+    if (rc != QR_OK) return QR_READ_GZIP;
+    *buf = (char *)out;
+    *n = len;
+    e = magic && (len < strlen(magic) || memcmp(out, magic, strlen(magic)))
+      ? QR_READ_NOTMAGIC : 0;
+    for (size_t k = 0, line = 0; max_line && k < len && !e; k++) {
+        line = out[k] == '\n' || out[k] == '\r' ? 0 : line + 1;
+        if (line > max_line) e = QR_READ_LONGLINE;
+    }
+    if (e) {
+        QR_FREE(out);
+        *buf = NULL;
+    }
+    return e;
 }

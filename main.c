@@ -6,6 +6,7 @@
 #define _POSIX_C_SOURCE 200809L
 #endif
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
 #include <signal.h>
@@ -17,6 +18,7 @@
 #include <unistd.h>
 
 #include "qmcrad.h"
+#include "cli.h"
 
 static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
@@ -135,6 +137,7 @@ typedef struct Cli {
     double start, last;      /* progress */
     double t_load, t_solve, t_table, t_picture;  /* the job's parts, seconds */
     int tty;
+    const qrC_Ranks *ranks;  /* qmcrad-mpi's processes; NULL: one */
 } Cli;
 
 /* SIGINT and SIGTERM. During the walk they set interrupted, and the walk
@@ -586,6 +589,8 @@ static const Option options[] = {
     {"-h", 0, show_help},           {"--version", 0, show_version},
 };
 
+static int parse_contradictions(const Cli *c);
+
 /* 0 to run, 2 for a usage error, -1 when --help or --version answered. */
 static int parse_args(Cli *c, int argc, char **argv)
 {
@@ -625,6 +630,29 @@ static int parse_args(Cli *c, int argc, char **argv)
         return usage_error("%s", "an empty file name");
     if (c->opt.preview_every && !c->image)
         return usage_error("%s", "--preview-every needs -o FILE");
+    return parse_contradictions(c);
+}
+
+/* The options that contradict each other, found before any work: 2 and
+   the message, or 0. */
+static int parse_contradictions(const Cli *c)
+{
+    char msg[200];
+    if (c->opt.shard_end > c->opt.paths) {
+        snprintf(msg, sizeof msg, "--paths %llu:%llu is not inside the -n %llu paths "
+                 "(0 .. %llu)", (unsigned long long)c->opt.shard_begin,
+                 (unsigned long long)c->opt.shard_end, (unsigned long long)c->opt.paths,
+                 (unsigned long long)c->opt.paths - 1);
+        return usage_error("%s", msg);
+    }
+    if (c->opt.replicas >= 2 && (uint64_t)c->opt.replicas > c->opt.paths) {
+        snprintf(msg, sizeof msg, "--replicas %d is more than the -n %llu paths",
+                 c->opt.replicas, (unsigned long long)c->opt.paths);
+        return usage_error("%s", msg);
+    }
+    if (c->opt.replicas >= 2 && (c->opt.shard_end || c->partial))
+        return usage_error("%s", "--replicas does not go with --paths or --partial "
+                           "(a mean of replicas keeps no integer sums)");
     if (c->image && c->elements && !strcmp(c->image, "-") &&
         !strcmp(c->elements, "-"))
         return usage_error("%s", "-o - and --elements - would both write to "
@@ -796,9 +824,11 @@ static void print_warnings(const char *w)
 static void print_summary(const Cli *c, const qr_Scene *scene,
                           const qr_Solution *sol, double seconds)
 {
-    fprintf(stderr, "qmcrad: %s: %zu triangles, %zu elements, %d threads, "
+    char ranks[40] = "";
+    if (c->ranks) snprintf(ranks, sizeof ranks, "%d ranks of ", c->ranks->size);
+    fprintf(stderr, "qmcrad: %s: %zu triangles, %zu elements, %s%d threads, "
                     "BVH %.3f s\n", c->scene, scene->ntriangles, sol->nelements,
-            sol->threads, sol->build_seconds);
+            ranks, sol->threads, sol->build_seconds);
     fprintf(stderr,
             "qmcrad: %llu paths (%s, %s walk), %llu rays (%.2f a path, at "
             "most %d reflections), rho_bar %.4f, %.2f s tracing (%.2f s in "
@@ -1027,7 +1057,11 @@ static int run_merge(int argc, char **argv)
     qr_Error err;
     int rc = qr_partials_merge(&sol, (const char *const *)argv + first,
                                (size_t)(argc - first), &err);
+    /* SIGINT and SIGTERM wait for the table to be renamed into place (or
+       its temporary file removed): no OUT.tmp left behind. */
+    block_signals(1);
     if (rc == QR_OK) rc = qr_solution_save(sol, outp, &err);
+    block_signals(0);
     if (rc != QR_OK) fprintf(stderr, "qmcrad: %s\n", err.message);
     qr_solution_free(sol);
     return rc == QR_OK ? 0 : 1;
@@ -1209,9 +1243,16 @@ static int run_trace(int argc, char **argv)
                   : usage_error("%s", "trace: --path I is needed");
     free(args);
     if (rc) return rc < 0 ? 0 : rc;
-    if (c.image || c.elements || c.opt.replicas > 1)
-        return usage_error("%s", "trace writes JSON lines to stdout: no -o, "
-                           "--elements or --replicas");
+    /* It writes nothing but its JSON lines: every output refused by name. */
+    const char *refused = c.image ? "-o" : c.elements ? "--elements"
+                        : c.particles ? "--particles" : c.partial ? "--partial"
+                        : c.save_state ? "--save-state" : c.resume ? "--resume"
+                        : c.opt.preview_every ? "--preview-every"
+                        : c.opt.replicas > 1 ? "--replicas" : c.opt.shard_end ? "--paths"
+                        : NULL;
+    if (refused)
+        return usage_error("trace writes JSON lines to stdout alone: %s is not "
+                           "for it", refused);
     qr_Scene *scene = NULL;
     qr_Error err;
     if (qr_scene_load(&scene, c.scene, &err) != QR_OK ||
@@ -1224,39 +1265,117 @@ static int run_trace(int argc, char **argv)
     return 0;
 }
 
-int main(int argc, char **argv)
+/* The options qmcrad-mpi cannot honour across ranks, refused by name (2);
+   and fewer paths than ranks. */
+static int mpi_refusals(const Cli *c)
 {
-    if (argc > 1 && !strcmp(argv[1], "diff")) return run_diff(argc, argv);
-    if (argc > 1 && !strcmp(argv[1], "merge")) return run_merge(argc, argv);
-    if (argc > 1 && !strcmp(argv[1], "trace")) return run_trace(argc, argv);
+    const char *no = c->save_state ? "--save-state" : c->resume ? "--resume"
+                   : c->opt.preview_every ? "--preview-every" : NULL;
+    if (no)
+        return usage_error("qmcrad-mpi: %s is not for several processes (each "
+                           "keeps only its own part's stops or previews): run it "
+                           "with qmcrad", no);
+    uint64_t n = c->opt.shard_end ? c->opt.shard_end - c->opt.shard_begin : c->opt.paths;
+    if (n / (uint64_t)(c->opt.replicas > 1 ? c->opt.replicas : 1) < (uint64_t)c->ranks->size) {
+        char msg[160];
+        snprintf(msg, sizeof msg, "qmcrad-mpi: %llu paths a solve for %d ranks: fewer "
+                 "paths than ranks", (unsigned long long)n, c->ranks->size);
+        return usage_error("%s", msg);
+    }
+    return 0;
+}
+
+/* What every rank decides alike: the largest rc of all (one process: rc). */
+static int agree(const Cli *c, int rc)
+{
+    return c->ranks ? c->ranks->agree(c->ranks->ud, rc) : rc;
+}
+
+/* Standard error to /dev/null (a rank but the first, while it does what
+   the first says); the old descriptor, to give to speak_again, or -1. */
+static int hush(void)
+{
+    fflush(stderr);
+    int saved = dup(2), null = open("/dev/null", O_WRONLY);
+    if (null >= 0) {
+        dup2(null, 2);
+        close(null);
+    }
+    return saved;
+}
+
+static void speak_again(int saved)
+{
+    if (saved < 0) return;
+    fflush(stderr);
+    dup2(saved, 2);
+    close(saved);
+}
+
+int qrC_main(int argc, char **argv, const qrC_Ranks *ranks)
+{
+    const char *sub = argc > 1 ? argv[1] : "";
+    if (ranks && (!strcmp(sub, "diff") || !strcmp(sub, "merge") || !strcmp(sub, "trace"))) {
+        if (ranks->rank == 0)
+            fprintf(stderr, "qmcrad-mpi: '%s' is qmcrad's, on one process: run "
+                            "qmcrad %s\n", sub, sub);
+        return 2;
+    }
+    if (!strcmp(sub, "diff")) return run_diff(argc, argv);
+    if (!strcmp(sub, "merge")) return run_merge(argc, argv);
+    if (!strcmp(sub, "trace")) return run_trace(argc, argv);
     catch_signals();
     Cli c;
     cli_defaults(&c);
+    c.ranks = ranks;
+    /* The command line and the outputs' checks are the same on every rank:
+       the first alone says what is wrong. */
+    int lead = !ranks || ranks->rank == 0, saved = lead ? -1 : hush();
     int rc = parse_args(&c, argc, argv);
-    if (rc) return rc < 0 ? 0 : rc;
+    if (rc == 0 && ranks) rc = mpi_refusals(&c);
+    if (rc) {
+        speak_again(saved);
+        return rc < 0 ? 0 : rc;
+    }
     const char *inputs[2] = {c.scene, c.resume};
-    if ((rc = outputs_distinct(&c, inputs, c.resume ? 2 : 1)) || (rc = outputs_writable(&c)))
+    if (lead && !(rc = outputs_distinct(&c, inputs, c.resume ? 2 : 1)))
+        rc = outputs_writable(&c);
+    if ((rc = agree(&c, rc))) {
+        speak_again(saved);
         return rc;
+    }
+    if (ranks) {
+        c.quiet |= !lead;  /* errors still said by every rank, progress by the first */
+        c.opt.part = ranks->rank;
+        c.opt.parts = ranks->size;
+        c.opt.combine = ranks->combine;
+        c.opt.combine_ud = ranks->ud;
+    }
+    speak_again(saved);
 
     qr_Error err;
     qr_Scene *scene = NULL;
     qr_Solution *sol = NULL;
     double t0 = now(), stops = 0;
     stage = "loading the scene";
-    if (qr_scene_load(&scene, c.scene, &err) != QR_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        return 1;
+    rc = qr_scene_load(&scene, c.scene, &err) != QR_OK;
+    if (rc) fprintf(stderr, "%s\n", err.message);
+    if ((rc = agree(&c, rc))) {
+        qr_scene_free(scene);
+        return rc;
     }
     if (!c.quiet) print_warnings(scene->warnings);
     c.loaded = scene;
-    rc = outputs_distinct(&c, (const char *const *)scene->files, scene->nfiles);
-    if (!rc) rc = picture_possible(&c, scene);
+    saved = lead ? -1 : hush();
+    rc = lead ? outputs_distinct(&c, (const char *const *)scene->files, scene->nfiles) : 0;
+    if (!rc && lead) rc = picture_possible(&c, scene);
+    speak_again(saved);
     auto_mesh(&c, scene);
     if (c.auto_edge > 0 && !c.quiet)
         fprintf(stderr, "qmcrad: display mesh --max-edge %.4g (chosen for %llu paths: "
                 "README, \"Shadows without flags\"; --max-edge 0: the triangles as they "
                 "are)\n", c.auto_edge, (unsigned long long)c.opt.paths);
-    if (rc) {
+    if ((rc = agree(&c, rc))) {
         qr_scene_free(scene);
         return rc;
     }
@@ -1265,7 +1384,7 @@ int main(int argc, char **argv)
     int status = solve(&c, scene, &sol);
     c.t_solve = now() - ts;
     stage = "writing the outputs";
-    if (status == 0) status = write_outputs(&c, sol, &stops);
+    if (status == 0 && lead) status = write_outputs(&c, sol, &stops);
     if (status == 0 && !c.quiet) {
         print_summary(&c, scene, sol, now() - t0);
         if (c.image && qr_mesh_format(c.image))
@@ -1285,5 +1404,12 @@ int main(int argc, char **argv)
     }
     qr_solution_free(sol);
     qr_scene_free(scene);
-    return status;
+    return agree(&c, status);
 }
+
+#ifndef QRC_NO_MAIN
+int main(int argc, char **argv)
+{
+    return qrC_main(argc, argv, NULL);
+}
+#endif

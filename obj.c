@@ -168,15 +168,6 @@ static int note_file(Parser *p, const char *path)
     return 0;
 }
 
-/* What a qr_ReadFn's answer means, for a message. */
-static const char *read_error(int e)
-{
-    return e == QR_READ_NOTREG ? "not a regular file"
-         : e == QR_READ_OUTSIDE ? "outside the scene's folder"
-         : e == QR_READ_LONGLINE ? "a line longer than the limit"
-         : e == QR_READ_GZIP ? "gzip data that is corrupt, cut short or too large"
-         : strerror(e);
-}
 
 /* C's white space within a line: ' ', '\t', '\v', '\f' (the line ends
    are gone by now), whatever the locale's isspace says. */
@@ -472,7 +463,7 @@ static int add_texture(Parser *p, MtlState *st, const char *path,
         return QR_ENOMEM;
     }
     if (e == ENOMEM) return nomem(p);
-    const char *why = e ? read_error(e) : NULL;
+    const char *why = e ? qrU_read_error(e) : NULL;
     qr_Texture t;
     int rc = e ? QR_EINPUT : qrT_decode(&t, (unsigned char *)data, len, &why);
     QR_FREE(data);
@@ -647,7 +638,7 @@ static int read_named(Parser *p, const char *dir, const char *name,
            ? fail(p, QR_EINPUT, "%s '%.200s' is outside the scene's folder",
                   what, name)
            : fail(p, QR_EIO, "cannot read %s '%s': %s", what, *path,
-                  read_error(e));
+                  qrU_read_error(e));
     QR_FREE(*path);
     return rc;
 }
@@ -674,6 +665,15 @@ static int load_mtl(Parser *p, const char *dir, const char *name,
     char *path, *data;
     size_t len;
     int seen;
+    /* The scene naming itself would be read once (as the scene) and its
+       materials then be missing at usemtl: say so here. */
+    char *self = join(dir, name);
+    if (!self) return nomem(p);
+    int is_scene = p->scene->nfiles && !strcmp(self, p->scene->files[0]);
+    QR_FREE(self);
+    if (is_scene)
+        return fail(p, QR_EINPUT, "mtllib '%.200s' names the scene itself, not a "
+                    "material library", name);
     int rc = read_named(p, dir, name, "material library", read, ud, 1, &path,
                         &data, &len, &seen);
     if (rc || seen) return rc;
@@ -1002,40 +1002,6 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
 
 /* qr_scene_load's reader: only regular files, only inside the scene's
    folder after every link is followed (root, resolved), lines bounded. */
-/* A file the loader reads, OBJ or MTL: qrU_read's, and if it is gzip
-   data (RFC 1952), inflated in its place and its lines then held to
-   max_line. 0, or an errno value or QR_READ_ code (QR_READ_GZIP with the
-   reason in *reason if reason is not NULL). */
-static int read_text(const char *path, int regular_only, size_t max_line,
-                     char **buf, size_t *n, const char **reason)
-{
-    int e = qrU_read(path, regular_only, max_line, buf, n);
-    if (e || !buf || *n < 2 || (unsigned char)(*buf)[0] != 0x1f ||
-        (unsigned char)(*buf)[1] != 0x8b)
-        return e;
-    unsigned char *out;
-    size_t len;
-    const char *why;
-    int rc = qrZ_gunzip((const unsigned char *)*buf, *n, QR_MAX_UNZIPPED, &out,
-                        &len, &why);
-    QR_FREE(*buf);
-    *buf = NULL;
-    if (rc == QR_ENOMEM) return ENOMEM;
-    if (reason) *reason = why;
-    if (rc != QR_OK) return QR_READ_GZIP;
-    *buf = (char *)out;
-    *n = len;
-    for (size_t k = 0, line = 0; max_line && k < len; k++) {
-        line = out[k] == '\n' || out[k] == '\r' ? 0 : line + 1;
-        if (line > max_line) {
-            QR_FREE(out);
-            *buf = NULL;
-            return QR_READ_LONGLINE;
-        }
-    }
-    return 0;
-}
-
 /* A name as Windows exporters write it, found on this file system:
    backslashes taken as slashes, then each part of the path that does not
    exist matched in its folder without regard to case (the least such name
@@ -1117,8 +1083,8 @@ static int read_inside(void *ud, const char *path, char **data, size_t *len)
     int inside = !strncmp(real, root, n) && (real[n] == '/' || !strcmp(root, "/"));
     free(real);  /* realpath's own malloc */
     int e = !inside ? QR_READ_OUTSIDE
-          : in->binary ? qrU_read(path, 1, 0, data, len)
-          : read_text(path, 1, QR_MAX_LINE, data, len, NULL);
+          : in->binary ? qrU_read(path, 1, 0, NULL, data, len)
+          : qrZ_read_text(path, 1, QR_MAX_LINE, NULL, data, len, NULL);
     if (e) {
         QR_FREE(in->used);
         in->used = NULL;
@@ -1147,7 +1113,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
     size_t len;
     *out = NULL;
     const char *why = "";
-    int e = read_text(path, 0, QR_MAX_LINE, &data, &len, &why);
+    int e = qrZ_read_text(path, 0, QR_MAX_LINE, NULL, &data, &len, &why);
     if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (e == QR_READ_LONGLINE)
         return qrU_error(err, QR_EINPUT, "%s: a line longer than %d bytes (the "

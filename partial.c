@@ -120,8 +120,9 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
     if (rc != QR_OK) return rc;
     qrU_check_init(&w.check);
     size_t n = sol->nelements;
-    putf(&w, MAGIC "\n# scene_hash: %016" PRIx64 "\n# paths: %" PRIu64
-             "\n# shard: %" PRIu64 " %" PRIu64 "\n", sol->scene_hash, sol->paths,
+    putf(&w, MAGIC "\n# kind: %s\n# scene_hash: %016" PRIx64 "\n# paths: %" PRIu64
+             "\n# shard: %" PRIu64 " %" PRIu64 "\n", sol->state ? "state" : "partial",
+         sol->scene_hash, sol->paths,
          sol->shard_begin, sol->shard_end);
     for (size_t k = 0; k < sol->ndone; k++)
         putf(&w, "# done: %" PRIu64 " %" PRIu64 "\n", sol->done[k][0], sol->done[k][1]);
@@ -156,8 +157,9 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
         put_sums(&w, sol->sums[e]);
         putf(&w, "\n");
     }
-    putf(&w, "# stops: %zu\n", sol->nstops);
-    for (size_t k = 0; k < sol->nstops; k++) {
+    size_t nstops = sol->state ? sol->nstops : 0;
+    putf(&w, "# stops: %zu\n", nstops);
+    for (size_t k = 0; k < nstops; k++) {
         unsigned char rec[STOP_BYTES];
         stop_encode(&sol->stops[k], rec);
         put(&w, rec, sizeof rec);
@@ -174,6 +176,8 @@ typedef struct Partial {
     const char *name;
     size_t ndone_max;
     int have_exp;        /* a sum_exp line was read */
+    int kind;            /* -1 no kind line (before it: a state if it has
+                            stops), 0 partial, 1 state */
     size_t len;          /* the file's bytes: a bound on its rows */
 } Partial;
 
@@ -206,7 +210,11 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
     const char *v;
     char name[64];
     int level;
-    if ((v = value_of(line, "scene_hash"))) {
+    if ((v = value_of(line, "kind"))) {
+        if (sscanf(v, " %63s", name) != 1 || (strcmp(name, "partial") && strcmp(name, "state")))
+            return bad(err, p->name, ln, "kind is 'partial' or 'state'");
+        p->kind = !strcmp(name, "state");
+    } else if ((v = value_of(line, "scene_hash"))) {
         if (sscanf(v, " %" SCNx64, &s->scene_hash) != 1) return bad(err, p->name, ln, "bad scene_hash");
     } else if ((v = value_of(line, "paths"))) {
         if (sscanf(v, " %" SCNu64, &s->paths) != 1 || s->paths < 1 || s->paths > QR_MAX_PATHS)
@@ -332,6 +340,39 @@ static int parse_stops(Partial *p, const unsigned char *data, size_t count, int 
     return QR_OK;
 }
 
+/* What the walk and the rows would trust, checked as a state's are
+   (qmcrad.c, state_check): a file can pass its checksum and still be made
+   up. Every number finite and in its range, every sum below 2^126 (walk.c's
+   bound for all N paths), and the unit such that such sums stay finite. */
+static int check_fields(Partial *p, qr_Error *err)
+{
+    const qr_Solution *s = p->sol;
+    const char *why = NULL;
+    int ok = s->rho_bar >= 0 && s->rho_bar <= 1 && s->growth >= 0 && isfinite(s->growth) &&
+             s->trace_seconds >= 0 && isfinite(s->trace_seconds) && s->build_seconds >= 0 &&
+             isfinite(s->build_seconds);
+    for (int c = 0; c < 3; c++) ok &= s->emitted[c] >= 0 && isfinite(s->emitted[c]);
+    if (!ok) why = "a header number that is not finite or out of its range";
+    else if (s->threads < 1 || s->threads > 1024 || s->max_reflections < 0 ||
+             s->max_reflections > QR_MAX_REFLECTIONS || s->untraced > s->paths ||
+             s->shard_end > s->paths || (s->specular != 0 && s->specular != 1))
+        why = "a header count out of its range";
+    else if (s->sum_exp > 1023 - 127 - 64)
+        why = "a sum_exp so large that its sums are beyond a double";
+    size_t nsums = s->nelements + 2 + (size_t)s->nlevels;
+    for (size_t e = 0; e < s->nelements && !why; e++) {
+        const qr_Element *el = &s->elements[e];
+        int fine = el->tri >= 0 && el->area >= 0 && isfinite(el->area);
+        for (int c = 0; c < 3; c++)
+            fine &= el->le[c] >= 0 && isfinite(el->le[c]) && el->rho[c] >= 0 && el->rho[c] <= 1;
+        if (!fine) why = "an element row with a number not finite or out of its range";
+    }
+    for (size_t e = 0; e < nsums && !why; e++)
+        for (int c = 0; c < 3; c++)
+            if (s->sums[e][c].hi >> 62) why = "a sum of 2^126 or more (real sums stay below)";
+    return why ? qrU_error(err, QR_EINPUT, "%s: %s", p->name, why) : QR_OK;
+}
+
 static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err)
 {
     size_t row = 0;
@@ -372,7 +413,23 @@ static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err
         rc = bad(err, p->name, ln, "fewer rows than elements");
     if (rc == QR_OK && !p->have_exp)
         rc = bad(err, p->name, ln, "no sum_exp");
+    if (rc == QR_OK && p->kind == 0 && p->sol->nstops)
+        rc = bad(err, p->name, ln, "a partial with stops (only a state has them)");
+    if (rc == QR_OK) rc = check_fields(p, err);
     return rc;
+}
+
+/* Every row's phi and L finite (sums below 2^126 can still exceed a
+   double in a made-up unit or area). */
+static int rows_finite(const qr_Solution *m, const char *name, qr_Error *err)
+{
+    for (size_t e = 0; e < m->nelements; e++)
+        for (int c = 0; c < 3; c++)
+            if (!isfinite(m->elements[e].phi[c]) || !isfinite(m->elements[e].L[c]))
+                return qrU_error(err, QR_EINPUT, "%s: element %zu's radiance is beyond a "
+                                 "double's range: not a partial of a real solution",
+                                 name, e);
+    return QR_OK;
 }
 
 /* qr_partial_parse, the rows' phi and L computed from the sums if rows
@@ -409,7 +466,7 @@ static int parse_bytes(qr_Solution **sol, const char *path, const char *data, si
             rc = qrU_error(err, QR_EINPUT, "%s: corrupt: its checksum is %016" PRIx64
                            ", its bytes give %016" PRIx64, path, want, got);
     }
-    Partial p = {NULL, path, 0, 0, len};
+    Partial p = {NULL, path, 0, 0, -1, len};
     if (rc == QR_OK && !(p.sol = qrU_calloc(1, sizeof(qr_Solution))))
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (rc == QR_OK) {
@@ -420,7 +477,12 @@ static int parse_bytes(qr_Solution **sol, const char *path, const char *data, si
     }
     if (rc == QR_OK) {
         p.sol->replicas = 1;
+        p.sol->state = p.kind < 0 ? p.sol->nstops > 0 : p.kind;
         if (rows) qr_solution_resum(p.sol);
+        if (rows && (rc = rows_finite(p.sol, path, err)) != QR_OK) {
+            qr_solution_free(p.sol);
+            return rc;
+        }
         *sol = p.sol;
     } else {
         qr_solution_free(p.sol);
@@ -440,10 +502,14 @@ static int load(qr_Solution **sol, const char *path, int rows, qr_Error *err)
     char *data;
     size_t len;
     *sol = NULL;
-    int e = qrU_read(path, 0, 0, &data, &len);
+    /* Its first bytes must be a partial's: an endless device stops there. */
+    int e = qrU_read(path, 0, 0, "# qmcrad partial v", &data, &len);
+    if (e == QR_READ_NOTMAGIC)
+        return qrU_error(err, QR_EINPUT, "%s:1: not a qmcrad partial or state (no '"
+                         MAGIC "' line)", path);
     if (e)
         return qrU_error(err, e == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot read: %s",
-                         path, strerror(e));
+                         path, qrU_read_error(e));
     int rc = parse_bytes(sol, path, data, len, rows, err);
     QR_FREE(data);
     return rc;
@@ -561,7 +627,13 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
         }
         /* The sums added (each below 2^126 for all N paths: walk.c's bound). */
         for (size_t e = 0; e < m->nelements + 2 + (size_t)m->nlevels; e++)
-            for (int c = 0; c < 3; c++) qrU_sum_add(&m->sums[e][c], s->sums[e][c]);
+            for (int c = 0; c < 3; c++) {
+                qrU_sum_add(&m->sums[e][c], s->sums[e][c]);
+                if (m->sums[e][c].hi >> 62 && rc == QR_OK)
+                    rc = qrU_error(err, QR_EINPUT, "%s: the sums reach 2^126, past what "
+                                   "all N paths of one solution can give", paths[k]);
+            }
+        if (rc != QR_OK) break;
         m->rays += s->rays;
         m->trace_seconds += s->trace_seconds;
         m->build_seconds = fmax(m->build_seconds, s->build_seconds);
@@ -577,6 +649,7 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
         return rc;
     }
     m->threads = threads;
+    m->state = 0;
     m->shard_begin = 0;
     m->shard_end = m->paths;
     m->replicas = 1;
@@ -593,6 +666,10 @@ int qr_partials_merge(qr_Solution **out, const char *const *paths, size_t n,
     m->done[0][1] = m->paths;
     m->ndone = 1;
     qr_solution_resum(m);
+    if ((rc = rows_finite(m, paths[0], err)) != QR_OK) {
+        qr_solution_free(m);
+        return rc;
+    }
     *out = m;
     return QR_OK;
 }

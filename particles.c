@@ -13,6 +13,7 @@
    for any thread count. Its count is in the header at a fixed width,
    written in after the records where the file can seek, else counted by a
    first pass. */
+#include <errno.h>
 #include <string.h>
 
 #include "qr_internal.h"
@@ -23,7 +24,7 @@ typedef struct Cloud {
     FILE *f;
     uint64_t count;
     int write;           /* 0: only count */
-    int failed;
+    int failed;          /* errno of the first failed write, or 0 */
 } Cloud;
 
 static void put(unsigned char *p, const void *v, size_t n)
@@ -55,7 +56,7 @@ static void on_event(void *ud, const qr_PathEvent *ev)
     put(r + 72, &refl, 2);
     r[74] = !ev->reflected;
     r[75] = 0;
-    if (fwrite(r, 1, RECORD, c->f) != RECORD) c->failed = 1;
+    if (fwrite(r, 1, RECORD, c->f) != RECORD) c->failed = errno ? errno : EIO;
 }
 
 /* The header; count at a fixed width of 20 digits, so it can be written
@@ -96,14 +97,15 @@ int qr_particles_save(const qr_Scene *s, const qr_Options *opt, const char *path
     if (rc == QR_OK && seekable &&
         (fseek(o.f, at, SEEK_SET) != 0 ||
          fprintf(o.f, "particles: %020llu\n", (unsigned long long)c.count) < 0))
-        c.failed = 1;
+        c.failed = errno ? errno : EIO;
     if (rc != QR_OK) {
         qrU_out_abort(&o);  /* nothing half written is kept */
         return rc;
     }
+    if (!c.failed && (fflush(o.f) != 0 || ferror(o.f))) c.failed = errno ? errno : EIO;
     if (c.failed) {
         qrU_out_abort(&o);
-        return qrU_error(err, QR_EIO, "%s: write failed", path);
+        return qrU_error(err, QR_EIO, "%s: write failed: %s", path, strerror(c.failed));
     }
     return qrU_out_close(&o, err);
 }

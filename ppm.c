@@ -264,7 +264,7 @@ int qr_image_load(qr_Image **out, const char *path, qr_Error *err)
     *out = NULL;
     /* Binary pixels have no lines: read without qr_read_file's line limit
        (a uniform 4096 x 4096 PFM has no newline byte in 200 MB). */
-    int e = qrU_read(path, 0, 0, &data, &len);
+    int e = qrU_read(path, 0, 0, NULL, &data, &len);
     if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
     int rc = qr_image_parse(out, path, (const unsigned char *)data, len, err);
     QR_FREE(data);

@@ -334,6 +334,10 @@ static int check_options(const qr_Scene *s, const qr_Options *opt,
     if (opt->replicas >= 2 && (opt->shard_end || opt->preview_every))
         return qrU_error(err, QR_EINPUT, "replicas do not go with shards or "
                          "previews");
+    if (opt->parts > 1 && (opt->part < 0 || opt->part >= opt->parts || !opt->combine ||
+                           opt->keep_stops || opt->preview_every))
+        return qrU_error(err, QR_EINPUT, "parts: part must be 0 .. parts-1, with "
+                         "combine, and without keep_stops or previews");
     if (opt->subdiv < 1 || opt->subdiv > 4096 || !(opt->max_edge >= 0) ||
         opt->threads < 0 || opt->threads > MAX_THREADS)
         return qrU_error(err, QR_EINPUT, "%s: subdiv must be 1 .. 4096, "
@@ -629,6 +633,10 @@ static int state_check(const qr_Solution *st, const qr_Solution *sol, const qrW_
 {
     if (!st->sums || st->replicas > 1)
         return qrU_error(err, QR_EINPUT, "%s: the state keeps no sums", s->name);
+    if (!st->state)
+        return qrU_error(err, QR_EINPUT, "%s: this is a partial (--partial), not a "
+                         "state (--save-state): it keeps no stops to continue from",
+                         s->name);
     if (st->scene_hash != scene_hash(s, opt) || st->walk != opt->walk ||
         st->sequence != opt->sequence || st->seed != opt->seed ||
         st->nelements != sol->nelements || st->rho_bar != sol->rho_bar)
@@ -752,6 +760,39 @@ static int run_resume(Run *r, const qr_Solution *st)
     return r->sum.nomem ? QR_ENOMEM : rc;
 }
 
+/* ---- Parts on several processes -------------------------------------------- */
+
+/* Part opt->part of opt->parts of the paths lo .. hi-1, in place: the
+   part-th of that many contiguous blocks, their sizes differing by one
+   at most. */
+static void part_of(const qr_Options *opt, uint64_t *lo, uint64_t *hi)
+{
+    uint64_t n = *hi - *lo, p = (uint64_t)opt->parts, k = (uint64_t)opt->part;
+    uint64_t a = *lo + n / p * k + n % p * k / p;
+    uint64_t b = k + 1 == p ? *hi : *lo + n / p * (k + 1) + n % p * (k + 1) / p;
+    *lo = a;
+    *hi = b;
+}
+
+/* The parts' sums added by opt->combine into sol, which becomes the solve
+   of all of lo .. hi-1: its rows computed again from the whole sums. */
+static int combine_parts(qr_Solution *sol, const qr_Options *opt, uint64_t lo,
+                         uint64_t hi, const qr_Scene *s, qr_Error *err)
+{
+    if (opt->combine(opt->combine_ud, sol) != 0)
+        return qrU_error(err, QR_EIO, "%s: the parts' sums could not be combined",
+                         s->name);
+    sol->shard_begin = lo;
+    sol->shard_end = hi;
+    if (sol->ndone) {  /* all of it traced, by one part or another */
+        sol->ndone = 1;
+        sol->done[0][0] = lo;
+        sol->done[0][1] = hi;
+    }
+    qr_solution_resum(sol);
+    return QR_OK;
+}
+
 /* A solve of opt (qr_solve without replicas), or a continuation of state
    (qr_resume). */
 static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
@@ -772,9 +813,12 @@ static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
     solution_header(sol, &w, nthreads);
     solution_fixed(sol, &w);
     r.sum.keep = opt->keep_stops;
+    sol->state = opt->keep_stops != 0;
     for (int k = 0; k < nthreads; k++) r.wk[k].tally.keep = opt->keep_stops;
     r.lo = opt->shard_begin;
     r.hi = opt->shard_end ? opt->shard_end : opt->paths;
+    uint64_t lo = r.lo, hi = r.hi;  /* the whole, of all parts */
+    if (opt->parts > 1) part_of(opt, &r.lo, &r.hi);
     r.total = r.hi - r.lo;
     r.t0 = qrU_seconds();
     if (state && (rc = state_check(state, sol, &w, s, opt, err)) != QR_OK) goto done;
@@ -795,6 +839,8 @@ static int run(qr_Solution **out, const qr_Scene *s, const qr_Options *opt,
         rc = qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
         goto done;
     }
+    if (opt->parts > 1 && (rc = combine_parts(sol, opt, lo, hi, s, err)) != QR_OK)
+        goto done;
     if ((rc = check_finite(sol, s, err)) != QR_OK) goto done;
     if (stopped)  /* the state to resume, as opt->keep_stops asked */
         rc = qrU_error(err, QR_ESTOPPED, "%s: stopped after %llu of %llu paths "

@@ -195,8 +195,10 @@ enum {
     QR_READ_NOTREG = -1001,   /* not a regular file (a FIFO, a device) */
     QR_READ_OUTSIDE = -1002,  /* resolves outside the scene's folder */
     QR_READ_LONGLINE = -1003, /* a line longer than QR_MAX_LINE */
-    QR_READ_GZIP = -1004      /* gzip data that is corrupt, cut short, or
+    QR_READ_GZIP = -1004,     /* gzip data that is corrupt, cut short, or
                                  expands past QR_MAX_UNZIPPED */
+    QR_READ_NOTMAGIC = -1005  /* not the kind of file asked for: its first
+                                 bytes are not the format's */
 };
 typedef int (*qr_ReadFn)(void *ud, const char *path, char **data, size_t *len);
 
@@ -331,6 +333,20 @@ typedef struct qr_Options {
                                 state to resume (qr_solve, qr_resume) */
     int no_specular;         /* 1: Ks ignored, the diffuse-only walk of
                                 earlier versions, byte for byte */
+    /* One solve on several processes (qmcrad-mpi): this one traces part
+       `part` (0 .. parts-1) of the paths (of the shard, if one is set),
+       the part-th of `parts` contiguous blocks, and then calls combine,
+       which must add the other parts' into sol->sums (3 (nelements + 2 +
+       nlevels) 128-bit sums: integers, so in any order), sum sol->rays and
+       take the largest max_reflections: an all-reduce, after which every
+       process holds the whole solve's solution, its rows computed from
+       the sums as one process computes them. Each of a replicated solve's
+       replicas is combined so. combine returns 0, or non-zero to fail the
+       solve (QR_EIO). Not with keep_stops or previews. parts 0 or 1: one
+       process. */
+    int part, parts;
+    int (*combine)(void *ud, qr_Solution *sol);
+    void *combine_ud;
 } qr_Options;
 
 typedef struct qr_Element {
@@ -393,6 +409,9 @@ struct qr_Solution {
        (done: ndone intervals [begin, end), in order). */
     qr_Stop *stops;
     size_t nstops;
+    int state;               /* 1: a run's state (keep_stops, or read from
+                                one): its stops are all a continuation
+                                needs; 0: a plain partial or solution */
     uint64_t (*done)[2];
     size_t ndone;
     uint64_t shard_begin, shard_end;  /* the paths traced: begin .. end-1 */

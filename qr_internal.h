@@ -248,13 +248,24 @@ void qrU_locale_end(qrU_Locale *l);
 
 /* Reads the whole file at path into a buffer from QR_MALLOC: 0, *data and
    *len; else an errno value (EISDIR for a folder), QR_READ_NOTREG when
-   regular_only and path is not a regular file (opened without blocking),
-   or, with max_line > 0, QR_READ_LONGLINE as soon as a line is longer, so
-   that /dev/zero stops after max_line bytes (not for gzip data, which
-   starts 1f 8b: its lines are checked once inflated, in obj.c). data
-   NULL: only whether it opens. */
-int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
-             size_t *len);
+   regular_only and path is not a regular file, or, with max_line > 0,
+   QR_READ_LONGLINE as soon as a line is longer, so that /dev/zero stops
+   after max_line bytes (not for gzip data, which starts 1f 8b: its lines
+   are checked once inflated, qrZ_read_text); with magic, QR_READ_NOTMAGIC
+   as soon as the bytes read do not begin with it (nor with gzip's), so
+   that an endless device stops within its first bytes. Never blocks on
+   open: a FIFO without a writer reads as empty. data NULL: only whether
+   it opens. */
+int qrU_read(const char *path, int regular_only, size_t max_line, const char *magic,
+             char **data, size_t *len);
+/* qrU_read, and if the bytes are gzip data (RFC 1952), inflated in their
+   place (at most QR_MAX_UNZIPPED bytes) and their lines then held to
+   max_line, and the magic checked on what they inflate to. QR_READ_GZIP
+   with the reason in *reason (if not NULL) for bad gzip data. */
+int qrZ_read_text(const char *path, int regular_only, size_t max_line, const char *magic,
+                  char **buf, size_t *n, const char **reason);
+/* What a qrU_read or qr_ReadFn answer means, for a message. */
+const char *qrU_read_error(int e);
 
 /* Atomic output (util.c): a regular file is written to a temporary file
    beside it and renamed into place on success; "-", a symlink, a device or

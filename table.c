@@ -331,7 +331,7 @@ int qr_solution_parse(qr_Solution **out, const char *name, const char *data,
     if (!next_line(&r, line, sizeof line) ||
         (strcmp(line, "# qmcrad elements v1") &&
          !(v2 = !strcmp(line, "# qmcrad elements v2"))))
-        rc = bad(&r, "not a qmcrad element table (v1 or v2)");
+        rc = qrU_error(err, QR_EINPUT, "%s:1: not a qmcrad element table (v1 or v2)", name);
     sol->replicas = 1;
     sol->walk = QR_WALK_PAPER;  /* tables without a walk line came from it */
     while (rc == QR_OK && next_line(&r, line, sizeof line) &&
@@ -360,12 +360,20 @@ int qr_solution_load(qr_Solution **out, const char *path, qr_Error *err)
 {
     char *data;
     size_t len;
+    const char *why = NULL;
     *out = NULL;
-    int e = qrU_read(path, 0, 1 << 20, &data, &len);
+    /* Plain or gzipped; a line of over 1 MiB, or a first line that is not
+       a table's, stops the read at once. */
+    int e = qrZ_read_text(path, 0, 1 << 20, "# qmcrad elements v", &data, &len, &why);
     if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (e == QR_READ_LONGLINE)
         return qrU_error(err, QR_EINPUT, "%s: a line longer than 1 MiB: not an "
                          "element table", path);
+    if (e == QR_READ_NOTMAGIC)
+        return qrU_error(err, QR_EINPUT, "%s:1: not a qmcrad element table (v1 or v2)",
+                         path);
+    if (e == QR_READ_GZIP)
+        return qrU_error(err, QR_EINPUT, "%s: %s", path, why ? why : "bad gzip data");
     if (e) return qrU_error(err, QR_EIO, "%s: cannot read: %s", path, strerror(e));
     int rc = qr_solution_parse(out, path, data, len, err);
     QR_FREE(data);

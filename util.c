@@ -345,12 +345,13 @@ static int reserve(char **buf, size_t *cap, size_t need)
     return 0;
 }
 
-int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
-             size_t *len)
+int qrU_read(const char *path, int regular_only, size_t max_line, const char *magic,
+             char **data, size_t *len)
 {
     /* O_NONBLOCK: opening a FIFO without a writer must not wait; it is
-       refused below, or read blocking as an ordinary stream. */
-    int fd = open(path, O_RDONLY | O_CLOEXEC | (regular_only ? O_NONBLOCK : 0));
+       refused below, or read as an ordinary stream, blocking (a FIFO whose
+       writer has not come reads as empty: read gives 0 without one). */
+    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
     struct stat st;
     if (fd < 0) return errno ? errno : ENOENT;
     if (fstat(fd, &st) != 0 || S_ISDIR(st.st_mode) ||
@@ -359,6 +360,9 @@ int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
         close(fd);
         return e;
     }
+    int flags = fcntl(fd, F_GETFL);
+    if (!S_ISREG(st.st_mode) && flags >= 0) fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
+    size_t nmagic = magic ? strlen(magic) : 0;
     if (!data) {  /* only asked whether it exists */
         close(fd);
         return 0;
@@ -380,6 +384,10 @@ int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
         n += (size_t)got;
         gz = n >= 2 && (unsigned char)buf[0] == 0x1f && (unsigned char)buf[1] == 0x8b;
         if (max_line && line > max_line && !gz) e = QR_READ_LONGLINE;
+        /* Not what it must begin with: stop now (a device of endless bytes
+           is refused after its first few). */
+        if (nmagic && !gz && memcmp(buf, magic, n < nmagic ? n : nmagic))
+            e = QR_READ_NOTMAGIC;
     }
     close(fd);
     if (e) {
@@ -391,10 +399,20 @@ int qrU_read(const char *path, int regular_only, size_t max_line, char **data,
     return 0;
 }
 
+const char *qrU_read_error(int e)
+{
+    return e == QR_READ_NOTREG ? "not a regular file"
+         : e == QR_READ_OUTSIDE ? "outside the scene's folder"
+         : e == QR_READ_LONGLINE ? "a line longer than the limit"
+         : e == QR_READ_GZIP ? "gzip data that is corrupt, cut short or too large"
+         : e == QR_READ_NOTMAGIC ? "not the kind of file asked for (its first bytes)"
+         : strerror(e);
+}
+
 int qr_read_file(void *ud, const char *path, char **data, size_t *len)
 {
     (void)ud;
-    return qrU_read(path, 0, QR_MAX_LINE, data, len);
+    return qrU_read(path, 0, QR_MAX_LINE, NULL, data, len);
 }
 
 /* A string copy from QR_MALLOC, or NULL. */
