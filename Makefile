@@ -158,6 +158,12 @@ experiments: experiments/converge experiments/sequences
 	./experiments/converge --out docs/experiments scenes/cornell.obj
 	./experiments/sequences --out docs/experiments --scenes scenes
 
+# The golden tables ref/SCENE.elements.gz (tools/refs.sh: 10^8 paths in 16
+# replicas a scene; about 10 minutes), which make test checks small runs
+# against with qmcrad diff.
+refs: qmcrad
+	sh tools/refs.sh
+
 # Speed figures (docs/PERFORMANCE.md). With Embree 3 installed (Debian:
 # libembree-dev) the bench also times the same rays through rtcIntersect1.
 EMBREE  != if [ -f /usr/include/embree3/rtcore.h ]; then echo "-DQR_HAVE_EMBREE -lembree3"; fi
@@ -233,4 +239,4 @@ clean:
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench bench/counts cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo experiments figures gallery validator mpi bench counters fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo refs experiments figures gallery validator mpi bench counters fuzz valgrind clean

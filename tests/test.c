@@ -4742,6 +4742,39 @@ static void test_diff_calibrated(void)
     qr_scene_free(s);
 }
 
+/* The golden tables (ref/, make refs: 10^8 paths in 16 replicas a scene):
+   a small replicated run of each bundled scene agrees with its table by
+   qmcrad diff at alpha 0.01 (the conference room's 331,179 elements in the
+   whole suite only); a wrong walk, the specular Cornell box solved without
+   its mirror, is told apart. */
+static void test_golden(void)
+{
+    static const char *const scenes[] = {"cornell", "cornell-specular", "cornell-checker",
+                                         "box-plus-z", "box-minus-z", "box-spheres",
+                                         "squares", "furnace", "conference-lit"};
+    char cmd[1400], out[8192], el[400];
+    snprintf(el, sizeof el, "%s/golden.el", tmpdir);
+    for (size_t k = 0; k < sizeof scenes / sizeof *scenes; k++) {
+        int big = !strcmp(scenes[k], "conference-lit");
+        if (big && quick) continue;
+        snprintf(cmd, sizeof cmd, "./qmcrad -q -n %s --replicas 16 --seed 2000000 "
+                 "--max-edge 0 --elements %s scenes/%s.obj && ./qmcrad diff %s "
+                 "ref/%s.elements.gz", big ? "160000" : "32000", el, scenes[k], el,
+                 scenes[k]);
+        int st = run_cmd(cmd, out, sizeof out);
+        const char *verdict = strstr(out, "agree: ");
+        printf("golden %s: %.*s\n", scenes[k], verdict ? (int)strcspn(verdict, "\n") : 20,
+               verdict ? verdict : out);
+        CHECK(st == 0 && verdict, "%s against its golden table: %d %s", scenes[k], st, out);
+    }
+    snprintf(cmd, sizeof cmd, "./qmcrad -q -n 32000 --replicas 16 --seed 2000000 "
+             "--max-edge 0 --no-specular --elements %s scenes/cornell-specular.obj && "
+             "./qmcrad diff %s ref/cornell-specular.elements.gz", el, el);
+    int st = run_cmd(cmd, out, sizeof out);
+    CHECK(st == 1 && strstr(out, "differ: "), "the mirror box without its mirror "
+          "against its golden table: %d %s", st, out);
+}
+
 /* Error bars: R replicas on the closed furnace, whose L = 2 is exact:
    the share of the 720 values within 2 se and 3 se of it; the v2 table
    read back; qmcrad diff's z-scores; N not a multiple of R. */
@@ -5107,6 +5140,7 @@ static int run_in_tmp(const char *args, char *errs, size_t len)
     return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
+
 /* run_in_tmp, checking the status and a part of stderr. */
 static void expect_in_tmp(const char *args, int status, const char *want,
                           const char *what)
@@ -5263,6 +5297,147 @@ static void test_reading_bounded(void)
              deep);
     st = run_in_tmp(args, errs, sizeof errs);
     CHECK(st == 0, "a path of %zu bytes: %d '%s'", strlen(deep) + 10, st, errs);
+}
+
+/* A copy of the partial text at in (a partial has no binary stops), its
+   first line starting with key replaced by line (key NULL: the area, the
+   third number, of its first element row), the checksum made again, to
+   out: a file that passes its checksum but says what no solve can. */
+static int crafted_partial(const char *in, const char *key, const char *line,
+                           const char *out)
+{
+    size_t len;
+    char *data;
+    if (qr_read_file(NULL, in, &data, &len)) return -1;
+    char *text = QR_MALLOC(len + 400), *cut = strstr(data, "# checksum: ");
+    size_t n = 0;
+    int done = 0;
+    if (!text || !cut) return -1;
+    *cut = 0;
+    for (char *p = data, *nl; *p; p = nl + 1) {
+        nl = strchr(p, '\n');
+        *nl = 0;
+        if (!done && key && !strncmp(p, key, strlen(key))) {
+            n += (size_t)sprintf(text + n, "%s\n", line);
+            done = 1;
+        } else if (!done && !key && !strncmp(p, "0 ", 2)) {
+            char *third = strchr(strchr(p, ' ') + 1, ' ') + 1, *rest = strchr(third, ' ');
+            n += (size_t)sprintf(text + n, "%.*s%s%s\n", (int)(third - p), p, line, rest);
+            done = 1;
+        } else {
+            n += (size_t)sprintf(text + n, "%s\n", p);
+        }
+    }
+    qrU_Check c;
+    qrU_check_init(&c);
+    qrU_check_add(&c, text, n);
+    n += (size_t)sprintf(text + n, "# checksum: %016llx\n",
+                         (unsigned long long)qrU_check_end(&c));
+    FILE *f = fopen(out, "wb");
+    int ok = done && f && fwrite(text, 1, n, f) == n;
+    if (f) fclose(f);
+    QR_FREE(text);
+    QR_FREE(data);
+    return ok ? 0 : -1;
+}
+
+/* The third hostile round (issue 26): a partial is not a state; states,
+   partials and tables from /dev/zero or a FIFO without a writer refused at
+   once, never waited on; partials that pass their checksum but say what no
+   solve can (NaN or out-of-range numbers, a sum of 2^128 - 1, a sum_exp
+   past a double) refused by merge; contradictions on the command line
+   status 2 before the scene is read; trace refuses every output; a failed
+   write names its reason; a scene naming itself as its material library
+   refused at that line. */
+static void test_hostile_third(void)
+{
+    char errs[4096], cmd[3000], part[400], bad[400];
+    snprintf(part, sizeof part, "%s/h3.part", tmpdir);
+    snprintf(bad, sizeof bad, "%s/h3-bad.part", tmpdir);
+    snprintf(cmd, sizeof cmd, "-q -n 20000 --partial %s scenes/cornell.obj", part);
+    CHECK(run_cli(cmd, errs, sizeof errs) == 0, "a partial: %s", errs);
+    snprintf(cmd, sizeof cmd, "-q --resume %s --elements %s/h3.el scenes/cornell.obj",
+             part, tmpdir);
+    int st = run_cli(cmd, errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "is a partial (--partial), not a state"),
+          "--resume of a partial: %d %s", st, errs);
+    snprintf(cmd, sizeof cmd, "rm -f %s/h3.fifo && mkfifo %s/h3.fifo", tmpdir, tmpdir);
+    CHECK(system(cmd) == 0, "mkfifo");
+    static const char *const reads[3] = {
+        "-q --resume %s scenes/cornell.obj", "merge -o %s/h3m.el %s", "diff %s %s"};
+    const char *from[2] = {"/dev/zero", NULL};
+    char fifo[400];
+    snprintf(fifo, sizeof fifo, "%s/h3.fifo", tmpdir);
+    from[1] = fifo;
+    for (int k = 0; k < 3; k++)
+        for (int f = 0; f < 2; f++) {
+            char args[1200];
+            if (k == 1) snprintf(args, sizeof args, reads[k], tmpdir, from[f]);
+            else if (k == 2) snprintf(args, sizeof args, reads[k], from[f], from[f]);
+            else snprintf(args, sizeof args, reads[k], from[f]);
+            snprintf(cmd, sizeof cmd, "timeout 20 ./qmcrad %s", args);
+            st = run_cmd(cmd, errs, sizeof errs);
+            CHECK((st == 1 || st == 2) && strstr(errs, ":1: not a qmcrad"),
+                  "%s: status %d, '%s'", args, st, errs);
+        }
+    /* Crafted partials, merged. */
+    static const char *const craft[][3] = {
+        {"# rho_bar:", "# rho_bar: nan", "not finite or out of its range"},
+        {"# emitted:", "# emitted: 1 -2 3", "not finite or out of its range"},
+        {"# sum_exp:", "# sum_exp: 1000", "sum_exp so large"},
+        {"# escaped_sum:", "# escaped_sum: 340282366920938463463374607431768211455 0 0",
+         "2^126 or more"},
+        {"# threads:", "# threads: -3", "a header count out of its range"},
+        {"# kind:", "# kind: nonsense", "kind is 'partial' or 'state'"},
+        {NULL, "-1", "an element row with a number not finite"},
+        {NULL, "nan", "an element row with a number not finite"},
+    };
+    for (size_t k = 0; k < sizeof craft / sizeof *craft; k++) {
+        if (crafted_partial(part, craft[k][0], craft[k][1], bad)) {
+            CHECK(0, "crafting %s", craft[k][1]);
+            continue;
+        }
+        snprintf(cmd, sizeof cmd, "./qmcrad merge -o %s/h3m.el %s", tmpdir, bad);
+        st = run_cmd(cmd, errs, sizeof errs);
+        CHECK(st == 1 && strstr(errs, craft[k][2]), "merge of a partial with '%s': %d %s",
+              craft[k][1], st, errs);
+    }
+    /* Sums each below 2^126 that four partials would carry past 2^128. */
+    char big[100];
+    snprintf(big, sizeof big, "# escaped_sum: %s 0 0", "85070591730234615865843651857942052863");
+    if (crafted_partial(part, "# escaped_sum:", big, bad) == 0) {
+        snprintf(cmd, sizeof cmd, "./qmcrad merge -o %s/h3m.el %s %s %s %s", tmpdir, bad,
+                 bad, bad, bad);
+        st = run_cmd(cmd, errs, sizeof errs);
+        CHECK(st == 1 && (strstr(errs, "reach 2^126") || strstr(errs, "two partials")),
+              "merged sums past 2^126: %d %s", st, errs);
+    }
+    /* The command line. */
+    st = run_cli("-n 20000 --paths 0:20001 /nonexistent/scene.obj", errs, sizeof errs);
+    CHECK(st == 2 && strstr(errs, "--paths 0:20001 is not inside the -n 20000"),
+          "--paths beyond -n: %d %s", st, errs);
+    st = run_cli("-n 10 --replicas 16 /nonexistent/scene.obj", errs, sizeof errs);
+    CHECK(st == 2 && strstr(errs, "--replicas 16 is more than"), "replicas > N: %d %s", st, errs);
+    st = run_cli("-n 100 --replicas 4 --partial x /nonexistent/scene.obj", errs, sizeof errs);
+    CHECK(st == 2 && strstr(errs, "--replicas does not go with --paths or --partial"),
+          "replicas with a partial: %d %s", st, errs);
+    static const char *const outputs[] = {"--particles x", "--save-state x", "--partial x",
+                                          "--resume x", "--paths 0:1", "-o x.ppm"};
+    for (size_t k = 0; k < sizeof outputs / sizeof *outputs; k++) {
+        snprintf(cmd, sizeof cmd, "trace --path 0 %s scenes/cornell.obj", outputs[k]);
+        st = run_cli(cmd, errs, sizeof errs);
+        char want[100];
+        snprintf(want, sizeof want, "%.*s is not for it", (int)strcspn(outputs[k], " "),
+                 outputs[k]);
+        CHECK(st == 2 && strstr(errs, want), "trace %s: %d %s", outputs[k], st, errs);
+    }
+    st = run_cli("-q -n 1000 --particles /dev/full scenes/cornell.obj", errs, sizeof errs);
+    CHECK(st == 1 && strstr(errs, "/dev/full: write failed: No space left on device"),
+          "--particles /dev/full: %d %s", st, errs);
+    write_text("self.obj", "mtllib self.obj\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl light\n"
+               "f 1 2 3\n");
+    expect_in_tmp("-q self.obj", 1, "self.obj:1: mtllib 'self.obj' names the scene "
+                  "itself", "a scene naming itself as its library");
 }
 
 static void test_exporter_files(void)
@@ -5538,12 +5713,14 @@ int main(void)
         {"error_bars", test_error_bars},
         {"student_t", test_student_t},
         {"diff_calibrated", test_diff_calibrated},
+        {"golden", test_golden},
         {"trace", test_trace},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
         {"outputs_never_harm_inputs", test_outputs_never_harm_inputs},
         {"checked_before_the_walk", test_checked_before_the_walk},
         {"reading_bounded", test_reading_bounded},
+        {"hostile_third", test_hostile_third},
         {"exporter_files", test_exporter_files},
         {"linear_work", test_linear_work},
         {"finite_at_every_scale", test_finite_at_every_scale},
