@@ -159,7 +159,7 @@ experiments: experiments/converge experiments/sequences
 	./experiments/sequences --out docs/experiments --scenes scenes
 
 # The golden tables ref/SCENE.elements.gz (tools/refs.sh: 10^8 paths in 16
-# replicas a scene; about 10 minutes), which make test checks small runs
+# replicas a scene; about 5 minutes), which make test checks small runs
 # against with qmcrad diff.
 refs: qmcrad
 	sh tools/refs.sh

@@ -130,6 +130,29 @@ static void norms(const qr_Solution *a, const qr_Solution *b, qr_Difference *d)
     d->rms = refsq > 0 ? sqrt(sq / refsq) : (sq > 0 ? INFINITY : 0);
 }
 
+/* The variance a table's rounding adds to a value v it prints: %.9g is
+   within 5e-9 |v| of it, an error taken as uniform (a tiny floor that
+   keeps values computed exactly, as the closed furnace's totals are, from
+   being called different by their last digit). */
+static double rounding(double v)
+{
+    return 5e-9 * v * 5e-9 * v / 3;
+}
+
+/* The error every replica of a side shares, as a variance: the walks'
+   survival is decided by the path's index, the same in every replica (the
+   absorbing walk: i + 1/2 < N q_1 ... q_l), so each replica's estimate
+   carries a deterministic error of about one path's share, reflected / N_r
+   (N_r = N / R paths a replica), that their spread cannot show. Measured:
+   the closed furnace's total at N_r = 2000 is 1.25e-4 low with an se of
+   1e-16. Nothing for a side of one solve (its own error is not known). */
+static double shared(const qr_Solution *s, double reflected)
+{
+    if (s->replicas < 2 || !s->paths) return 0;
+    double per = reflected * (double)s->replicas / (double)s->paths;
+    return per * per;
+}
+
 /* The area-weighted totals' tests into t (3 of them), where both tables
    say their total's se (a table of one solve: 0, exactly); 0 if not. */
 static int totals(const qr_Solution *a, const qr_Solution *b, qr_Difference *d, Test *t)
@@ -145,14 +168,37 @@ static int totals(const qr_Solution *a, const qr_Solution *b, qr_Difference *d, 
             ta[c] += a->elements[k].area * a->elements[k].L[c];
             tb[c] += b->elements[k].area * b->elements[k].L[c];
         }
+    double ra[3] = {0, 0, 0}, rb[3] = {0, 0, 0};  /* the rows' rounding */
+    double fa[3] = {0, 0, 0}, fb[3] = {0, 0, 0};  /* reflected: sum A (L - Le) */
+    for (size_t k = 0; k < a->nelements; k++)
+        for (int c = 0; c < 3; c++) {
+            const qr_Element *x = &a->elements[k], *y = &b->elements[k];
+            ra[c] += 2 * rounding(x->area * x->L[c]);
+            rb[c] += 2 * rounding(y->area * y->L[c]);
+            fa[c] += x->area * (x->L[c] - x->le[c]);
+            fb[c] += y->area * (y->L[c] - y->le[c]);
+        }
     for (int c = 0; c < 3; c++) {
-        double va = a->replicas >= 2 ? a->se_area_L[c] * a->se_area_L[c] : 0,
-               vb = b->replicas >= 2 ? b->se_area_L[c] * b->se_area_L[c] : 0;
+        double va = (a->replicas >= 2 ? a->se_area_L[c] * a->se_area_L[c] : 0) + ra[c] +
+                    shared(a, fa[c]),
+               vb = (b->replicas >= 2 ? b->se_area_L[c] * b->se_area_L[c] : 0) + rb[c] +
+                    shared(b, fb[c]);
         d->total_t[c] = (ta[c] - tb[c]) / sqrt(va + vb);
         t[c] = (Test){qr_student_p(d->total_t[c], welch(va, a->replicas, vb, b->replicas)),
                       1.0 / 6, SIZE_MAX, c};
     }
     return 1;
+}
+
+/* Whether a replicated side's estimate of a value is near enough the
+   normal law to be tested at Holm's thresholds (p near 10^-6): its
+   effective number of hits ((L - Le) / se)^2, as a mean of n equal-weight
+   hits has, at least QR_DIFF_MIN_HITS; a side of one solve always. */
+static int enough_hits(int replicas, double L, double le, double se)
+{
+    if (replicas < 2) return 1;
+    double n = (L - le) / se;
+    return n * n >= QR_DIFF_MIN_HITS;
 }
 
 /* The per-value tests into t (d->tested of them), with the counts beyond
@@ -166,11 +212,18 @@ static void values(const qr_Solution *a, const qr_Solution *b, double sigma,
         for (int c = 0; c < 3; c++) {
             const qr_Element *x = &a->elements[k], *y = &b->elements[k];
             double diff = x->L[c] - y->L[c];
-            double va = x->se_L[c] * x->se_L[c], vb = y->se_L[c] * y->se_L[c];
-            if ((ra >= 2 && !(va > 0)) || (rb >= 2 && !(vb > 0))) {
+            double sa = x->se_L[c], sb = y->se_L[c];
+            if ((ra >= 2 && !(sa > 0)) || (rb >= 2 && !(sb > 0))) {
                 d->unhit += diff != 0;
                 continue;
             }
+            if (!enough_hits(ra, x->L[c], x->le[c], sa) ||
+                !enough_hits(rb, y->L[c], y->le[c], sb)) {
+                d->few++;
+                continue;
+            }
+            double va = sa * sa + rounding(x->L[c]) + shared(a, x->L[c] - x->le[c]),
+                   vb = sb * sb + rounding(y->L[c]) + shared(b, y->L[c] - y->le[c]);
             double nu = welch(va, ra, vb, rb), z = fabs(diff) / sqrt(va + vb);
             d->dof_min = fmin(d->dof_min, nu);
             d->dof_max = fmax(d->dof_max, nu);

@@ -1076,8 +1076,11 @@ static int diff_report(const qr_Difference *d, const qr_Solution *const s[2],
            d->tested ? d->dof_min : 0.0, d->tested ? d->dof_max : 0.0);
     printf("  values tested:                %zu of %zu", d->tested, 3 * s[0]->nelements);
     if (d->unhit)
-        printf(" (%zu not: no error bar where a replica table has L unequal, "
-               "hit by one run only)", d->unhit);
+        printf("; not %zu with no error bar on a replicated side and L unequal "
+               "(hit by one run only)", d->unhit);
+    if (d->few)
+        printf("; not %zu estimated from fewer than %d hits (too skewed to test)",
+               d->few, QR_DIFF_MIN_HITS);
     printf("\n  beyond 2, 3, 4 se:            %zu, %zu, %zu (expected if they agree: "
            "%.3g, %.3g, %.3g)\n", d->observed[0], d->observed[1], d->observed[2],
            d->expected[0], d->expected[1], d->expected[2]);

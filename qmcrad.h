@@ -82,6 +82,13 @@
 #ifndef QR_MAX_SAMPLES
 #define QR_MAX_SAMPLES (1 << 26)
 #endif
+/* qr_solution_compare tests a replicated value only if it is estimated
+   from at least this many effective hits, ((L - Le) / se_L)^2: fewer are
+   too skewed for Student's t at the family's thresholds (docs/NUMERICS.md,
+   "Comparing two tables"). */
+#ifndef QR_DIFF_MIN_HITS
+#define QR_DIFF_MIN_HITS 200
+#endif
 /* Halton dimensions available: the first QR_MAX_DIMS primes. A path with j
    reflections needs 2j + 4 of them (docs/ALGORITHM.md section 3), so path 0
    has at most QR_MAX_DIMS / 2 - 3 reflections. */
@@ -541,7 +548,8 @@ QR_API int qr_solution_parse(qr_Solution **out, const char *name,
    L_b) / sqrt(se_a^2 + se_b^2), two-sided p from Student's t with the
    Welch-Satterthwaite degrees of freedom of the replica counts. Only where
    every replicated table has se > 0: a value with se 0 on a replicated side
-   (no replica hit it) and unequal L is counted in unhit, not tested. The
+   (no replica hit it) and unequal L is counted in unhit, not tested; one
+   estimated from too few hits to be near normal, in few. The
    area-weighted totals area_L are three more tests where both tables
    carry their se (se_area_L). The family is decided by Holm's step-down
    at alpha, weighted: the totals 1/6 of alpha each (if present), the
@@ -561,6 +569,10 @@ typedef struct qr_Difference {
     size_t tested;           /* values tested (se > 0 where replicated) */
     size_t unhit;            /* values with se 0 on a replicated side and
                                 unequal L: hit by one run only, not tested */
+    size_t few;              /* values a replicated side estimates from
+                                fewer than QR_DIFF_MIN_HITS effective hits,
+                                ((L - Le) / se_L)^2: too far from the
+                                normal law to test, not tested */
     double dof_min, dof_max; /* the values' degrees of freedom */
     size_t observed[3];      /* values with |t| beyond 2, 3 and 4 */
     double expected[3];      /* the same expected if the tables agree:

@@ -4670,7 +4670,7 @@ static void test_student_t(void)
 }
 
 /* qmcrad diff's test has the false-alarm rate it states: 20 pairs of
-   independent replicated runs of the Cornell box (R = 16, N = 32000; 4
+   independent replicated runs of the Cornell box (R = 16, N = 64000; 4
    pairs under the sanitizers), none called different at alpha = 0.01
    (each pair at most 1 %: seeds fixed, so the count is fixed too); one
    value moved by 10 standard errors of the difference is caught; so is a shift of
@@ -4683,7 +4683,7 @@ static void test_diff_calibrated(void)
     if (qr_scene_load(&s, "scenes/cornell.obj", &err) != QR_OK) return;
     qr_Options opt = qr_options_default();
     opt.replicas = 16;
-    opt.paths = 32000;
+    opt.paths = 64000;
     int pairs = quick ? 4 : 20, flagged = 0, caught = 0, tried = 0;
     double worst_p = 1;
     for (int k = 0; k < pairs; k++) {
@@ -4697,13 +4697,16 @@ static void test_diff_calibrated(void)
         } else {
             flagged += d.differ;
             worst_p = fmin(worst_p, d.min_adjusted);
-            /* The first value of both se > 0 and nu >= 25 after element
-               100 + k, moved by 10 standard errors of the difference. */
-            for (size_t e = 100 + (size_t)k; e < a->nelements; e++) {
+            /* The first value after element 10 k of both se > 0, nu >=
+               25 and twice the hits diff needs to test it, moved by 10
+               standard errors of the difference. */
+            for (size_t e = 10 * (size_t)k; e < a->nelements; e++) {
                 qr_Element *x = &a->elements[e];
                 const qr_Element *y = &b->elements[e];
                 double va = x->se_L[1] * x->se_L[1], vb = y->se_L[1] * y->se_L[1];
-                if (!(va > 0 && vb > 0) || (va + vb) * (va + vb) / (va * va / 15 + vb * vb / 15) < 25)
+                double ha = (x->L[1] - x->le[1]) / x->se_L[1], hb = (y->L[1] - y->le[1]) / y->se_L[1];
+                if (!(va > 0 && vb > 0) || (va + vb) * (va + vb) / (va * va / 15 + vb * vb / 15) < 25 ||
+                    ha * ha < 2 * QR_DIFF_MIN_HITS || hb * hb < 2 * QR_DIFF_MIN_HITS)
                     continue;
                 x->L[1] = y->L[1] + 10 * sqrt(va + vb);
                 caught += qr_solution_compare(a, b, 4, &d, &err) == QR_OK && d.differ &&
@@ -4759,15 +4762,15 @@ static void test_golden(void)
         if (big && quick) continue;
         snprintf(cmd, sizeof cmd, "./qmcrad -q -n %s --replicas 16 --seed 2000000 "
                  "--max-edge 0 --elements %s scenes/%s.obj && ./qmcrad diff %s "
-                 "ref/%s.elements.gz", big ? "160000" : "32000", el, scenes[k], el,
+                 "ref/%s.elements.gz", big ? "160000" : "200000", el, scenes[k], el,
                  scenes[k]);
         int st = run_cmd(cmd, out, sizeof out);
-        const char *verdict = strstr(out, "agree: ");
-        printf("golden %s: %.*s\n", scenes[k], verdict ? (int)strcspn(verdict, "\n") : 20,
-               verdict ? verdict : out);
+        const char *verdict = strstr(out, "\nagree: ");
+        printf("golden %s: %.*s\n", scenes[k], verdict ? (int)strcspn(verdict + 1, "\n") : 20,
+               verdict ? verdict + 1 : out);
         CHECK(st == 0 && verdict, "%s against its golden table: %d %s", scenes[k], st, out);
     }
-    snprintf(cmd, sizeof cmd, "./qmcrad -q -n 32000 --replicas 16 --seed 2000000 "
+    snprintf(cmd, sizeof cmd, "./qmcrad -q -n 200000 --replicas 16 --seed 2000000 "
              "--max-edge 0 --no-specular --elements %s scenes/cornell-specular.obj && "
              "./qmcrad diff %s ref/cornell-specular.elements.gz", el, el);
     int st = run_cmd(cmd, out, sizeof out);

@@ -4,7 +4,7 @@
 # the absorbing walk, specular where the scene has Ks), one element per
 # triangle, seeds 10^6 .. 10^6 + 15 (no test uses them), 10^8 paths; the
 # table gzipped (gzip -9n: the same bytes for the same table) and renamed
-# into place. Times are printed; about 10 minutes on 2 cores.
+# into place. Times are printed; about 5 minutes on 2 cores.
 set -eu
 cd "$(dirname "$0")/.."
 N=${REFS_PATHS:-1e8}
