@@ -106,6 +106,7 @@ test:
 	@if command -v $(MPICC) >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; then \
 	    sh tests/mpi.sh; \
 	else echo "no mpicc and mpirun: qmcrad-mpi not tested"; fi
+	sh tests/install.sh
 	@if command -v $(CXX) >/dev/null 2>&1; then \
 	    $(CXX) -fsyntax-only -Wall -Wextra -Wpedantic -I. tests/cxx.cpp && \
 	    echo "qmcrad.h compiles as C++"; fi
@@ -234,9 +235,31 @@ validator:
 	@mkdir -p build
 	cd build && npm install --no-save --silent gltf-validator@2.0.0-dev.3.10
 
+# Installed as a C tool is: the program, the header, the library, its
+# pkg-config file and the man page, under $(DESTDIR)$(PREFIX).
+PREFIX  ?= /usr/local
+DESTDIR ?=
+INSTALL_FILES = bin/qmcrad include/qmcrad.h lib/libqmcrad.a lib/pkgconfig/qmcrad.pc \
+                share/man/man1/qmcrad.1
+
+install: qmcrad libqmcrad.a
+	mkdir -p $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/include \
+	    $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/share/man/man1
+	cp qmcrad $(DESTDIR)$(PREFIX)/bin/qmcrad
+	cp qmcrad.h $(DESTDIR)$(PREFIX)/include/qmcrad.h
+	cp libqmcrad.a $(DESTDIR)$(PREFIX)/lib/libqmcrad.a
+	cp qmcrad.1 $(DESTDIR)$(PREFIX)/share/man/man1/qmcrad.1
+	printf 'prefix=%s\nincludedir=$${prefix}/include\nlibdir=$${prefix}/lib\n\nName: qmcrad\nDescription: %s\nVersion: %s\nCflags: -I$${includedir}\nLibs: -L$${libdir} -lqmcrad\nLibs.private: -lm -lpthread\n' \
+	    '$(PREFIX)' "quasi-Monte Carlo radiosity (Keller's quasi-random walk)" \
+	    "$$(sed -n 's/^#define QR_VERSION "\(.*\)"/\1/p' qmcrad.h)" \
+	    > $(DESTDIR)$(PREFIX)/lib/pkgconfig/qmcrad.pc
+
+uninstall:
+	for f in $(INSTALL_FILES); do rm -f $(DESTDIR)$(PREFIX)/$$f; done
+
 clean:
 	rm -f qmcrad qmcrad-mpi tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench bench/counts cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo refs experiments figures gallery validator mpi bench counters fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo refs install uninstall experiments figures gallery validator mpi bench counters fuzz valgrind clean

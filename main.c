@@ -101,7 +101,7 @@ static const char *usage_text2 =
     "  --size WxH        pixels (default 512x512), at most 16384 a side and\n"
     "                    2^26 samples with --aa\n"
     "  --eye X,Y,Z       camera position (default: in front of the scene,\n"
-    "                    looking along +z, see README)\n"
+    "                    looking along +z, see docs/USAGE.md)\n"
     "  --at X,Y,Z        the point looked at (default: the scene's centre)\n"
     "  --up X,Y,Z        up direction (default 0,1,0)\n"
     "  --fov DEG         vertical field of view (default 40)\n"
@@ -760,7 +760,7 @@ static int outputs_writable(const Cli *c)
     return 0;
 }
 
-/* The automatic display mesh (README, "Shadows without flags"): where a
+/* The automatic display mesh (docs/USAGE.md, "Shadows without flags"): where a
    picture is asked for and neither --subdiv nor --max-edge is given, the
    longest element edge m = sqrt(800 A / N), A the scene's area, so that
    elements of about m^2 / 4 get 200 deposits each even at one hit a path
@@ -869,7 +869,7 @@ static void print_summary(const Cli *c, const qr_Scene *scene,
                                              "bounded" : "");
     if (sol->untraced)
         fprintf(stderr, "qmcrad: the scheduler left paths 0..%llu untraced "
-                        "(README, Departures)\n",
+                        "(docs/NUMERICS.md, Departures)\n",
                 (unsigned long long)sol->untraced - 1);
     /* The job's parts: the solve is the BVH, the walk and its set-up (the
        walk's tables, the element means, the rows). */
@@ -1376,7 +1376,7 @@ int qrC_main(int argc, char **argv, const qrC_Ranks *ranks)
     auto_mesh(&c, scene);
     if (c.auto_edge > 0 && !c.quiet)
         fprintf(stderr, "qmcrad: display mesh --max-edge %.4g (chosen for %llu paths: "
-                "README, \"Shadows without flags\"; --max-edge 0: the triangles as they "
+                "docs/USAGE.md, \"Shadows without flags\"; --max-edge 0: the triangles as they "
                 "are)\n", c.auto_edge, (unsigned long long)c.opt.paths);
     if ((rc = agree(&c, rc))) {
         qr_scene_free(scene);
@@ -1401,7 +1401,7 @@ int qrC_main(int argc, char **argv, const qrC_Ranks *ranks)
                     "--eye %.6g,%.6g,%.6g --at %.6g,%.6g,%.6g --up %.6g,%.6g,%.6g%s\n",
                     c.image, c.ropt.camera.width, c.ropt.camera.height, stops,
                     e[0], e[1], e[2], a[0], a[1], a[2], u[0], u[1], u[2],
-                    c.have_eye && c.have_at ? "" : " (chosen: README, "
+                    c.have_eye && c.have_at ? "" : " (chosen: docs/USAGE.md, "
                     "\"Default camera\")");
         }
     }
