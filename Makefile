@@ -69,6 +69,13 @@ examples/arrays: examples/arrays.c qmcrad.h libqmcrad.a
 tests/caster: tests/caster.c bvh.c util.c $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -I. -o $@ tests/caster.c bvh.c util.c -lm -lpthread
 
+# The reading edition: the paper's method alone, in one file that needs
+# only libc and libm (make test checks it against qmcrad).
+reading/paper: reading/paper.c
+	$(CC) -std=c11 -O2 -Wall -Wextra -Wpedantic -o $@ reading/paper.c -lm
+
+reading: reading/paper
+
 # The program links the library's objects (those of libqmcrad.a).
 qmcrad: main.c cli.h $(LIB_OBJ) $(LIB_HDR)
 	$(CC) $(ALL_CFLAGS) -o $@ main.c $(LIB_OBJ) $(LDLIBS)
@@ -86,7 +93,7 @@ tests/run-san: $(TEST_SRC) tests/alloc.h experiments/study.h $(SAN_OBJ) $(LIB_HD
 # on each core; the sanitizers' output is printed first, so the last line
 # is the whole suite's "N passed, N failed".
 MPI_BUILD  != if command -v mpicc >/dev/null 2>&1; then echo qmcrad-mpi; fi
-TEST_BUILDS = qmcrad tests/run tests/run-san tests/caster examples/arrays \
+TEST_BUILDS = qmcrad tests/run tests/run-san tests/caster examples/arrays reading/paper \
               tests/locale $(REPLAYS) $(MPI_BUILD)
 
 # The builds on both cores (they are half of make test's time), then the
@@ -258,8 +265,9 @@ uninstall:
 	for f in $(INSTALL_FILES); do rm -f $(DESTDIR)$(PREFIX)/$$f; done
 
 clean:
-	rm -f qmcrad qmcrad-mpi tests/run tests/run-san tests/caster examples/arrays libqmcrad.a
+	rm -f qmcrad qmcrad-mpi tests/run tests/run-san tests/caster examples/arrays libqmcrad.a \
+	    reading/paper
 	rm -f experiments/converge experiments/sequences experiments/figures bench/bench bench/counts cornell.elements cornell.ppm
 	rm -rf build tests/fuzz/work tests/locale $(FUZZERS) $(REPLAYS)
 
-.PHONY: all lib test check crosscheck demo refs install uninstall experiments figures gallery validator mpi bench counters fuzz valgrind clean
+.PHONY: all lib test check crosscheck demo refs install uninstall reading experiments figures gallery validator mpi bench counters fuzz valgrind clean

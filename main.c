@@ -24,8 +24,9 @@ static const char *usage_text =
     "usage: qmcrad [options] scene.obj\n"
     "       qmcrad diff [--tol X] [--alpha A | --sigma K] A.elements B.elements\n"
     "       qmcrad merge -o TABLE P1 P2 ... (partials of one solution: its table)\n"
-    "       qmcrad trace --path I [-n N --seq ... --walk ... --subdiv ...] scene.obj\n"
-    "                    (path I of an N-path solve, a JSON line a step)\n"
+    "       qmcrad trace --path I|A:B [-n N --seq ... --walk ...] scene.obj\n"
+    "                    (path I, or paths A .. B-1, of an N-path solve, a\n"
+    "                    JSON line a step; paths never traced are skipped)\n"
     "\n"
     "Solves the radiosity of a triangle scene by the quasi-random walk of\n"
     "A. Keller, \"Quasi-Monte Carlo Radiosity\" (1996), and writes the\n"
@@ -1224,16 +1225,24 @@ static void print_event(void *ud, const qr_PathEvent *ev)
 static int run_trace(int argc, char **argv)
 {
     char **args = malloc((size_t)argc * sizeof *args);
-    uint64_t path = 0;
+    uint64_t path = 0, end = 0;  /* end > 0: the paths path .. end-1 */
     int n = 1, have = 0;
     if (!args) return 1;
     args[0] = argv[0];
     for (int i = 2; i < argc; i++) {
         if (!strcmp(argv[i], "--path") && i + 1 < argc) {
-            if (parse_count(argv[++i], &path)) {
+            const char *v = argv[++i], *colon = strchr(v, ':');
+            char first[32];
+            if (colon && (size_t)(colon - v) < sizeof first) {
+                memcpy(first, v, (size_t)(colon - v));
+                first[colon - v] = 0;
+            }
+            if (colon ? (size_t)(colon - v) >= sizeof first || parse_count(first, &path) ||
+                            parse_count(colon + 1, &end) || end <= path
+                      : parse_count(v, &path)) {
                 free(args);
-                return usage_error("trace: --path '%s' is not a whole number",
-                                   argv[i]);
+                return usage_error("trace: --path '%s' is not I, or A:B with A < B",
+                                   v);
             }
             have = 1;
         } else {
@@ -1258,8 +1267,11 @@ static int run_trace(int argc, char **argv)
                            "for it", refused);
     qr_Scene *scene = NULL;
     qr_Error err;
+    if (end > c.opt.paths)
+        return usage_error("trace: --path A:B goes past the -n paths%s", "");
     if (qr_scene_load(&scene, c.scene, &err) != QR_OK ||
-        qr_trace_path(scene, &c.opt, path, print_event, NULL, &err) != QR_OK) {
+        (end ? qr_trace_paths_told(scene, &c.opt, path, end, print_event, NULL, &err)
+             : qr_trace_path(scene, &c.opt, path, print_event, NULL, &err)) != QR_OK) {
         fprintf(stderr, "%s\n", err.message);
         qr_scene_free(scene);
         return 1;

@@ -1093,6 +1093,12 @@ int qr_trace_paths(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
     return trace_paths(s, opt, begin, end, 0, 0, fn, ud, err);
 }
 
+int qr_trace_paths_told(const qr_Scene *s, const qr_Options *opt, uint64_t begin,
+                        uint64_t end, qr_PathFn fn, void *ud, qr_Error *err)
+{
+    return trace_paths(s, opt, begin, end, 0, 1, fn, ud, err);
+}
+
 void qr_solution_free(qr_Solution *sol)
 {
     if (!sol) return;

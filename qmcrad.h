@@ -487,6 +487,11 @@ QR_API int qr_trace_path(const qr_Scene *scene, const qr_Options *opt,
 QR_API int qr_trace_paths(const qr_Scene *scene, const qr_Options *opt,
                           uint64_t begin, uint64_t end, qr_PathFn fn, void *ud,
                           qr_Error *err);
+/* The same with every START's numbers told, as qr_trace_path tells them
+   (qmcrad trace --path A:B). */
+QR_API int qr_trace_paths_told(const qr_Scene *scene, const qr_Options *opt,
+                               uint64_t begin, uint64_t end, qr_PathFn fn,
+                               void *ud, qr_Error *err);
 
 /* Writes the particle cloud of the N-path solve opt describes (README,
    "The particle cloud"): every deposit in path order, traced again on one

@@ -4745,6 +4745,41 @@ static void test_diff_calibrated(void)
     qr_scene_free(s);
 }
 
+/* The reading edition (reading/paper.c, make reading): at most 400 lines;
+   its table of the Cornell box at 10^5 paths is qmcrad's with the paper's
+   options to 1e-9 (L1; its powers are summed in doubles, qmcrad's in
+   128-bit integers: 1.4e-13 measured); its events for paths 0 .. 999 are
+   qmcrad trace's, byte for byte (the same arithmetic in the same order:
+   the same doubles, printed to 17 digits). */
+static void test_reading(void)
+{
+    char cmd[3000], out[4096], a[400], b[400], ja[400], jb[400];
+    if (quick) return;  /* two plain programs: once is enough */
+    snprintf(a, sizeof a, "%s/reading.el", tmpdir);
+    snprintf(b, sizeof b, "%s/qmcrad.el", tmpdir);
+    snprintf(ja, sizeof ja, "%s/reading.json", tmpdir);
+    snprintf(jb, sizeof jb, "%s/qmcrad.json", tmpdir);
+    int st = run_cmd("test $(wc -l < reading/paper.c) -le 400", out, sizeof out);
+    CHECK(st == 0, "reading/paper.c is longer than 400 lines");
+    const char *paper = "-n 100000 --seq halton --walk paper --no-specular --max-edge 0";
+    snprintf(cmd, sizeof cmd, "./reading/paper -n 100000 scenes/cornell.obj > %s && "
+             "./qmcrad -q %s --elements %s scenes/cornell.obj && "
+             "./qmcrad diff --tol 1e-9 %s %s", a, paper, b, a, b);
+    st = run_cmd(cmd, out, sizeof out);
+    const char *l1 = strstr(out, "L1, area-weighted, relative:");
+    printf("reading edition against qmcrad, Cornell box, 10^5 paths: %.*s\n",
+           l1 ? (int)strcspn(l1, "\n") : 0, l1 ? l1 : "");
+    CHECK(st == 0 && strstr(out, "agree: L1"), "the reading edition's table: %d %s", st, out);
+    snprintf(cmd, sizeof cmd, "./reading/paper -n 100000 --trace 0:1000 scenes/cornell.obj > %s "
+             "&& ./qmcrad trace --path 0:1000 %s scenes/cornell.obj > %s && cmp %s %s && "
+             "grep -c . %s", ja, paper, jb, ja, jb, ja);
+    st = run_cmd(cmd, out, sizeof out);
+    CHECK(st == 0 && atoi(out) > 5000, "the reading edition's paths 0 .. 999 are not qmcrad "
+          "trace's: %d %s", st, out);
+    if (st == 0) printf("reading edition: paths 0 .. 999, %d events, the same bytes as "
+                        "qmcrad trace\n", atoi(out));
+}
+
 /* The golden tables (ref/, make refs: 10^8 paths in 16 replicas a scene):
    a small replicated run of each bundled scene agrees with its table by
    qmcrad diff at alpha 0.01 (the conference room's 331,179 elements in the
@@ -5717,6 +5752,7 @@ int main(void)
         {"student_t", test_student_t},
         {"diff_calibrated", test_diff_calibrated},
         {"golden", test_golden},
+        {"reading", test_reading},
         {"trace", test_trace},
         {"scene_arrays", test_scene_arrays},
         {"locale", test_locale},
