@@ -50,6 +50,33 @@
 #define BLOCK 4096  /* paths a worker takes at a time */
 #define MAX_THREADS 64
 
+/* ---- The walk of [Kel96] 3.1 --------------------------------------------------- */
+
+/* The paper's loop, for the paths lo .. hi-1 of one block:
+
+       start = N, j = 0
+       while floor(rho_bar start) < floor(start):
+           for i = floor(rho_bar start) .. floor(start) - 1:  TracePath(i, j)
+           start = rho_bar start, j = j + 1
+
+   Its ranges of i are the scheduler's, computed once (walk.c, qr_schedule:
+   w->ranges, j reflections each; the absorbing walk's are its plan's, a
+   guess of each path's length for stepping its numbers). TracePath is
+   walk.c's, and the paths of one range are traced in order, their Halton
+   vectors stepped from one to the next ([HW64]). Below: the blocks of
+   BLOCK paths handed to the threads, their tallies summed, the rows. */
+static void walk_block(const qrW_Walk *w, qrW_Tally *tally, qrH_Vector *h, double *v,
+                       uint64_t lo, uint64_t hi)
+{
+    for (int r = 0; r < w->nranges; r++) {
+        uint64_t begin = w->ranges[r].begin > lo ? w->ranges[r].begin : lo;
+        uint64_t end = w->ranges[r].end < hi ? w->ranges[r].end : hi;
+        if (begin < end) qrW_trace_range(w, tally, h, v, begin, end, w->ranges[r].reflections);
+    }
+}
+
+/* ---- Threads ---------------------------------------------------------------------- */
+
 /* Paths a .. b-1 cut into blocks of BLOCK, handed to the workers in turn;
    or, with stops, the continuations of stops[a .. b-1] (qr_resume). */
 typedef struct Job {
@@ -88,13 +115,7 @@ static void *worker_run(void *arg)
         if (lo >= job->b || stop) return NULL;
         for (uint64_t k = lo; job->stops && k < hi; k++)
             qrW_trace_stop(w, &wk->tally, &job->stops[k]);
-        for (int r = 0; !job->stops && r < w->nranges; r++) {
-            uint64_t b = w->ranges[r].begin > lo ? w->ranges[r].begin : lo;
-            uint64_t e = w->ranges[r].end < hi ? w->ranges[r].end : hi;
-            if (b < e)
-                qrW_trace_range(w, &wk->tally, &wk->h, wk->v, b, e,
-                                w->ranges[r].reflections);
-        }
+        if (!job->stops) walk_block(w, &wk->tally, &wk->h, wk->v, lo, hi);
         pthread_mutex_lock(&job->lock);
         *job->done += hi - lo;
         if (w->opt->progress &&

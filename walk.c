@@ -1023,241 +1023,378 @@ static int texture_at(const qrW_Walk *w, int32_t tri, int32_t m, double b1,
     return 1;
 }
 
-/* Traces one particle of at most j reflections on the numbers of nb;
-   returns the reflections it made. rec, if not NULL, hears every step
-   (qr_trace_path). Inline, and called with a constant NULL by trace_path,
-   so that the walk's own copy has no recording in it.
+/* ---- TracePath(i, j) (ALGORITHM.md section 4) -------------------------------- */
 
-   Survival (qr_Walk): the paper's walk goes on past reflection l < j, j
-   being what the scheduler gave path i; the absorbing walk while
-   i + 1/2 < N q_0 ... q_l, q the surfaces' survival rates, and at most
-   QR_MAX_REFLECTIONS times. A path that reaches j goes to `truncated`
-   with the power it would carry on, rho w, unless another path stands for
-   its continuation (the paper's shorter ranges: the longer ones go on). */
-#if defined(__GNUC__)
-__attribute__((always_inline))
-#endif
-static inline int trace_path_rec(const qrW_Walk *w, qrW_Tally *tally,
-                                 Numbers *nb, int j, uint64_t i,
-                                 const qrW_Recorder *rec, const qr_Stop *from)
-{
-    qr_PathEvent ev;
-    const qr_Scene *s = w->scene;
-    const double *v = nb->v;
-    double x[3], d[3], n[3], power[3];
-    double prod = 1, n_paths = (double)w->opt->paths;  /* q_0 ... q_l, N */
+/* A particle: where it is (x), which way it goes (d), the power it
+   carries (N w, walk.c's header), the triangle it is on and the hit that
+   brought it there, its diffuse reflections l and its rays seg (specular
+   segments lengthen a path without being reflections of the schedule),
+   and the absorbing walk's product q_1 ... q_l of survival rates. At a
+   hit, the surface there: the normal n on the side the particle came
+   from, the diffuse reflectance rho, the factor at of the power (3.3) and
+   the survival rate q. next, if have_next: its next direction in the
+   frame of n, computed before the cast (docs/PERFORMANCE.md). */
+typedef struct Particle {
+    double x[3], d[3], power[3];
+    qrB_Hit hit;
     int32_t tri;
-    int l = 0, seg = 0;
-    tally->zero = 0;  /* deposits follow */
-    if (from) {
-        /* A continuation: the particle as it arrived where N stopped it. */
-        memcpy(power, from->power, sizeof power);
-        memcpy(d, from->d, sizeof d);
-        tri = from->tri;
-        prod = from->survival;
-        l = from->reflections;
-        seg = from->segment;
-        goto walk;
-    }
+    int l, seg;
+    double prod;
+    double n[3], rho[3], at[3], q;
+    double next[3];
+    int have_next;
+} Particle;
 
-    /* v_0: choose the emitter k, P(k-1) <= v_0 < P(k), then rescale v_0
-       inside that interval. */
+/* What a recorder (qr_trace_path) hears of a path: the event of the hit
+   being made, told when the particle leaves it. A walk traced with a NULL
+   hook (the bulk walk: trace_path) has all of it compiled out. */
+typedef struct Hook {
+    const qrW_Recorder *rec;
+    qr_PathEvent ev;
+} Hook;
+
+static inline void hook_start(const qrW_Walk *w, Hook *hk, const Particle *p, size_t k,
+                              const double *v, int j)
+{
+    if (!hk) return;
+    event_at(&hk->ev, QR_PATH_START, 0, p->tri, p->x, p->d, p->power);
+    hk->ev.emitter = k;
+    hk->ev.coords = v;
+    hk->ev.ncoords = hk->rec->ncoords > 0 ? hk->rec->ncoords
+                   : hk->rec->ncoords < 0 ? 0 : 2 * j + 4;
+    record(w, hk->rec, &hk->ev);
+}
+
+static inline void hook_hit(Hook *hk, const Particle *p, size_t e)
+{
+    if (!hk) return;
+    event_at(&hk->ev, QR_PATH_HIT, p->seg, p->tri, p->x, p->d, p->power);
+    hk->ev.element = e;
+    hk->ev.t = p->hit.t;
+    for (int c = 0; c < 3; c++) hk->ev.x[c] = p->x[c] + p->hit.t * p->d[c];
+}
+
+/* The hit's event told: the particle reflected with power after, or (NULL)
+   ended there. */
+static inline void hook_leave(const qrW_Walk *w, Hook *hk, const double *after)
+{
+    if (!hk) return;
+    if (after) {
+        hk->ev.reflected = 1;
+        memcpy(hk->ev.after, after, sizeof hk->ev.after);
+    }
+    record(w, hk->rec, &hk->ev);
+}
+
+static inline void hook_escape(const qrW_Walk *w, Hook *hk, const Particle *p)
+{
+    if (!hk) return;
+    event_at(&hk->ev, QR_PATH_ESCAPE, p->seg, -1, p->x, p->d, p->power);
+    record(w, hk->rec, &hk->ev);
+}
+
+/* The start (ALGORITHM.md section 3): v_0 chooses the emitter k, P(k-1) <=
+   v_0 < P(k), and is rescaled inside that interval to u; (u, v_1) the start
+   point, area preserving [SWZ96]: s = sqrt(u), barycentric (s (1 - v_1),
+   s v_1); (v_2, v_3) the first direction, about the emitter's front normal
+   (its frame made once, in walk_emitters); the power N w_0 = P_k / p_k. */
+static inline void particle_start(const qrW_Walk *w, const double *v, int j, Particle *p,
+                                  Hook *hk)
+{
     size_t k = guide_find(&w->guide, v[0]);
     double lo = k > 0 ? w->cdf[k - 1] : 0;
     double u = (v[0] - lo) / (w->cdf[k] - lo);
     if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
-    tri = w->emit[k];
-
-    /* (u, v_1): start point, area preserving [SWZ96]; s = sqrt(u). */
-    double sq = sqrt(u);
-    ray_origin(s, tri, sq * (1 - v[1]), sq * v[1], x);
-    memcpy(power, w->w0[k], sizeof power);
+    double s = sqrt(u), local[3];
+    p->tri = w->emit[k];
+    ray_origin(w->scene, p->tri, s * (1 - v[1]), s * v[1], p->x);
+    memcpy(p->power, w->w0[k], sizeof p->power);
     if (w->etex[k]) {
         double f[3];
-        emission_factor(w, k, sq * (1 - v[1]), sq * v[1], f);
-        for (int c = 0; c < 3; c++) power[c] *= f[c];
+        emission_factor(w, k, s * (1 - v[1]), s * v[1], f);
+        for (int c = 0; c < 3; c++) p->power[c] *= f[c];
     }
-
-    /* (v_2, v_3): first direction, about the emitter's front normal (its
-       frame made once, in walk_emitters). */
-    double local[3];
     cosine_local(v[2], v[3], local);
-    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[tri].n, local, d);
-    if (rec) {
-        event_at(&ev, QR_PATH_START, 0, tri, x, d, power);
-        ev.emitter = k;
-        ev.coords = v;
-        ev.ncoords = rec->ncoords > 0 ? rec->ncoords : rec->ncoords < 0 ? 0 : 2 * j + 4;
-        record(w, rec, &ev);
-    }
+    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[p->tri].n, local, p->d);
+    p->l = p->seg = 0;
+    p->prod = 1;
+    p->have_next = 0;
+    hook_start(w, hk, p, k, v, j);
+}
 
-walk:
-    for (;; seg++) {  /* l: diffuse reflections; seg: rays */
-        qrB_Hit hit;
-        /* The next direction in its frame needs no hit: computed before
-           the cast, it runs alongside the cast's first steps instead of
-           delaying the next ray (docs/PERFORMANCE.md); numbers not stepped
-           are computed only if the path goes on. */
-        double next[3] = {0, 0, 0};
-        int early = l < j && 2 * l + 5 < nb->have;
-        /* again: this hit is the stop a continuation starts from, its
-           deposit made before; from here on the path goes as it did. */
-        int again = from != NULL;
-        if (again) {
-            hit.tri = tri;
-            hit.b1 = from->b[0];
-            hit.b2 = from->b[1];
-            from = NULL;
-        } else {
-            if (early) cosine_local(v[2 * l + 4], v[2 * l + 5], next);
-            tally->rays++;
-            int found = qrB_intersect(&w->bvh, x, d, INFINITY, tri, &hit);
-            while (found && hit.t < w->coplanar_t && in_plane_of(w, tri, hit.tri, x))
-                found = qrB_intersect_after(&w->bvh, x, d, hit.t, INFINITY, tri, &hit);
-            if (!found) {
-                deposit(w, tally->escaped, power);
-                if (rec) {
-                    event_at(&ev, QR_PATH_ESCAPE, seg, -1, x, d, power);
-                    record(w, rec, &ev);
-                }
-                return l;
-            }
-            tri = hit.tri;
+/* h(x, w) of (3.2), past hits in the plane the ray leaves (in_plane_of),
+   and Phi_k(x_{l+1}) += w on the element hit: 1; or 0, the particle
+   escaped with its power. */
+static inline int particle_cast(const qrW_Walk *w, qrW_Tally *tally, Particle *p, Hook *hk)
+{
+    qrB_Hit hit;
+    tally->rays++;
+    int found = qrB_intersect(&w->bvh, p->x, p->d, INFINITY, p->tri, &hit);
+    while (found && hit.t < w->coplanar_t && in_plane_of(w, p->tri, hit.tri, p->x))
+        found = qrB_intersect_after(&w->bvh, p->x, p->d, hit.t, INFINITY, p->tri, &hit);
+    if (!found) {
+        deposit(w, tally->escaped, p->power);
+        hook_escape(w, hk, p);
+        return 0;
+    }
+    const qrW_Face *f = &w->face[hit.tri];
+    size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
+    p->hit = hit;
+    p->tri = hit.tri;
+    deposit(w, tally->phi[e], p->power);
+    hook_hit(hk, p, e);
+    return 1;
+}
+
+/* The surface at the particle's hit: n toward the side it came from; rho,
+   at and q its material's, or at a textured hit rho(x) = Kd T(u, v)
+   [Kel96] section 5. */
+static inline void particle_surface(const qrW_Walk *w, Particle *p)
+{
+    const qrW_Face *f = &w->face[p->tri];
+    double sgn = p->d[0] * f->n[0] + p->d[1] * f->n[1] + p->d[2] * f->n[2] > 0 ? -1 : 1;
+    for (int c = 0; c < 3; c++) p->n[c] = sgn * f->n[c];
+    int32_t m = w->scene->triangles[p->tri].material;
+    p->q = w->surv[m];
+    if (!w->textured[m] ||
+        !texture_at(w, p->tri, m, p->hit.b1, p->hit.b2, p->rho, &p->q, p->at)) {
+        memcpy(p->rho, w->scene->materials[m].kd, sizeof p->rho);
+        memcpy(p->at, w->atten[m], sizeof p->at);
+    }
+}
+
+/* The particle's specular part, or NULL: a material with Ks. */
+static inline const qrW_Spec *spec_of(const qrW_Walk *w, const Particle *p)
+{
+    int32_t m = w->scene->triangles[p->tri].material;
+    return w->spec && w->spec[m].kind ? &w->spec[m] : NULL;
+}
+
+/* The diffuse branch of a material with a specular part, of probability
+   1 - ps: the absorbing walk's survival is decided (q 1 here), w *= rho /
+   max Kd; the paper's, rho' = rho / (1 - ps) and w *= rho' / rho_bar. */
+static inline void diffuse_branch(const qrW_Walk *w, const qrW_Spec *sp, Particle *p)
+{
+    for (int c = 0; c < 3; c++) {
+        double rho = p->rho[c];
+        p->rho[c] = w->absorb ? rho : rho / (1 - sp->ps);
+        p->at[c] = w->absorb ? rho / sp->max_kd : p->rho[c] / w->rho_bar;
+    }
+    p->q = w->absorb ? 1 : w->rho_bar;
+}
+
+enum { BRANCH_DIFFUSE, BRANCH_SPECULAR, BRANCH_END };
+
+/* [Kel96] 3.2 at a surface with a specular part: a random decision between
+   the specular and the diffuse reflection (a number hashed from the path
+   and segment: a pure function of the path as the Halton numbers are). A
+   specular segment lengthens the path, takes no number of the sequence and
+   is no reflection of the schedule; the absorbing walk's survival by the
+   index comes first, with the surface's whole reflectance q. Returns
+   BRANCH_SPECULAR with the particle leaving in its new direction,
+   BRANCH_DIFFUSE with the diffuse branch's factors (diffuse_branch), or
+   BRANCH_END where the path ends. */
+static inline int specular_step(const qrW_Walk *w, qrW_Tally *tally, const qrW_Spec *sp,
+                                uint64_t index, uint64_t i, int j, Particle *p, Hook *hk)
+{
+    const double *kd = w->scene->materials[w->scene->triangles[p->tri].material].kd,
+                 *ks = w->scene->materials[w->scene->triangles[p->tri].material].ks;
+    if (p->seg + 1 >= QR_MAX_REFLECTIONS || (w->absorb && p->l == j) ||
+        (!w->absorb && p->seg - p->l >= QRW_SPEC_CAP)) {
+        double left[3];
+        for (int c = 0; c < 3; c++) left[c] = p->power[c] * (kd[c] + ks[c]);
+        deposit(w, tally->truncated, left);
+        hook_leave(w, hk, NULL);
+        return BRANCH_END;
+    }
+    if (w->absorb) {
+        if (!((double)i + 0.5 < (double)w->opt->paths * (p->prod * sp->q))) {
+            stop_at(tally, i, &p->hit, p->d, p->power, p->l, p->seg, p->prod);
+            hook_leave(w, hk, NULL);
+            return BRANCH_END;  /* absorbed here: at a larger N, perhaps not */
         }
-        const qrW_Face *f = &w->face[tri];
-        if (!again) {
-            /* Phi_k(x_{l+1}) += w: deposit on the element hit. */
-            size_t e = f->first + qrE_local(f->ksub, hit.b1, hit.b2);
-            deposit(w, tally->phi[e], power);
-            if (rec) {
-                event_at(&ev, QR_PATH_HIT, seg, tri, x, d, power);
-                ev.element = e;
-                ev.t = hit.t;
-                for (int c = 0; c < 3; c++) ev.x[c] = x[c] + hit.t * d[c];
-            }
+        p->prod *= sp->q;
+    }
+    if (!(spec_number(w, index, p->seg, 0) < sp->ps)) {
+        diffuse_branch(w, sp, p);
+        return BRANCH_DIFFUSE;
+    }
+    /* The paper's walk: a roulette of rate q for the segment. */
+    double dir[3], cs = 0;
+    if (w->absorb || spec_number(w, index, p->seg, 1) < sp->q)
+        cs = qrW_specular_dir(sp, p->d, p->n, spec_number(w, index, p->seg, 2),
+                              spec_number(w, index, p->seg, 3), dir);
+    if (!(cs > 0)) {  /* absorbed, or the lobe below the surface */
+        hook_leave(w, hk, NULL);
+        return BRANCH_END;
+    }
+    /* w *= Ks (lobe_max cos) / (q ps): Ks / max Ks (times cos for a lobe),
+       at most 1. */
+    double g = sp->kind == QRS_GLOSSY ? cs : 1;
+    for (int c = 0; c < 3; c++) p->power[c] *= ks[c] / sp->max_ks * g;
+    hook_leave(w, hk, p->power);
+    if (p->power[0] == 0 && p->power[1] == 0 && p->power[2] == 0) return BRANCH_END;
+    ray_origin(w->scene, p->tri, p->hit.b1, p->hit.b2, p->x);
+    memcpy(p->d, dir, sizeof dir);
+    return BRANCH_SPECULAR;
+}
+
+/* The particle's next direction in the frame of the normal, (v_{2l+4},
+   v_{2l+5}) for reflection l + 1 (the paper's (v_{2l+2}, v_{2l+3}), its
+   reflections counted from 1), computed before the cast where the path's
+   stepped numbers hold them. */
+static inline void early_next(const Numbers *nb, int j, Particle *p)
+{
+    p->have_next = p->l < j && 2 * p->l + 5 < nb->have;
+    if (p->have_next) cosine_local(nb->v[2 * p->l + 4], nb->v[2 * p->l + 5], p->next);
+}
+
+/* (3.3) w *= rho(x) / q (the paper's q = rho_bar), and the reflection into
+   the hemisphere the particle came from: 1, or 0 where every further
+   deposit would add zero. */
+static inline int reflect(const qrW_Walk *w, Numbers *nb, Particle *p, Hook *hk)
+{
+    p->prod *= p->q;  /* the paper's walk has its schedule, j */
+    for (int c = 0; c < 3; c++) p->power[c] *= p->at[c];
+    hook_leave(w, hk, p->power);
+    if (p->power[0] == 0 && p->power[1] == 0 && p->power[2] == 0) return 0;
+    if (!p->have_next) {
+        /* In this order: drand48's stream goes on one number a call. */
+        double u1 = number_at(w, nb, 2 * p->l + 4);
+        double u2 = number_at(w, nb, 2 * p->l + 5);
+        cosine_local(u1, u2, p->next);
+    }
+    ray_origin(w->scene, p->tri, p->hit.b1, p->hit.b2, p->x);
+    to_frame(p->n, p->next, p->d);
+    p->l++;
+    p->seg++;
+    return 1;
+}
+
+/* The paper's walk, the cast to the next diffuse hit: casts (specular
+   segments between) until the particle is at a diffuse hit, its deposits
+   made, and the power it would carry on, rho w, summed at its depth (the
+   part no later path stands for, a share that depends on N, qmcrad.c):
+   1; 0 if the path ended on the way. */
+static inline int paper_arrive(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
+                               uint64_t i, Particle *p, Hook *hk)
+{
+    for (;; p->seg++) {
+        early_next(nb, j, p);
+        if (!particle_cast(w, tally, p, hk)) return 0;
+        particle_surface(w, p);
+        const qrW_Spec *sp = spec_of(w, p);
+        int branch = sp ? specular_step(w, tally, sp, nb->index, i, j, p, hk) : BRANCH_DIFFUSE;
+        if (branch == BRANCH_END) return 0;
+        if (branch == BRANCH_DIFFUSE) break;
+    }
+    double left[3];
+    for (int c = 0; c < 3; c++) left[c] = p->power[c] * p->rho[c];
+    deposit(w, tally->level[p->l], left);
+    return 1;
+}
+
+/* TracePath(i, j) of [Kel96] 3.1, the paper's walk, on from a particle at
+   a diffuse hit with its deposits made: it stops at reflection j, the
+   scheduler's (kept as a stop: at a larger N, perhaps not), and is
+   attenuated by rho / rho_bar at each reflection instead of being killed.
+   Returns the reflections it made. */
+static inline int paper_walk(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
+                             uint64_t i, Particle *p, Hook *hk)
+{
+    for (;;) {
+        if (p->l == j) {
+            stop_at(tally, i, &p->hit, p->d, p->power, p->l, p->seg, p->prod);
+            hook_leave(w, hk, NULL);
+            return p->l;
         }
-        int32_t m = s->triangles[tri].material;
-        const qrW_Spec *sp = w->spec && w->spec[m].kind ? &w->spec[m] : NULL;
-        double sgn = d[0] * f->n[0] + d[1] * f->n[1] + d[2] * f->n[2] > 0 ? -1 : 1;
-        for (int c = 0; c < 3; c++) n[c] = sgn * f->n[c];  /* toward d's side */
-        if (sp) {
-            /* [Kel96] 3.2: a random decision between the specular and the
-               diffuse reflection; a specular segment lengthens the path,
-               takes no number of the sequence and is no reflection of the
-               schedule. The absorbing walk's survival by the index comes
-               first, with the surface's whole reflectance q. */
-            const double *kd = s->materials[m].kd, *ks = s->materials[m].ks;
-            if (seg + 1 >= QR_MAX_REFLECTIONS || (w->absorb && l == j) ||
-                (!w->absorb && seg - l >= QRW_SPEC_CAP)) {
+        if (!reflect(w, nb, p, hk) || !paper_arrive(w, tally, nb, j, i, p, hk)) return p->l;
+    }
+}
+
+/* The absorbing walk, on from a particle at a hit with its deposit made:
+   past every surface while i + 1/2 < N q_1 ... q_l (q the surface's
+   largest reflectance; kept as a stop where it fails: at a larger N,
+   perhaps not), attenuated by rho / q <= 1, and at most j =
+   QR_MAX_REFLECTIONS times (beyond, rho w is truncated). Returns the
+   reflections it made. */
+static inline int absorb_walk(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
+                              uint64_t i, Particle *p, Hook *hk)
+{
+    for (;;) {
+        particle_surface(w, p);
+        const qrW_Spec *sp = spec_of(w, p);
+        int branch = sp ? specular_step(w, tally, sp, nb->index, i, j, p, hk) : BRANCH_DIFFUSE;
+        if (branch == BRANCH_END) return p->l;
+        if (branch == BRANCH_DIFFUSE) {
+            if (p->l == j) {
                 double left[3];
-                for (int c = 0; c < 3; c++) left[c] = power[c] * (kd[c] + ks[c]);
+                for (int c = 0; c < 3; c++) left[c] = p->power[c] * p->rho[c];
                 deposit(w, tally->truncated, left);
-                record(w, rec, &ev);
-                return l;
+                hook_leave(w, hk, NULL);
+                return p->l;
             }
-            if (w->absorb) {
-                if (!((double)i + 0.5 < n_paths * (prod * sp->q))) {
-                    stop_at(tally, i, &hit, d, power, l, seg, prod);
-                    record(w, rec, &ev);
-                    return l;  /* absorbed here: at a larger N, perhaps not */
-                }
-                prod *= sp->q;
+            if (!((double)i + 0.5 < (double)w->opt->paths * (p->prod * p->q))) {
+                stop_at(tally, i, &p->hit, p->d, p->power, p->l, p->seg, p->prod);
+                hook_leave(w, hk, NULL);
+                return p->l;  /* absorbed here: at a larger N, perhaps not */
             }
-            if (spec_number(w, nb->index, seg, 0) < sp->ps) {
-                /* The paper's walk: a roulette of rate q for the segment. */
-                double dir[3], cs = 0;
-                if (w->absorb || spec_number(w, nb->index, seg, 1) < sp->q)
-                    cs = qrW_specular_dir(sp, d, n, spec_number(w, nb->index, seg, 2),
-                                      spec_number(w, nb->index, seg, 3), dir);
-                if (!(cs > 0)) {  /* absorbed, or the lobe below the surface */
-                    record(w, rec, &ev);
-                    return l;
-                }
-                /* w *= Ks (lobe_max cos) / (q ps): Ks / max Ks (times cos
-                   for a lobe), at most 1. */
-                double g = sp->kind == QRS_GLOSSY ? cs : 1;
-                for (int c = 0; c < 3; c++) power[c] *= ks[c] / sp->max_ks * g;
-                if (rec) {
-                    ev.reflected = 1;
-                    memcpy(ev.after, power, sizeof ev.after);
-                    record(w, rec, &ev);
-                }
-                if (power[0] == 0 && power[1] == 0 && power[2] == 0) return l;
-                ray_origin(s, tri, hit.b1, hit.b2, x);
-                memcpy(d, dir, sizeof dir);
-                continue;
-            }
+            if (!reflect(w, nb, p, hk)) return p->l;
+        } else {
+            p->seg++;
         }
-        const double *rho = s->materials[m].kd, *at = w->atten[m];
-        double q = w->surv[m], rho_x[3], at_x[3];
-        if (w->textured[m] &&
-            texture_at(w, tri, m, hit.b1, hit.b2, rho_x, &q, at_x)) {
-            rho = rho_x;  /* rho(x) = Kd T(u, v) [Kel96] section 5 */
-            at = at_x;
-        }
-        double rho_s[3], at_s[3];
-        if (sp) {
-            /* The diffuse branch, of probability 1 - ps: the absorbing
-               walk's survival is decided (q 1 here), w *= rho / max Kd;
-               the paper's, rho' = rho / (1 - ps) and w *= rho' / rho_bar. */
-            for (int c = 0; c < 3; c++) {
-                rho_s[c] = w->absorb ? rho[c] : rho[c] / (1 - sp->ps);
-                at_s[c] = w->absorb ? rho[c] / sp->max_kd : rho_s[c] / w->rho_bar;
-            }
-            rho = rho_s;
-            at = at_s;
-            q = w->absorb ? 1 : w->rho_bar;
-        }
-        if (w->absorb ? l == j : !again) {
-            /* rho w goes on from here. The absorbing walk's cap: truncated.
-               The paper's: the part that no later path stands for, a share
-               of it that depends on N, so it is summed per depth, and
-               qmcrad.c takes the share of each depth's sum (a continuation
-               summed it at the stop already). */
-            double left[3];
-            for (int c = 0; c < 3; c++) left[c] = power[c] * rho[c];
-            deposit(w, w->absorb ? tally->truncated : tally->level[l], left);
-        }
-        if (l == j) {
-            if (!w->absorb) stop_at(tally, i, &hit, d, power, l, seg, prod);
-            record(w, rec, &ev);
-            return l;  /* the paper's schedule: at a larger N, perhaps not */
-        }
-        if (w->absorb && !((double)i + 0.5 < n_paths * (prod * q))) {
-            stop_at(tally, i, &hit, d, power, l, seg, prod);
-            record(w, rec, &ev);
-            return l;  /* absorbed here: at a larger N, perhaps not */
-        }
-        prod *= q;  /* the paper's walk has its schedule, j */
-
-        /* w *= rho(x) / q: (3.3) in the paper's walk, q = rho_bar. */
-        for (int c = 0; c < 3; c++) power[c] *= at[c];
-        if (rec) {
-            ev.reflected = 1;
-            memcpy(ev.after, power, sizeof ev.after);
-            record(w, rec, &ev);
-        }
-        if (power[0] == 0 && power[1] == 0 && power[2] == 0)
-            return l;  /* every further deposit would add zero */
-        if (!early) {
-            /* In this order: drand48's stream goes on one number a call. */
-            double u1 = number_at(w, nb, 2 * l + 4);
-            double u2 = number_at(w, nb, 2 * l + 5);
-            cosine_local(u1, u2, next);
-        }
-
-        /* Reflect into the hemisphere the particle came from, with
-           (v_{2l+4}, v_{2l+5}) for reflection l + 1. */
-        ray_origin(s, tri, hit.b1, hit.b2, x);
-        to_frame(n, next, d);
-        l++;
+        early_next(nb, j, p);
+        if (!particle_cast(w, tally, p, hk)) return p->l;
     }
+}
+
+/* Path i of at most j reflections on the numbers of nb, heard by hk if
+   not NULL (qr_trace_path); returns the reflections it made. Inline, and
+   called with a constant NULL hook by trace_path, so that the walk's own
+   copy has no recording in it. */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline int walk_path(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
+                            uint64_t i, Hook *hk)
+{
+    Particle p;
+    tally->zero = 0;  /* deposits follow */
+    particle_start(w, nb->v, j, &p, hk);
+    if (!w->absorb)
+        return paper_arrive(w, tally, nb, j, i, &p, hk) ? paper_walk(w, tally, nb, j, i, &p, hk)
+                                                         : p.l;
+    early_next(nb, j, &p);
+    return particle_cast(w, tally, &p, hk) ? absorb_walk(w, tally, nb, j, i, &p, hk) : p.l;
+}
+
+/* A continuation: the particle as it arrived where a smaller N stopped it,
+   its deposits made then, goes on as the walk would have gone. */
+static int walk_from(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j, uint64_t i,
+                     const qr_Stop *from)
+{
+    Particle p;
+    tally->zero = 0;
+    memcpy(p.power, from->power, sizeof p.power);
+    memcpy(p.d, from->d, sizeof p.d);
+    p.tri = p.hit.tri = from->tri;
+    p.hit.b1 = from->b[0];
+    p.hit.b2 = from->b[1];
+    p.prod = from->survival;
+    p.l = from->reflections;
+    p.seg = from->segment;
+    p.have_next = 0;
+    if (w->absorb) return absorb_walk(w, tally, nb, j, i, &p, NULL);
+    particle_surface(w, &p);  /* the paper's stop: at a diffuse hit */
+    const qrW_Spec *sp = spec_of(w, &p);
+    if (sp) diffuse_branch(w, sp, &p);
+    return paper_walk(w, tally, nb, j, i, &p, NULL);
 }
 
 static int trace_path(const qrW_Walk *w, qrW_Tally *tally, Numbers *nb, int j,
                       uint64_t i)
 {
-    return trace_path_rec(w, tally, nb, j, i, NULL, NULL);
+    return walk_path(w, tally, nb, j, i, NULL);
 }
 
 /* The numbers of path i into v: the first dims of the Halton vector of
@@ -1294,7 +1431,7 @@ int qrW_trace_stop(const qrW_Walk *w, qrW_Tally *t, const qr_Stop *st)
     if (w->opt->sequence == QR_SEQ_RANDOM)
         nb.lcg = qrH_lcg_skip(qrH_lcg_seed(w->opt->seed),
                               i * QR_MAX_DIMS + 2 * (uint64_t)st->reflections + 4);
-    int made = trace_path_rec(w, t, &nb, j, i, NULL, st);
+    int made = walk_from(w, t, &nb, j, i, st);
     deeper(t, made);
     return made;
 }
@@ -1309,16 +1446,17 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
                   const qrW_Recorder *rec)
 {
     int j = qrW_range_of(w->ranges, w->nranges, i), made;
+    Hook hk = {rec, {0}};
     if (j < 0) return -1;  /* below the scheduler's end: never traced */
     uint64_t index = i + w->halton.first;  /* first is 0 but for -skip */
     if (!w->absorb) {
         Numbers nb = {v, 2 * j + 4, index, path_numbers(w, h, v, i, 2 * j + 4)};
-        made = trace_path_rec(w, t, &nb, j, i, rec, NULL);
+        made = walk_path(w, t, &nb, j, i, &hk);
     } else if (rec && rec->ncoords < 0) {
         /* Its numbers not told (the particle cloud): traced once, the
            deeper numbers computed as needed, as in the bulk walk. */
         Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
-        made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, rec, NULL);
+        made = walk_path(w, t, &nb, QR_MAX_REFLECTIONS, i, &hk);
     } else {
         /* Every number it may use, then the path once unheard, to
            learn how many it uses, then heard. */
@@ -1326,10 +1464,11 @@ int qrW_trace_one(const qrW_Walk *w, qrW_Tally *t, qrW_Tally *scratch,
         Numbers nb = {v, w->dims, index, path_numbers(w, h, v, i, w->dims)};
         for (int d = w->dims; d < all; d++) v[d] = number_at(w, &nb, d);
         nb.have = all;
-        made = trace_path_rec(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL, NULL);
+        made = walk_path(w, scratch, &nb, QR_MAX_REFLECTIONS, i, NULL);
         qrW_Recorder told = *rec;
         told.ncoords = 2 * made + 4;
-        made = trace_path_rec(w, t, &nb, QR_MAX_REFLECTIONS, i, &told, NULL);
+        hk.rec = &told;
+        made = walk_path(w, t, &nb, QR_MAX_REFLECTIONS, i, &hk);
     }
     deeper(t, made);
     return made;
