@@ -114,6 +114,14 @@ static const char *usage_text2 =
     "  --flat            show the raw element values, no Gouraud averaging\n"
     "  --crease DEG      do not average across normals further apart\n"
     "                    (default 30)\n"
+    "  --render NAME     gouraud (default): the elements' radiosity, Gouraud-\n"
+    "                    shaded (the paper's display); trace: the final pass\n"
+    "                    of its figure 6, ray traced over the solution\n"
+    "                    (emission, mirrors and glossy lobes traced, direct\n"
+    "                    light by shadow rays, indirect gathered from L - Le)\n"
+    "  --shadow S        with trace: shadow rays per sample (default 16)\n"
+    "  --gather G        with trace: gather rays per sample (default 16)\n"
+    "  --depth D         with trace: specular bounces traced (default 8)\n"
     "\n"
     "  -q                no progress, summary or warnings on stderr\n"
     "  --help            this text\n"
@@ -139,6 +147,7 @@ typedef struct Cli {
     double t_load, t_solve, t_table, t_picture;  /* the job's parts, seconds */
     int tty;
     const qrC_Ranks *ranks;  /* qmcrad-mpi's processes; NULL: one */
+    int render_trace;        /* --render trace: the final pass (trace.c) */
 } Cli;
 
 /* SIGINT and SIGTERM. During the walk they set interrupted, and the walk
@@ -286,7 +295,9 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     ro.display = !(n >= 4 && !strcmp(cli->image + n - 4, ".pfm"));
     ro.have_exposure = cli->have_exposure;
     ro.exposure = cli->exposure;
-    if (qr_render(&img, sol, &ro, &err) != QR_OK) {
+    ro.threads = cli->opt.threads;
+    if ((cli->render_trace ? qr_render_trace(&img, sol, cli->loaded, &ro, &err)
+                           : qr_render(&img, sol, &ro, &err)) != QR_OK) {
         fprintf(stderr, "qmcrad: %s\n", err.message);
         stage = was;
         return QR_EINPUT;
@@ -484,6 +495,29 @@ static int set_crease(Cli *c, const char *v)
     return 0;
 }
 
+static int set_render(Cli *c, const char *v)
+{
+    if (strcmp(v, "gouraud") && strcmp(v, "trace"))
+        return usage_error("--render: '%s' is not gouraud or trace", v);
+    c->render_trace = !strcmp(v, "trace");
+    return 0;
+}
+
+static int set_shadow(Cli *c, const char *v)
+{
+    return set_small("--shadow", v, 4096, &c->ropt.shadow_rays);
+}
+
+static int set_gather(Cli *c, const char *v)
+{
+    return set_small("--gather", v, 4096, &c->ropt.gather_rays);
+}
+
+static int set_depth(Cli *c, const char *v)
+{
+    return set_small("--depth", v, 64, &c->ropt.trace_depth);
+}
+
 static int set_quiet(Cli *c, const char *v)
 {
     (void)v;
@@ -586,6 +620,8 @@ static const Option options[] = {
     {"--up", 1, set_up},            {"--fov", 1, set_fov},
     {"--exposure", 1, set_exposure}, {"--aa", 1, set_aa},
     {"--crease", 1, set_crease},    {"--flat", 0, set_flat},
+    {"--render", 1, set_render},    {"--shadow", 1, set_shadow},
+    {"--gather", 1, set_gather},    {"--depth", 1, set_depth},
     {"-q", 0, set_quiet},           {"--help", 0, show_help},
     {"-h", 0, show_help},           {"--version", 0, show_version},
 };
@@ -654,6 +690,8 @@ static int parse_contradictions(const Cli *c)
     if (c->opt.replicas >= 2 && (c->opt.shard_end || c->partial))
         return usage_error("%s", "--replicas does not go with --paths or --partial "
                            "(a mean of replicas keeps no integer sums)");
+    if (c->render_trace && (!c->image || qr_mesh_format(c->image)))
+        return usage_error("%s", "--render trace draws a picture: -o FILE.ppm or .pfm");
     if (c->image && c->elements && !strcmp(c->image, "-") &&
         !strcmp(c->elements, "-"))
         return usage_error("%s", "-o - and --elements - would both write to "

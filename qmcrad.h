@@ -635,6 +635,10 @@ typedef struct qr_RenderOptions {
                                 radiance averaged, for measuring (PFM) */
     int have_exposure;       /* display's exposure in stops: exposure, or */
     double exposure;         /* with have_exposure 0, the samples' own */
+    /* qr_render_trace only: per camera sample, shadow rays and gather
+       rays at each diffuse hit (0: 16 each), the specular depth (0: 8),
+       threads (0: the online CPUs). */
+    int shadow_rays, gather_rays, trace_depth, threads;
 } qr_RenderOptions;
 
 /* Gouraud shading, crease 30 degrees, no supersampling, default camera,
@@ -667,6 +671,17 @@ QR_API int qr_render_check(const qr_RenderOptions *opt, qr_Error *err);
    QR_ENOMEM with *out NULL. Free with qr_image_free. */
 QR_API int qr_render(qr_Image **out, const qr_Solution *sol,
                      const qr_RenderOptions *opt, qr_Error *err);
+/* The final pass of [Kel96] figure 6 (trace.c): the scene ray traced over
+   the solution sol of it, every pixel the mean of aa x aa camera rays
+   (opt->camera must be given, width > 0). At each hit: the emission, the
+   specular reflection traced (mirrors exactly, glossy lobes by a sample,
+   to opt->trace_depth), and rho / pi times the irradiance: direct by
+   shadow rays to the emitters, indirect by cosine-distributed gather rays
+   reading the solution's L - Le where they land. The same bytes for any
+   thread count. QR_OK and *out; QR_EINPUT (a camera, or a solution not of
+   this scene, or a scene without light), QR_ENOMEM. */
+QR_API int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scene,
+                           const qr_RenderOptions *opt, qr_Error *err);
 QR_API void qr_image_free(qr_Image *img);
 
 /* The exposure in stops that maps the log-average luminance of the image's

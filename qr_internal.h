@@ -605,6 +605,10 @@ typedef struct qrR_Raster {
     uint32_t *count;
 } qrR_Raster;
 
+/* img's pixels (width and height set, rgb allocated) from the aa x aa
+   samples of each in r: their mean, with opt->display and aa > 1 of the
+   samples clamped at the exposure's white first (img->stops, display). */
+void qrR_resolve(const qrR_Raster *r, int aa, const qr_RenderOptions *opt, qr_Image *img);
 /* 0, or -1 for a degenerate camera (eye = at, up along the view, fov
    outside (0, 180)). */
 int qrR_view_init(qrR_View *v, const qr_Camera *cam, double znear);

@@ -589,19 +589,24 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
         return qrU_error(err, QR_ENOMEM, "out of memory rendering %dx%d",
                          big.width, big.height);
     }
+    qrR_resolve(&r, aa, opt, img);
+    qrR_free(&r);
+    *out = img;
+    return QR_OK;
+}
+
+void qrR_resolve(const qrR_Raster *r, int aa, const qr_RenderOptions *opt, qr_Image *img)
+{
     /* Box-filter the aa x aa samples of each pixel: with display, as the
        display shows them, clamped at the exposure's white. */
     double limit = 0;
     if (opt->display && aa > 1) {
         img->stops = opt->have_exposure ? opt->exposure
-                   : exposure_of(r.rgb, (size_t)r.width * (size_t)r.height);
+                   : exposure_of(r->rgb, (size_t)r->width * (size_t)r->height);
         img->display = 1;
         limit = exp2(-img->stops);
     }
-    box_filter(&r, aa, limit, img);
-    qrR_free(&r);
-    *out = img;
-    return QR_OK;
+    box_filter(r, aa, limit, img);
 }
 
 double qr_auto_exposure(const qr_Image *img)

@@ -4631,6 +4631,133 @@ static void test_diff(void)
     qr_scene_free(s);
 }
 
+/* One traced picture (qr_render_trace) of sol from eye toward at, w x h,
+   radiance (no display clamp): its pixels, from malloc, or NULL. */
+static float *traced(const qr_Scene *s, const qr_Solution *sol, const double eye[3],
+                     const double at[3], int w, int h, int aa, int shadow, int gather,
+                     int threads)
+{
+    qr_RenderOptions ro = qr_render_options_default();
+    qr_Image *img = NULL;
+    qr_Error err;
+    memcpy(ro.camera.eye, eye, sizeof ro.camera.eye);
+    memcpy(ro.camera.at, at, sizeof ro.camera.at);
+    ro.camera.up[1] = 1;
+    ro.camera.fov = 60;
+    ro.camera.width = w;
+    ro.camera.height = h;
+    ro.aa = aa;
+    ro.display = 0;
+    ro.shadow_rays = shadow;
+    ro.gather_rays = gather;
+    ro.threads = threads;
+    if (qr_render_trace(&img, sol, s, &ro, &err) != QR_OK) {
+        CHECK(0, "qr_render_trace: %s", err.message);
+        return NULL;
+    }
+    float *px = malloc((size_t)w * (size_t)h * 3 * sizeof *px);
+    if (px) memcpy(px, img->rgb, (size_t)w * (size_t)h * 3 * sizeof *px);
+    qr_image_free(img);
+    return px;
+}
+
+/* The form factor from a point at height h above a corner of a parallel
+   a x b rectangle to it (the classic closed form). */
+static double point_rectangle(double a, double b, double h)
+{
+    double A = a / h, B = b / h;
+    return (A / sqrt(1 + A * A) * atan(B / sqrt(1 + A * A)) +
+            B / sqrt(1 + B * B) * atan(A / sqrt(1 + B * B))) / (2 * PI);
+}
+
+/* The final pass (--render trace) against exact answers: the closed
+   furnace (Kd 0.5, Ke 1) renders L = 2 everywhere; the mirror furnace (Kd
+   0.3, a mirror Ks 0.4, Ke 1) its total radiance 1 / (1 - 0.7) = 10/3, the
+   table's diffuse 2 plus the mirrored light; a white receiver square under
+   a parallel emitting one (scenes/squares.obj, the receiver's Kd made 1)
+   shows its direct light, L = Kd F(x) with F the point's form factor to
+   the emitter, pixel by pixel; the same bytes on 1 and 2 threads. */
+static void test_final_pass(void)
+{
+    qr_Error err;
+    int rc;
+    char *obj = file_text("scenes/furnace.obj");
+    if (!obj) return;
+    static const char *const mtl[2] = {"newmtl glow\nKd 0.5 0.5 0.5\nKe 1 1 1\n",
+                                       "newmtl glow\nKd 0.3 0.3 0.3\nKs 0.4 0.4 0.4\n"
+                                       "illum 3\nKe 1 1 1\n"};
+    static const double want[2] = {2, 10.0 / 3};
+    const double eye[3] = {0.5, 1.5, 0.5}, at[3] = {4.5, 1.2, 4.0};
+    int n = quick ? 16 : 32;
+    for (int k = 0; k < 2; k++) {
+        qr_Scene *s = parse_textured(obj, mtl[k], &rc, &err);
+        qr_Options opt = qr_options_default();
+        opt.paths = 200000;
+        qr_Solution *sol = s ? solved(s, &opt, "final pass furnace") : NULL;
+        float *px = sol ? traced(s, sol, eye, at, n, n, 1, 16, 16, 0) : NULL;
+        float *px1 = sol && k == 0 ? traced(s, sol, eye, at, n, n, 1, 16, 16, 1) : NULL;
+        if (px) {
+            double mean = 0, worst = 0;
+            for (int i = 0; i < n * n; i++) {
+                mean += px[3 * i] / (n * n);
+                worst = fmax(worst, fabs(px[3 * i] / want[k] - 1));
+            }
+            printf("final pass, %s furnace, %dx%d, 16 shadow and 16 gather rays: mean %.5f "
+                   "(exact %.5f), worst pixel %.2f%%\n", k ? "mirror" : "closed", n, n, mean,
+                   want[k], 100 * worst);
+            CHECK(fabs(mean / want[k] - 1) < 0.01 && worst < 0.1, "final pass, furnace %d: "
+                  "mean %.5f, worst %.4f", k, mean, worst);
+        }
+        if (px && px1)
+            CHECK(!memcmp(px, px1, (size_t)n * n * 3 * sizeof *px), "final pass: -j 1 and "
+                  "the CPUs' threads differ");
+        free(px);
+        free(px1);
+        qr_solution_free(sol);
+        qr_scene_free(s);
+    }
+    free(obj);
+
+    /* The receiver, z = 1, seen from z = 0.5 below it (the emitter behind
+       the camera, facing the receiver): each pixel's hit against the
+       closed form at that point. */
+    obj = file_text("scenes/squares.obj");
+    qr_Scene *s = obj ? parse_textured(obj, "newmtl emitter\nKd 0 0 0\nKe 1 1 1\n"
+                                       "newmtl receiver\nKd 1 1 1\n", &rc, &err) : NULL;
+    free(obj);
+    qr_Options opt = qr_options_default();
+    opt.paths = 20000;
+    qr_Solution *sol = s ? solved(s, &opt, "final pass squares") : NULL;
+    const double e2[3] = {0.5, 0.5, 0.5}, a2[3] = {0.5, 0.5, 1};
+    int m = quick ? 8 : 16;
+    float *px = sol ? traced(s, sol, e2, a2, m, m, 1, 1024, 16, 0) : NULL;
+    if (px) {
+        /* The pixel's centre ray meets z = 1 at (x, y): fov 60 over m. */
+        double sum = 0, worst = 0, t = tan(PI / 6);
+        int count = 0;
+        for (int j = 0; j < m; j++)
+            for (int i = 0; i < m; i++) {
+                double x = 0.5 + 0.5 * t * ((i + 0.5) / m * 2 - 1),
+                       y = 0.5 - 0.5 * t * ((j + 0.5) / m * 2 - 1);
+                if (x < 0.02 || x > 0.98 || y < 0.02 || y > 0.98) continue;
+                double F = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
+                           point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+                double r = px[3 * (j * m + i)] / F - 1;
+                sum += fabs(r);
+                worst = fmax(worst, fabs(r));
+                count++;
+            }
+        printf("final pass, squares' receiver, %d pixels against the point-to-rectangle form "
+               "factor, 1024 shadow rays: mean |error| %.3f%%, worst %.3f%%\n", count,
+               100 * sum / count, 100 * worst);
+        CHECK(count > 0 && sum / count < 0.003 && worst < 0.015, "final pass, squares: mean "
+              "%.4f, worst %.4f", sum / count, worst);
+    }
+    free(px);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+}
+
 /* Student's t: closed forms for 1 and 2 degrees of freedom (Cauchy:
    p = 2 atan(1/t) / pi; nu = 2: p = 1 - t / sqrt(2 + t^2)), the printed
    tables' quantiles for nu = 30, and for nu = 7.5 the density integrated
@@ -5750,6 +5877,7 @@ int main(void)
         {"diff", test_diff},
         {"error_bars", test_error_bars},
         {"student_t", test_student_t},
+        {"final_pass", test_final_pass},
         {"diff_calibrated", test_diff_calibrated},
         {"golden", test_golden},
         {"reading", test_reading},

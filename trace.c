@@ -1,0 +1,453 @@
+/* trace.c - the final pass of the paper's figure 6 ([Kel96] 3.2 and 5): a
+   ray-traced picture over the walk's solution. Each pixel averages K x K
+   camera rays. At a camera ray's hit x the radiance is
+
+       L(x) = Le(x) + specular(x) + rho(x) / pi (E_direct(x) + E_indirect(x))
+
+   - Le(x): the emission, on an emitter's front side (the walk emits into
+     the front hemisphere only).
+   - specular(x): a mirror's (illum 3, 5) reflection traced exactly, a
+     glossy lobe's by one sample of it, times Ks (Kd and Ks scaled as the
+     walk scales them), to a depth limit; beyond it the hit's solution value
+     L - Le + Le(front) is taken: the specular light past the limit is left
+     out, a bias of at most (max Ks)^depth of the radiance.
+   - E_direct: S shadow rays, each to a point of an emitter chosen by its
+     power (|A| s(Le), the walk's p_k) and uniform on it: Le(y) cos_x
+     cos_y / r^2 / p(y), unbiased.
+   - E_indirect: G cosine-distributed gather rays, pi times the mean of
+     what each reads at its hit y: the solution's diffuse radiance without
+     emission, L(y) - Le(y) (the emission is the shadow rays' part), plus,
+     where y is specular, what its reflection brings, emission included (a
+     lamp seen in a mirror is no shadow ray's).
+
+   Numbers: every sample's are hashed from (pixel, sample, use), so a pixel
+   is a pure function of its coordinates: the same bytes for any thread
+   count. Within a pixel the K x K camera samples are stratified, the S and
+   G rays a Hammersley set turned by a hashed offset (Cranley-Patterson).
+
+   Not done yet (issue 28): the emitter importance from the walk's particle
+   cloud [SWZ96]; the shadow rays choose emitters by power alone. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "qr_internal.h"
+
+#define PI 3.14159265358979323846
+
+/* What the pass reads: the scene, its BVH and normals, each triangle's
+   first element and cut, the emitters and their distribution, each
+   material's specular part and its scaled Kd, Ks. */
+typedef struct Pass {
+    const qr_Scene *s;
+    const qr_Solution *sol;
+    qrB_Bvh bvh;
+    double (*n)[3], *area;
+    uint32_t *first, *ksub;
+    int32_t *emit;
+    double *cdf;
+    size_t nemit;
+    int *kind;                /* per material: QRS_ kind */
+    double (*kd)[3], (*ks)[3], *ns;
+    double coplanar_t, coplanar_d;
+    qrR_View view;
+    int aa, shadow, gather, depth;
+    float *samples;           /* (width aa) x (height aa) x 3 */
+} Pass;
+
+/* ---- Numbers ------------------------------------------------------------------ */
+
+/* The d-th number of use for sample s of pixel p. */
+static double number(uint64_t pixel, int s, int use, int d)
+{
+    return qrH_hashed(0x9e3779b97f4a7c15ull ^ (uint64_t)use, pixel * 4096 + (uint64_t)s, d);
+}
+
+/* Point k of n of a Hammersley set in [0,1)^2 turned by (o1, o2). */
+static void hammersley(int k, int n, double o1, double o2, double *u, double *v)
+{
+    uint32_t b = (uint32_t)k;
+    b = (b << 16) | (b >> 16);
+    b = ((b & 0x55555555u) << 1) | ((b & 0xAAAAAAAAu) >> 1);
+    b = ((b & 0x33333333u) << 2) | ((b & 0xCCCCCCCCu) >> 2);
+    b = ((b & 0x0F0F0F0Fu) << 4) | ((b & 0xF0F0F0F0u) >> 4);
+    b = ((b & 0x00FF00FFu) << 8) | ((b & 0xFF00FF00u) >> 8);
+    *u = fmod((k + 0.5) / n + o1, 1.0);
+    *v = fmod(b * 0x1p-32 + o2, 1.0);
+}
+
+/* ---- The scene ---------------------------------------------------------------- */
+
+/* Position of triangle t at barycentric (b1, b2), moved 1e-7 toward its
+   centroid as the walk's ray origins are (walk.c, ray_origin). */
+static void point_on(const qr_Scene *s, int32_t t, double b1, double b2, double x[3])
+{
+    const double shrink = 1 - 3e-7;
+    b1 = 1e-7 + shrink * b1;
+    b2 = 1e-7 + shrink * b2;
+    const double *a = s->vertices[s->triangles[t].v[0]], *b = s->vertices[s->triangles[t].v[1]],
+                 *c = s->vertices[s->triangles[t].v[2]];
+    for (int k = 0; k < 3; k++) x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
+}
+
+/* The first hit from x along d before tmax, past hits in the plane of
+   triangle skip (rounding, as in the walk's in_plane_of). */
+static int cast(const Pass *p, const double x[3], const double d[3], double tmax,
+                int32_t skip, qrB_Hit *hit)
+{
+    int found = qrB_intersect(&p->bvh, x, d, tmax, skip, hit);
+    while (found && skip >= 0 && hit->t < p->coplanar_t) {
+        const double *na = p->n[skip], *nb = p->n[hit->tri];
+        const double *v = p->s->vertices[p->s->triangles[hit->tri].v[0]];
+        double c = qrU_dot3(na, nb), dist = nb[0] * (x[0] - v[0]) + nb[1] * (x[1] - v[1]) +
+                                            nb[2] * (x[2] - v[2]);
+        if (!(fabs(c) > 1 - 1e-9) || fabs(dist) > p->coplanar_d) break;
+        found = qrB_intersect_after(&p->bvh, x, d, hit->t, tmax, skip, hit);
+    }
+    return found;
+}
+
+/* A material's map (Kd or Ke) at the hit: plain times the texture there. */
+static void mapped(const Pass *p, int32_t t, const qr_TexMap *map, const double plain[3],
+                   double b1, double b2, double out[3])
+{
+    double uv[3][2], at[2], tex[3] = {1, 1, 1};
+    const qr_Texture *x = qrT_map(p->s, (size_t)t, map, uv);
+    if (x) {
+        qrT_at((const double(*)[2])uv, b1, b2, at);
+        qrT_sample(x, map, at[0], at[1], tex);
+    }
+    for (int c = 0; c < 3; c++) out[c] = plain[c] * tex[c];
+}
+
+/* Le at a hit seen from direction d: the emission, on the front side. */
+static void emission(const Pass *p, const qrB_Hit *h, const double d[3], double le[3])
+{
+    const qr_Material *m = &p->s->materials[p->s->triangles[h->tri].material];
+    memset(le, 0, 3 * sizeof *le);
+    if (qrU_dot3(d, p->n[h->tri]) < 0) mapped(p, h->tri, &m->ke_map, m->ke, h->b1, h->b2, le);
+}
+
+/* The solution's diffuse radiance without emission at a hit, L - Le of
+   its element. */
+static void diffuse_of(const Pass *p, const qrB_Hit *h, double out[3])
+{
+    size_t e = p->first[h->tri] + qrE_local(p->ksub[h->tri], h->b1, h->b2);
+    const qr_Element *el = &p->sol->elements[e];
+    for (int c = 0; c < 3; c++) out[c] = fmax(0, el->L[c] - el->le[c]);
+}
+
+/* ---- Light at a point ----------------------------------------------------------- */
+
+static void radiance(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                     int depth, uint64_t pixel, int s, double out[3]);
+static void gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                     int depth, int via_specular, uint64_t pixel, int s, int k, double out[3]);
+
+/* A specular reflection at hit h (x the point, n toward the side d came
+   from): the new direction and the weight Ks (a glossy lobe's sample
+   times (n + 2) / (n + 1) cos); 0 if none (diffuse, or below the
+   surface). Its numbers: use 1 + k of (pixel, s), at depth. */
+static int reflection(const Pass *p, const qrB_Hit *h, const double d[3], const double n[3],
+                      int depth, uint64_t pixel, int s, int k, double dir[3], double w[3])
+{
+    int32_t m = p->s->triangles[h->tri].material;
+    if (!p->kind[m]) return 0;
+    qrW_Spec sp = {p->kind[m], p->ns[m], 0, 0, 0, 0};
+    double cs = qrW_specular_dir(&sp, d, n, number(pixel, s, 1 + k, 2 * depth),
+                                 number(pixel, s, 1 + k, 2 * depth + 1), dir);
+    if (!(cs > 0)) return 0;
+    double g = p->kind[m] == QRS_GLOSSY ? (p->ns[m] + 2) / (p->ns[m] + 1) * cs : 1;
+    for (int c = 0; c < 3; c++) w[c] = p->ks[m][c] * g;
+    return 1;
+}
+
+/* The normal at h on the side the ray along d came from, and the hit's
+   point (moved inside the triangle as the walk's ray origins are). */
+static void hit_frame(const Pass *p, const qrB_Hit *h, const double d[3], double n[3],
+                      double y[3])
+{
+    const double *fn = p->n[h->tri];
+    double sgn = qrU_dot3(d, fn) > 0 ? -1 : 1;
+    for (int c = 0; c < 3; c++) n[c] = sgn * fn[c];
+    point_on(p->s, h->tri, h->b1, h->b2, y);
+}
+
+/* The density, per solid angle, with which the shadow rays choose a
+   direction that meets emitter triangle t at distance r, cosine cy there:
+   p_k / |A_k| r^2 / cy (0 if t is no emitter). */
+static double light_density(const Pass *p, int32_t t, double r, double cy)
+{
+    size_t lo = 0, hi = p->nemit;
+    while (lo < hi) {  /* the emitters in triangle order */
+        size_t mid = (lo + hi) / 2;
+        if (p->emit[mid] < t) lo = mid + 1; else hi = mid;
+    }
+    if (lo == p->nemit || p->emit[lo] != t || !(cy > 0)) return 0;
+    double pk = p->cdf[lo] - (lo ? p->cdf[lo - 1] : 0);
+    return pk / p->area[t] * r * r / cy;
+}
+
+/* E_direct at x (normal n toward the viewer): S shadow rays, each to an
+   emitter chosen by power and a uniform point on it, weighted against the
+   gather rays by the balance heuristic (Veach 1997): S p_l / (S p_l + G
+   p_g), p_g = cos_x / pi the gather rays' density. */
+static void direct(const Pass *p, const double x[3], const double n[3], int32_t tri,
+                   int depth, uint64_t pixel, int s, double e[3])
+{
+    double o1 = number(pixel, s, 0, 3 * depth + 2), o2 = number(pixel, s, 0, 3 * depth + 3),
+           o3 = number(pixel, s, 0, 3 * depth + 4);
+    memset(e, 0, 3 * sizeof *e);
+    for (int k = 0; k < p->shadow; k++) {
+        double u, v, y[3], w[3];
+        hammersley(k, p->shadow, o1, o2, &u, &v);
+        /* The emitter by a third coordinate, base 3's radical inverse of k
+           (taken from u, the choice would give each emitter a band of u). */
+        double pick = fmod(o3 + qr_radical_inverse(3, (uint64_t)k), 1.0);
+        size_t lo = 0, hi = p->nemit - 1;
+        while (lo < hi) {  /* the first emitter whose cdf is above pick */
+            size_t mid = (lo + hi) / 2;
+            if (p->cdf[mid] > pick) hi = mid; else lo = mid + 1;
+        }
+        int32_t t = p->emit[lo];
+        double su = sqrt(u);
+        point_on(p->s, t, su * (1 - v), su * v, y);
+        for (int c = 0; c < 3; c++) w[c] = y[c] - x[c];
+        double r = sqrt(qrU_dot3(w, w));
+        for (int c = 0; c < 3; c++) w[c] /= r;
+        double cx = qrU_dot3(n, w), cy = -qrU_dot3(p->n[t], w);
+        if (!(cx > 0 && cy > 0)) continue;
+        qrB_Hit h;
+        if (cast(p, x, w, r * (1 - 1e-9), tri, &h) && h.tri != t) continue;  /* blocked */
+        const qr_Material *m = &p->s->materials[p->s->triangles[t].material];
+        double le[3], pl = light_density(p, t, r, cy), pg = cx / PI;
+        mapped(p, t, &m->ke_map, m->ke, su * (1 - v), su * v, le);
+        double f = cx / pl * (p->shadow * pl / (p->shadow * pl + p->gather * pg)) / p->shadow;
+        for (int c = 0; c < 3; c++) e[c] += le[c] * f;
+    }
+}
+
+/* E_indirect at x, and the gather rays' share of E_direct: G cosine-
+   distributed rays, pi times the mean of what they read (gathered); the
+   emission of a first hit weighted as direct()'s counterpart. */
+static void indirect(const Pass *p, const double x[3], const double n[3], int32_t tri,
+                     int depth, uint64_t pixel, int s, double e[3])
+{
+    double o1 = number(pixel, s, 0, 3 * depth + 5), o2 = number(pixel, s, 0, 3 * depth + 6);
+    memset(e, 0, 3 * sizeof *e);
+    for (int k = 0; k < p->gather; k++) {
+        double u, v, dir[3], in[3];
+        hammersley(k, p->gather, o1, o2, &u, &v);
+        qrW_cosine_dir(n, u, v, dir);
+        gathered(p, x, dir, tri, depth, 0, pixel, s, k, in);
+        for (int c = 0; c < 3; c++) e[c] += PI * in[c] / p->gather;
+        qrB_Hit h;
+        if (!cast(p, x, dir, INFINITY, tri, &h) || !(qrU_dot3(dir, p->n[h.tri]) < 0)) continue;
+        double le[3], pl = light_density(p, h.tri, h.t, -qrU_dot3(dir, p->n[h.tri]));
+        double pg = qrU_dot3(n, dir) / PI;
+        emission(p, &h, dir, le);
+        double wg = p->gather * pg / (p->shadow * pl + p->gather * pg);
+        for (int c = 0; c < 3; c++) e[c] += PI * le[c] * wg / p->gather;
+    }
+}
+
+/* What a gather ray from x along d reads at its hit y: the solution's
+   L - Le there, the emission too if it came by a specular reflection (no
+   shadow ray's), and, where y is specular, what its reflection brings, to
+   the depth limit. */
+static void gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                     int depth, int via_specular, uint64_t pixel, int s, int k, double out[3])
+{
+    qrB_Hit h;
+    double n[3], y[3], dir[3], w[3], more[3];
+    memset(out, 0, 3 * sizeof *out);
+    if (!cast(p, x, d, INFINITY, skip, &h)) return;
+    diffuse_of(p, &h, out);
+    if (via_specular) {
+        double le[3];
+        emission(p, &h, d, le);
+        for (int c = 0; c < 3; c++) out[c] += le[c];
+    }
+    hit_frame(p, &h, d, n, y);
+    if (depth + 1 >= p->depth || !reflection(p, &h, d, n, depth + 1, pixel, s, k + 1, dir, w))
+        return;
+    gathered(p, y, dir, h.tri, depth + 1, 1, pixel, s, k, more);
+    for (int c = 0; c < 3; c++) out[c] += w[c] * more[c];
+}
+
+/* The radiance arriving at x from direction d (the ray x + t d), at
+   depth (0: a camera ray): the hit's emission, its specular reflection
+   traced, and rho / pi times its irradiance. Past the depth limit the
+   solution's diffuse value (the specular light beyond it left out). */
+static void radiance(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                     int depth, uint64_t pixel, int s, double out[3])
+{
+    qrB_Hit h;
+    memset(out, 0, 3 * sizeof *out);
+    if (!cast(p, x, d, INFINITY, skip, &h)) return;
+    double n[3], y[3], le[3], ed[3], ei[3], rho[3], dir[3], w[3], sp[3] = {0, 0, 0};
+    hit_frame(p, &h, d, n, y);
+    emission(p, &h, d, le);
+    if (depth >= p->depth) {
+        diffuse_of(p, &h, ed);
+        for (int c = 0; c < 3; c++) out[c] = le[c] + ed[c];
+        return;
+    }
+    int32_t m = p->s->triangles[h.tri].material;
+    if (reflection(p, &h, d, n, depth, pixel, s, 0, dir, w)) {
+        radiance(p, y, dir, h.tri, depth + 1, pixel, s, sp);
+        for (int c = 0; c < 3; c++) sp[c] *= w[c];
+    }
+    mapped(p, h.tri, &p->s->materials[m].kd_map, p->kd[m], h.b1, h.b2, rho);
+    direct(p, y, n, h.tri, depth, pixel, s, ed);
+    indirect(p, y, n, h.tri, depth, pixel, s, ei);
+    for (int c = 0; c < 3; c++) out[c] = le[c] + sp[c] + rho[c] / PI * (ed[c] + ei[c]);
+}
+
+/* ---- The picture -------------------------------------------------------------- */
+
+/* Samples a .. b-1, row by row of the (width aa) x (height aa) frame. */
+static void trace_samples(void *ud, size_t a, size_t b)
+{
+    const Pass *p = ud;
+    int W = p->view.width, aa = p->aa;
+    for (size_t i = a; i < b; i++) {
+            size_t row = i / (size_t)(W * aa);
+            int col = (int)(i % (size_t)(W * aa));
+            int px = col / aa, py = (int)row / aa, s = (int)(row % (size_t)aa) * aa + col % aa;
+            uint64_t pixel = (uint64_t)py * (uint64_t)W + (uint64_t)px;
+            /* aa 1: the pixel's centre; else a hashed point in each stratum */
+            double sx = col + (aa > 1 ? number(pixel, s, 0, 0) : 0.5),
+                   sy = (double)row + (aa > 1 ? number(pixel, s, 0, 1) : 0.5);
+            double d[3], L[3];
+            double fx = (sx - 0.5 * W * aa) / (p->view.scale * aa),
+                   fy = (0.5 * p->view.height * aa - sy) / (p->view.scale * aa);
+            for (int k = 0; k < 3; k++)
+                d[k] = p->view.f[k] + fx * p->view.r[k] + fy * p->view.u[k];
+            qrU_normalize3(d);
+            radiance(p, p->view.eye, d, -1, 0, pixel, s, L);
+            float *o = &p->samples[3 * i];
+            for (int c = 0; c < 3; c++) o[c] = (float)L[c];
+    }
+}
+
+/* Per triangle its first element and K (rows of one triangle are
+   contiguous, K * K of them); the emitters by power; the materials'
+   specular parts. */
+static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol, qr_Error *err)
+{
+    size_t nt = s->ntriangles;
+    p->n = QR_MALLOC((nt + 1) * sizeof *p->n);
+    p->area = QR_MALLOC((nt + 1) * sizeof *p->area);
+    p->first = qrU_calloc(nt + 1, sizeof *p->first);
+    p->ksub = qrU_calloc(nt + 1, sizeof *p->ksub);
+    p->emit = QR_MALLOC((nt + 1) * sizeof *p->emit);
+    p->cdf = QR_MALLOC((nt + 1) * sizeof *p->cdf);
+    p->kind = qrU_calloc(s->nmaterials + 1, sizeof *p->kind);
+    p->kd = QR_MALLOC((s->nmaterials + 1) * sizeof *p->kd);
+    p->ks = QR_MALLOC((s->nmaterials + 1) * sizeof *p->ks);
+    p->ns = QR_MALLOC((s->nmaterials + 1) * sizeof *p->ns);
+    if (!p->n || !p->area || !p->first || !p->ksub || !p->emit || !p->cdf || !p->kind ||
+        !p->kd || !p->ks || !p->ns)
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    for (size_t e = 0; e < sol->nelements; e++) {
+        size_t t = (size_t)sol->elements[e].tri;
+        if (t >= nt) return qrU_error(err, QR_EINPUT, "%s: not this solution's scene", s->name);
+        if (!p->ksub[t]++) p->first[t] = (uint32_t)e;
+    }
+    for (size_t t = 0; t < nt; t++) {
+        uint32_t count = p->ksub[t], K = (uint32_t)(sqrt((double)count) + 0.5);
+        if (K * K != count) return qrU_error(err, QR_EINPUT, "%s: not this solution's scene", s->name);
+        p->ksub[t] = K;
+    }
+    double total = 0;
+    for (size_t t = 0; t < nt; t++) {
+        const double *v0 = s->vertices[s->triangles[t].v[0]], *v1 = s->vertices[s->triangles[t].v[1]],
+                     *v2 = s->vertices[s->triangles[t].v[2]];
+        p->area[t] = qrU_unit_normal(v0, v1, v2, p->n[t]) / 2;
+        const qr_Material *m = &s->materials[s->triangles[t].material];
+        double le[3];
+        qrT_element_mean(s, t, &m->ke_map, m->ke, 1, 0, le);
+        double power = p->area[t] * (le[0] + le[1] + le[2]) / 3;
+        if (p->area[t] > 0 && power > 0) {
+            total += power;
+            p->emit[p->nemit] = (int32_t)t;
+            p->cdf[p->nemit++] = total;
+        }
+    }
+    if (!p->nemit) return qrU_error(err, QR_EINPUT, "%s: the scene has no light", s->name);
+    for (size_t k = 0; k < p->nemit; k++) p->cdf[k] /= total;
+    p->cdf[p->nemit - 1] = 1;
+    for (size_t m = 0; m < s->nmaterials; m++) {
+        double lobe, scale;
+        const qr_Material *mt = &s->materials[m];
+        p->kind[m] = qrS_specular(mt, &lobe, &scale);
+        if (p->kind[m] == QRS_DIFFUSE) scale = 1;
+        for (int c = 0; c < 3; c++) {
+            p->kd[m][c] = mt->kd[c] * scale;
+            p->ks[m][c] = p->kind[m] ? mt->ks[c] * scale : 0;
+        }
+        p->ns[m] = mt->ns > 0 ? mt->ns : 0;
+    }
+    return QR_OK;
+}
+
+static void pass_free(Pass *p)
+{
+    qrB_free(&p->bvh);
+    QR_FREE(p->n);
+    QR_FREE(p->area);
+    QR_FREE(p->first);
+    QR_FREE(p->ksub);
+    QR_FREE(p->emit);
+    QR_FREE(p->cdf);
+    QR_FREE(p->kind);
+    QR_FREE(p->kd);
+    QR_FREE(p->ks);
+    QR_FREE(p->ns);
+    QR_FREE(p->samples);
+}
+
+int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scene,
+                    const qr_RenderOptions *opt, qr_Error *err)
+{
+    Pass p;
+    memset(&p, 0, sizeof p);
+    *out = NULL;
+    qr_RenderOptions checked = *opt;
+    int rc = qr_render_check(&checked, err);
+    if (rc != QR_OK) return rc;
+    p.s = scene;
+    p.sol = sol;
+    p.aa = opt->aa < 1 ? 1 : opt->aa;
+    p.shadow = opt->shadow_rays > 0 ? opt->shadow_rays : 16;
+    p.gather = opt->gather_rays > 0 ? opt->gather_rays : 16;
+    p.depth = opt->trace_depth > 0 ? opt->trace_depth : 8;
+    if (qrR_view_init(&p.view, &opt->camera, 0) != 0)
+        return qrU_error(err, QR_EINPUT, "the camera is degenerate");
+    if ((rc = pass_init(&p, scene, sol, err)) != QR_OK ||
+        (rc = qrB_build_threads(&p.bvh, scene, opt->threads, err)) != QR_OK) {
+        pass_free(&p);
+        return rc;
+    }
+    p.coplanar_t = ldexp(p.bvh.big, -12);
+    p.coplanar_d = ldexp(p.bvh.big, -40);
+    size_t W = (size_t)opt->camera.width * (size_t)p.aa, H = (size_t)opt->camera.height * (size_t)p.aa;
+    p.samples = QR_MALLOC(3 * W * H * sizeof *p.samples + 1);
+    qr_Image *img = qrU_calloc(1, sizeof *img);
+    if (img) img->rgb = QR_MALLOC(3 * (size_t)opt->camera.width * (size_t)opt->camera.height *
+                                  sizeof *img->rgb + 1);
+    if (!p.samples || !img || !img->rgb) {
+        qr_image_free(img);
+        pass_free(&p);
+        return qrU_error(err, QR_ENOMEM, "out of memory tracing %zux%zu samples", W, H);
+    }
+    qrU_parallel(opt->threads > 0 ? opt->threads : qrU_cpus(), W * H, trace_samples, &p);
+    qrR_Raster r = {(int)W, (int)H, p.samples, NULL, NULL};
+    img->width = opt->camera.width;
+    img->height = opt->camera.height;
+    qrR_resolve(&r, p.aa, opt, img);
+    pass_free(&p);
+    *out = img;
+    return QR_OK;
+}
