@@ -296,6 +296,7 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     ro.have_exposure = cli->have_exposure;
     ro.exposure = cli->exposure;
     ro.threads = cli->opt.threads;
+    ro.walk = &cli->opt;  /* the solve's cloud: the shadow rays' importance */
     if ((cli->render_trace ? qr_render_trace(&img, sol, cli->loaded, &ro, &err)
                            : qr_render(&img, sol, &ro, &err)) != QR_OK) {
         fprintf(stderr, "qmcrad: %s\n", err.message);

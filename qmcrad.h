@@ -639,6 +639,11 @@ typedef struct qr_RenderOptions {
        rays at each diffuse hit (0: 16 each), the specular depth (0: 8),
        threads (0: the online CPUs). */
     int shadow_rays, gather_rays, trace_depth, threads;
+    /* qr_render_trace: the solve's options, whose particle cloud (the
+       first hits of min(N, 2^17) of its paths) gives each element the
+       emitters whose light reached it, the importance of its shadow rays
+       ([Kel96] section 5, [SWZ96]); NULL: emitters by power alone. */
+    const qr_Options *walk;
 } qr_RenderOptions;
 
 /* Gouraud shading, crease 30 degrees, no supersampling, default camera,

@@ -25,8 +25,15 @@
    count. Within a pixel the K x K camera samples are stratified, the S and
    G rays a Hammersley set turned by a hashed offset (Cranley-Patterson).
 
-   Not done yet (issue 28): the emitter importance from the walk's particle
-   cloud [SWZ96]; the shadow rays choose emitters by power alone. */
+   The importance of the shadow rays ([Kel96] section 5, [SWZ96]): the
+   walk's particles leaving the lights tell each element which emitters'
+   first hits arrived there. The pass traces the first min(N, 2^17) paths
+   of the solve again (qr_trace_paths) and keeps, per element, the counts
+   of up to IMPORTANT emitters whose first segment hit it (IMPORTANT * 8 +
+   4 bytes an element). A shadow ray at x chooses its emitter from the
+   mixture 1/2 p_k (by power) + 1/2 c_k / C (x's element's counts), so
+   every emitter keeps a density of at least p_k / 2: unbiased wherever an
+   element sees a light its particles missed. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -34,6 +41,15 @@
 #include "qr_internal.h"
 
 #define PI 3.14159265358979323846
+#define IMPORTANT 4   /* emitters counted per element */
+
+/* An element's first hits: up to IMPORTANT emitter triangles and their
+   counts, and the total of those counted (0: none, power alone). */
+typedef struct Importance {
+    int32_t tri[IMPORTANT];
+    uint32_t count[IMPORTANT];
+    uint32_t total;
+} Importance;
 
 /* What the pass reads: the scene, its BVH and normals, each triangle's
    first element and cut, the emitters and their distribution, each
@@ -51,6 +67,7 @@ typedef struct Pass {
     double (*kd)[3], (*ks)[3], *ns;
     double coplanar_t, coplanar_d;
     qrR_View view;
+    Importance *imp;          /* per element, or NULL */
     int aa, shadow, gather, depth;
     float *samples;           /* (width aa) x (height aa) x 3 */
 } Pass;
@@ -132,8 +149,8 @@ static void emission(const Pass *p, const qrB_Hit *h, const double d[3], double 
    its element. */
 static void diffuse_of(const Pass *p, const qrB_Hit *h, double out[3])
 {
-    size_t e = p->first[h->tri] + qrE_local(p->ksub[h->tri], h->b1, h->b2);
-    const qr_Element *el = &p->sol->elements[e];
+    const qr_Element *el = &p->sol->elements[p->first[h->tri] + qrE_local(p->ksub[h->tri],
+                                                                        h->b1, h->b2)];
     for (int c = 0; c < 3; c++) out[c] = fmax(0, el->L[c] - el->le[c]);
 }
 
@@ -173,19 +190,64 @@ static void hit_frame(const Pass *p, const qrB_Hit *h, const double d[3], double
     point_on(p->s, h->tri, h->b1, h->b2, y);
 }
 
-/* The density, per solid angle, with which the shadow rays choose a
-   direction that meets emitter triangle t at distance r, cosine cy there:
-   p_k / |A_k| r^2 / cy (0 if t is no emitter). */
-static double light_density(const Pass *p, int32_t t, double r, double cy)
+/* The index in the emitter list of triangle t, or nemit if it is none. */
+static size_t emitter_of(const Pass *p, int32_t t)
 {
     size_t lo = 0, hi = p->nemit;
     while (lo < hi) {  /* the emitters in triangle order */
         size_t mid = (lo + hi) / 2;
         if (p->emit[mid] < t) lo = mid + 1; else hi = mid;
     }
-    if (lo == p->nemit || p->emit[lo] != t || !(cy > 0)) return 0;
-    double pk = p->cdf[lo] - (lo ? p->cdf[lo - 1] : 0);
-    return pk / p->area[t] * r * r / cy;
+    return lo < p->nemit && p->emit[lo] == t ? lo : p->nemit;
+}
+
+/* The probability that a shadow ray from element e chooses emitter k:
+   p_k by power, or with the importance 1/2 p_k + 1/2 c_k / C. */
+static double choice(const Pass *p, size_t e, size_t k)
+{
+    double pk = p->cdf[k] - (k ? p->cdf[k - 1] : 0);
+    const Importance *im = p->imp ? &p->imp[e] : NULL;
+    if (!im || !im->total) return pk;
+    double c = 0;
+    for (int i = 0; i < IMPORTANT; i++)
+        if (im->count[i] && im->tri[i] == p->emit[k]) c = im->count[i];
+    return 0.5 * pk + 0.5 * c / im->total;
+}
+
+/* The emitter a shadow ray from element e takes for the numbers pick and
+   half (which half of the mixture). */
+static size_t choose(const Pass *p, size_t e, double pick, double half)
+{
+    const Importance *im = p->imp ? &p->imp[e] : NULL;
+    if (im && im->total && half >= 0.5) {
+        double at = pick * im->total;
+        for (int i = 0; i < IMPORTANT; i++) {
+            if (im->count[i] && at < im->count[i]) return emitter_of(p, im->tri[i]);
+            at -= im->count[i];
+        }
+    }
+    size_t lo = 0, hi = p->nemit - 1;
+    while (lo < hi) {  /* the first emitter whose cdf is above pick */
+        size_t mid = (lo + hi) / 2;
+        if (p->cdf[mid] > pick) hi = mid; else lo = mid + 1;
+    }
+    return lo;
+}
+
+/* The density, per solid angle, with which the shadow rays from element e
+   choose a direction that meets triangle t at distance r, cosine cy there:
+   choice / |A_t| r^2 / cy (0 if t is no emitter). */
+static double light_density(const Pass *p, size_t e, int32_t t, double r, double cy)
+{
+    size_t k = emitter_of(p, t);
+    if (k == p->nemit || !(cy > 0)) return 0;
+    return choice(p, e, k) / p->area[t] * r * r / cy;
+}
+
+/* The element of hit h. */
+static size_t element_of(const Pass *p, const qrB_Hit *h)
+{
+    return p->first[h->tri] + qrE_local(p->ksub[h->tri], h->b1, h->b2);
 }
 
 /* E_direct at x (normal n toward the viewer): S shadow rays, each to an
@@ -193,23 +255,20 @@ static double light_density(const Pass *p, int32_t t, double r, double cy)
    gather rays by the balance heuristic (Veach 1997): S p_l / (S p_l + G
    p_g), p_g = cos_x / pi the gather rays' density. */
 static void direct(const Pass *p, const double x[3], const double n[3], int32_t tri,
-                   int depth, uint64_t pixel, int s, double e[3])
+                   size_t el, int depth, uint64_t pixel, int s, double e[3])
 {
     double o1 = number(pixel, s, 0, 3 * depth + 2), o2 = number(pixel, s, 0, 3 * depth + 3),
-           o3 = number(pixel, s, 0, 3 * depth + 4);
+           o3 = number(pixel, s, 0, 3 * depth + 4), o4 = number(pixel, s, 0, 3 * depth + 7);
     memset(e, 0, 3 * sizeof *e);
     for (int k = 0; k < p->shadow; k++) {
         double u, v, y[3], w[3];
         hammersley(k, p->shadow, o1, o2, &u, &v);
-        /* The emitter by a third coordinate, base 3's radical inverse of k
-           (taken from u, the choice would give each emitter a band of u). */
-        double pick = fmod(o3 + qr_radical_inverse(3, (uint64_t)k), 1.0);
-        size_t lo = 0, hi = p->nemit - 1;
-        while (lo < hi) {  /* the first emitter whose cdf is above pick */
-            size_t mid = (lo + hi) / 2;
-            if (p->cdf[mid] > pick) hi = mid; else lo = mid + 1;
-        }
-        int32_t t = p->emit[lo];
+        /* The emitter by further coordinates, the radical inverses of k in
+           bases 3 and 5 (taken from u, the choice would give each emitter
+           a band of u). */
+        double pick = fmod(o3 + qr_radical_inverse(3, (uint64_t)k), 1.0),
+               half = fmod(o4 + qr_radical_inverse(5, (uint64_t)k), 1.0);
+        int32_t t = p->emit[choose(p, el, pick, half)];
         double su = sqrt(u);
         point_on(p->s, t, su * (1 - v), su * v, y);
         for (int c = 0; c < 3; c++) w[c] = y[c] - x[c];
@@ -220,7 +279,7 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
         qrB_Hit h;
         if (cast(p, x, w, r * (1 - 1e-9), tri, &h) && h.tri != t) continue;  /* blocked */
         const qr_Material *m = &p->s->materials[p->s->triangles[t].material];
-        double le[3], pl = light_density(p, t, r, cy), pg = cx / PI;
+        double le[3], pl = light_density(p, el, t, r, cy), pg = cx / PI;
         mapped(p, t, &m->ke_map, m->ke, su * (1 - v), su * v, le);
         double f = cx / pl * (p->shadow * pl / (p->shadow * pl + p->gather * pg)) / p->shadow;
         for (int c = 0; c < 3; c++) e[c] += le[c] * f;
@@ -231,7 +290,7 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
    distributed rays, pi times the mean of what they read (gathered); the
    emission of a first hit weighted as direct()'s counterpart. */
 static void indirect(const Pass *p, const double x[3], const double n[3], int32_t tri,
-                     int depth, uint64_t pixel, int s, double e[3])
+                     size_t el, int depth, uint64_t pixel, int s, double e[3])
 {
     double o1 = number(pixel, s, 0, 3 * depth + 5), o2 = number(pixel, s, 0, 3 * depth + 6);
     memset(e, 0, 3 * sizeof *e);
@@ -243,7 +302,7 @@ static void indirect(const Pass *p, const double x[3], const double n[3], int32_
         for (int c = 0; c < 3; c++) e[c] += PI * in[c] / p->gather;
         qrB_Hit h;
         if (!cast(p, x, dir, INFINITY, tri, &h) || !(qrU_dot3(dir, p->n[h.tri]) < 0)) continue;
-        double le[3], pl = light_density(p, h.tri, h.t, -qrU_dot3(dir, p->n[h.tri]));
+        double le[3], pl = light_density(p, el, h.tri, h.t, -qrU_dot3(dir, p->n[h.tri]));
         double pg = qrU_dot3(n, dir) / PI;
         emission(p, &h, dir, le);
         double wg = p->gather * pg / (p->shadow * pl + p->gather * pg);
@@ -299,8 +358,9 @@ static void radiance(const Pass *p, const double x[3], const double d[3], int32_
         for (int c = 0; c < 3; c++) sp[c] *= w[c];
     }
     mapped(p, h.tri, &p->s->materials[m].kd_map, p->kd[m], h.b1, h.b2, rho);
-    direct(p, y, n, h.tri, depth, pixel, s, ed);
-    indirect(p, y, n, h.tri, depth, pixel, s, ei);
+    size_t el = element_of(p, &h);
+    direct(p, y, n, h.tri, el, depth, pixel, s, ed);
+    indirect(p, y, n, h.tri, el, depth, pixel, s, ei);
     for (int c = 0; c < 3; c++) out[c] = le[c] + sp[c] + rho[c] / PI * (ed[c] + ei[c]);
 }
 
@@ -392,8 +452,45 @@ static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol, qr_Erro
     return QR_OK;
 }
 
+/* The importance from the solve's particle cloud: at every first hit, the
+   path's emitter counted at the element hit (Importance). */
+typedef struct Cloud {
+    Pass *p;
+    int32_t from;  /* the current path's emitter triangle */
+} Cloud;
+
+static void on_particle(void *ud, const qr_PathEvent *ev)
+{
+    Cloud *c = ud;
+    if (ev->kind == QR_PATH_START) c->from = ev->tri;
+    if (ev->kind != QR_PATH_HIT || ev->segment != 0) return;
+    Importance *im = &c->p->imp[ev->element];
+    for (int i = 0; i < IMPORTANT; i++)
+        if (!im->count[i] || im->tri[i] == c->from) {
+            im->tri[i] = c->from;
+            im->count[i]++;
+            im->total++;
+            return;
+        }
+}
+
+static int importance(Pass *p, const qr_Scene *s, const qr_Options *walk, qr_Error *err)
+{
+    qr_Options o = *walk;
+    o.progress = NULL;
+    o.preview = NULL;
+    o.parts = 0;
+    o.combine = NULL;
+    if (!(p->imp = qrU_calloc(p->sol->nelements + 1, sizeof *p->imp)))
+        return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+    Cloud c = {p, -1};
+    uint64_t n = o.paths < (1u << 17) ? o.paths : (1u << 17);
+    return qr_trace_paths(s, &o, 0, n, on_particle, &c, err);
+}
+
 static void pass_free(Pass *p)
 {
+    QR_FREE(p->imp);
     qrB_free(&p->bvh);
     QR_FREE(p->n);
     QR_FREE(p->area);
@@ -426,6 +523,7 @@ int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scen
     if (qrR_view_init(&p.view, &opt->camera, 0) != 0)
         return qrU_error(err, QR_EINPUT, "the camera is degenerate");
     if ((rc = pass_init(&p, scene, sol, err)) != QR_OK ||
+        (opt->walk && (rc = importance(&p, scene, opt->walk, err)) != QR_OK) ||
         (rc = qrB_build_threads(&p.bvh, scene, opt->threads, err)) != QR_OK) {
         pass_free(&p);
         return rc;

@@ -4635,7 +4635,7 @@ static void test_diff(void)
    radiance (no display clamp): its pixels, from malloc, or NULL. */
 static float *traced(const qr_Scene *s, const qr_Solution *sol, const double eye[3],
                      const double at[3], int w, int h, int aa, int shadow, int gather,
-                     int threads)
+                     int threads, const qr_Options *walk)
 {
     qr_RenderOptions ro = qr_render_options_default();
     qr_Image *img = NULL;
@@ -4651,6 +4651,7 @@ static float *traced(const qr_Scene *s, const qr_Solution *sol, const double eye
     ro.shadow_rays = shadow;
     ro.gather_rays = gather;
     ro.threads = threads;
+    ro.walk = walk;
     if (qr_render_trace(&img, sol, s, &ro, &err) != QR_OK) {
         CHECK(0, "qr_render_trace: %s", err.message);
         return NULL;
@@ -4668,6 +4669,55 @@ static double point_rectangle(double a, double b, double h)
     double A = a / h, B = b / h;
     return (A / sqrt(1 + A * A) * atan(B / sqrt(1 + A * A)) +
             B / sqrt(1 + B * B) * atan(A / sqrt(1 + B * B))) / (2 * PI);
+}
+
+/* The shadow rays' importance from the cloud: the squares with a second,
+   four times brighter emitter behind the first, facing away from the
+   receiver. By power, 4/5 of the shadow rays go to it and count nothing;
+   its particles never reach the receiver, so the importance sends them to
+   the other. Both unbiased against the form factor; the importance's
+   per-pixel error the smaller (measured: 23.7 % and 13.6 % rms at 16
+   shadow rays). */
+static void final_pass_importance(void)
+{
+    static const char *const obj =
+        "mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 0 1 1\nv 1 1 1\n"
+        "v 1 0 1\nv 0 0 -0.5\nv 0 1 -0.5\nv 1 1 -0.5\nv 1 0 -0.5\nusemtl emitter\n"
+        "f 1 2 3\nf 1 3 4\nusemtl receiver\nf 5 6 7\nf 5 7 8\nusemtl bright\nf 9 10 11\n"
+        "f 9 11 12\n";
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(obj, "newmtl emitter\nKd 0 0 0\nKe 1 1 1\nnewmtl receiver\n"
+                                 "Kd 1 1 1\nnewmtl bright\nKd 0 0 0\nKe 4 4 4\n", &rc, &err);
+    qr_Options opt = qr_options_default();
+    opt.paths = 100000;
+    qr_Solution *sol = s ? solved(s, &opt, "importance") : NULL;
+    const double eye[3] = {0.5, 0.5, 0.5}, at[3] = {0.5, 0.5, 1};
+    int m = 16;
+    double rms[2] = {0, 0}, mean[2] = {0, 0}, t = tan(PI / 6);
+    for (int with = 0; sol && with < 2; with++) {
+        float *px = traced(s, sol, eye, at, m, m, 1, 16, 1, 0, with ? &opt : NULL);
+        for (int j = 0; px && j < m; j++)
+            for (int i = 0; i < m; i++) {
+                double x = 0.5 + 0.5 * t * ((i + 0.5) / m * 2 - 1),
+                       y = 0.5 - 0.5 * t * ((j + 0.5) / m * 2 - 1);
+                double F = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
+                           point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+                double r = px[3 * (j * m + i)] / F - 1;
+                rms[with] += r * r / (m * m);
+                mean[with] += r / (m * m);
+            }
+        rms[with] = sqrt(rms[with]);
+        free(px);
+    }
+    printf("final pass, a light hidden from the receiver, 16 shadow rays: rms per-pixel error "
+           "%.1f%% by power, %.1f%% with the cloud's importance (mean %+.2f%%, %+.2f%%)\n",
+           100 * rms[0], 100 * rms[1], 100 * mean[0], 100 * mean[1]);
+    CHECK(sol && rms[1] < 0.75 * rms[0] && fabs(mean[0]) < 0.03 && fabs(mean[1]) < 0.03,
+          "the importance: rms %.4f against %.4f, means %.4f %.4f", rms[1], rms[0], mean[0],
+          mean[1]);
+    qr_solution_free(sol);
+    qr_scene_free(s);
 }
 
 /* The final pass (--render trace) against exact answers: the closed
@@ -4694,20 +4744,23 @@ static void test_final_pass(void)
         qr_Options opt = qr_options_default();
         opt.paths = 200000;
         qr_Solution *sol = s ? solved(s, &opt, "final pass furnace") : NULL;
-        float *px = sol ? traced(s, sol, eye, at, n, n, 1, 16, 16, 0) : NULL;
-        float *px1 = sol && k == 0 ? traced(s, sol, eye, at, n, n, 1, 16, 16, 1) : NULL;
-        if (px) {
+        float *px = sol ? traced(s, sol, eye, at, n, n, 1, 16, 16, 0, NULL) : NULL;
+        float *px1 = sol && k == 0 ? traced(s, sol, eye, at, n, n, 1, 16, 16, 1, NULL) : NULL;
+        float *pi = sol ? traced(s, sol, eye, at, n, n, 1, 16, 16, 0, &opt) : NULL;
+        for (int with = 0; px && pi && with < 2; with++) {
+            const float *q = with ? pi : px;
             double mean = 0, worst = 0;
             for (int i = 0; i < n * n; i++) {
-                mean += px[3 * i] / (n * n);
-                worst = fmax(worst, fabs(px[3 * i] / want[k] - 1));
+                mean += q[3 * i] / (n * n);
+                worst = fmax(worst, fabs(q[3 * i] / want[k] - 1));
             }
-            printf("final pass, %s furnace, %dx%d, 16 shadow and 16 gather rays: mean %.5f "
-                   "(exact %.5f), worst pixel %.2f%%\n", k ? "mirror" : "closed", n, n, mean,
-                   want[k], 100 * worst);
+            printf("final pass, %s furnace, %dx%d, 16 shadow and 16 gather rays%s: mean "
+                   "%.5f (exact %.5f), worst pixel %.2f%%\n", k ? "mirror" : "closed", n, n,
+                   with ? ", the cloud's importance" : "", mean, want[k], 100 * worst);
             CHECK(fabs(mean / want[k] - 1) < 0.01 && worst < 0.1, "final pass, furnace %d: "
                   "mean %.5f, worst %.4f", k, mean, worst);
         }
+        free(pi);
         if (px && px1)
             CHECK(!memcmp(px, px1, (size_t)n * n * 3 * sizeof *px), "final pass: -j 1 and "
                   "the CPUs' threads differ");
@@ -4730,7 +4783,8 @@ static void test_final_pass(void)
     qr_Solution *sol = s ? solved(s, &opt, "final pass squares") : NULL;
     const double e2[3] = {0.5, 0.5, 0.5}, a2[3] = {0.5, 0.5, 1};
     int m = quick ? 8 : 16;
-    float *px = sol ? traced(s, sol, e2, a2, m, m, 1, 1024, 16, 0) : NULL;
+    for (int with = 0; with < 2; with++) {
+    float *px = sol ? traced(s, sol, e2, a2, m, m, 1, 1024, 16, 0, with ? &opt : NULL) : NULL;
     if (px) {
         /* The pixel's centre ray meets z = 1 at (x, y): fov 60 over m. */
         double sum = 0, worst = 0, t = tan(PI / 6);
@@ -4748,14 +4802,16 @@ static void test_final_pass(void)
                 count++;
             }
         printf("final pass, squares' receiver, %d pixels against the point-to-rectangle form "
-               "factor, 1024 shadow rays: mean |error| %.3f%%, worst %.3f%%\n", count,
-               100 * sum / count, 100 * worst);
+               "factor, 1024 shadow rays%s: mean |error| %.3f%%, worst %.3f%%\n", count,
+               with ? ", the cloud's importance" : "", 100 * sum / count, 100 * worst);
         CHECK(count > 0 && sum / count < 0.003 && worst < 0.015, "final pass, squares: mean "
               "%.4f, worst %.4f", sum / count, worst);
     }
     free(px);
+    }
     qr_solution_free(sol);
     qr_scene_free(s);
+    final_pass_importance();
 }
 
 /* Student's t: closed forms for 1 and 2 degrees of freedom (Cauchy:
