@@ -17,8 +17,10 @@
    - E_indirect: G cosine-distributed gather rays, pi times the mean of
      what each reads at its hit y: the solution's diffuse radiance without
      emission, L(y) - Le(y) (the emission is the shadow rays' part), plus,
-     where y is specular, what its reflection brings, emission included (a
-     lamp seen in a mirror is no shadow ray's).
+     where y is specular, what its reflection brings, the emission
+     included past a mirror (a lamp seen in a mirror is no shadow ray's)
+     but not past a glossy lobe: that light, a glossy caustic, is left out
+     (found by chance it is a bright speckle), a bias, small where Ks is.
 
    Numbers: every sample's are hashed from (pixel, sample, use), so a pixel
    is a pure function of its coordinates: the same bytes for any thread
@@ -156,8 +158,17 @@ static void diffuse_of(const Pass *p, const qrB_Hit *h, double out[3])
 
 /* ---- Light at a point ----------------------------------------------------------- */
 
+/* A glossy lobe's sample of direction, and what the shadow rays at the
+   same hit know of it (the balance heuristic between the two): the hit's
+   element, its shadow rays, and the lobe's density there. */
+typedef struct Lobe {
+    size_t el;
+    int ns;
+    double density;
+} Lobe;
+
 static void radiance(const Pass *p, const double x[3], const double d[3], int32_t skip,
-                     int depth, uint64_t pixel, int s, double out[3]);
+                     int depth, const Lobe *lobe, uint64_t pixel, int s, double out[3]);
 static void gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
                      int depth, int via_specular, uint64_t pixel, int s, int k, double out[3]);
 
@@ -250,19 +261,46 @@ static size_t element_of(const Pass *p, const qrB_Hit *h)
     return p->first[h->tri] + qrE_local(p->ksub[h->tri], h->b1, h->b2);
 }
 
+/* The rays a hit at depth gets: all of count at a camera ray's hit, a
+   quarter as many at each specular bounce further (at least one): what a
+   glossy surface reflects of a deeper hit is Ks of it, so a deeper hit's
+   noise counts less (every surface of the conference room is glossy). */
+static int rays_at(int count, int depth)
+{
+    int n = depth < 8 ? count >> (2 * depth) : 0;
+    return n > 0 ? n : 1;
+}
+
 /* E_direct at x (normal n toward the viewer): S shadow rays, each to an
    emitter chosen by power and a uniform point on it, weighted against the
    gather rays by the balance heuristic (Veach 1997): S p_l / (S p_l + G
    p_g), p_g = cos_x / pi the gather rays' density. */
-static void direct(const Pass *p, const double x[3], const double n[3], int32_t tri,
-                   size_t el, int depth, uint64_t pixel, int s, double e[3])
+/* A glossy lobe about the mirror direction r: Ks (n + 2) / (2 pi) cos^n
+   of the angle to r is its BRDF, (n + 1) / (2 pi) cos^n its sampling
+   density (qrW_specular_dir). */
+typedef struct Glossy {
+    const double *r, *ks;
+    double n;
+} Glossy;
+
+static double lobe_density(const Glossy *g, const double w[3])
 {
+    double ca = qrU_dot3(g->r, w);
+    return ca > 0 ? (g->n + 1) / (2 * PI) * pow(ca, g->n) : 0;
+}
+
+static void direct(const Pass *p, const double x[3], const double n[3], int32_t tri,
+                   size_t el, int depth, const Glossy *gl, uint64_t pixel, int s, double e[3],
+                   double glossy[3])
+{
+    memset(glossy, 0, 3 * sizeof *glossy);
     double o1 = number(pixel, s, 0, 3 * depth + 2), o2 = number(pixel, s, 0, 3 * depth + 3),
            o3 = number(pixel, s, 0, 3 * depth + 4), o4 = number(pixel, s, 0, 3 * depth + 7);
+    int ns = rays_at(p->shadow, depth), ng = rays_at(p->gather, depth);
     memset(e, 0, 3 * sizeof *e);
-    for (int k = 0; k < p->shadow; k++) {
+    for (int k = 0; k < ns; k++) {
         double u, v, y[3], w[3];
-        hammersley(k, p->shadow, o1, o2, &u, &v);
+        hammersley(k, ns, o1, o2, &u, &v);
         /* The emitter by further coordinates, the radical inverses of k in
            bases 3 and 5 (taken from u, the choice would give each emitter
            a band of u). */
@@ -281,8 +319,13 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
         const qr_Material *m = &p->s->materials[p->s->triangles[t].material];
         double le[3], pl = light_density(p, el, t, r, cy), pg = cx / PI;
         mapped(p, t, &m->ke_map, m->ke, su * (1 - v), su * v, le);
-        double f = cx / pl * (p->shadow * pl / (p->shadow * pl + p->gather * pg)) / p->shadow;
+        double f = cx / pl * (ns * pl / (ns * pl + ng * pg)) / ns;
         for (int c = 0; c < 3; c++) e[c] += le[c] * f;
+        double ps = gl ? lobe_density(gl, w) : 0;
+        if (ps > 0) {  /* the lobe's highlight of this light, against its one sample */
+            double fg = (gl->n + 2) / (gl->n + 1) * ps * cx / pl * (ns * pl / (ns * pl + ps)) / ns;
+            for (int c = 0; c < 3; c++) glossy[c] += le[c] * gl->ks[c] * fg;
+        }
     }
 }
 
@@ -293,20 +336,21 @@ static void indirect(const Pass *p, const double x[3], const double n[3], int32_
                      size_t el, int depth, uint64_t pixel, int s, double e[3])
 {
     double o1 = number(pixel, s, 0, 3 * depth + 5), o2 = number(pixel, s, 0, 3 * depth + 6);
+    int ns = rays_at(p->shadow, depth), ng = rays_at(p->gather, depth);
     memset(e, 0, 3 * sizeof *e);
-    for (int k = 0; k < p->gather; k++) {
+    for (int k = 0; k < ng; k++) {
         double u, v, dir[3], in[3];
-        hammersley(k, p->gather, o1, o2, &u, &v);
+        hammersley(k, ng, o1, o2, &u, &v);
         qrW_cosine_dir(n, u, v, dir);
         gathered(p, x, dir, tri, depth, 0, pixel, s, k, in);
-        for (int c = 0; c < 3; c++) e[c] += PI * in[c] / p->gather;
+        for (int c = 0; c < 3; c++) e[c] += PI * in[c] / ng;
         qrB_Hit h;
         if (!cast(p, x, dir, INFINITY, tri, &h) || !(qrU_dot3(dir, p->n[h.tri]) < 0)) continue;
         double le[3], pl = light_density(p, el, h.tri, h.t, -qrU_dot3(dir, p->n[h.tri]));
         double pg = qrU_dot3(n, dir) / PI;
         emission(p, &h, dir, le);
-        double wg = p->gather * pg / (p->shadow * pl + p->gather * pg);
-        for (int c = 0; c < 3; c++) e[c] += PI * le[c] * wg / p->gather;
+        double wg = ng * pg / (ns * pl + ng * pg);
+        for (int c = 0; c < 3; c++) e[c] += PI * le[c] * wg / ng;
     }
 }
 
@@ -330,7 +374,11 @@ static void gathered(const Pass *p, const double x[3], const double d[3], int32_
     hit_frame(p, &h, d, n, y);
     if (depth + 1 >= p->depth || !reflection(p, &h, d, n, depth + 1, pixel, s, k + 1, dir, w))
         return;
-    gathered(p, y, dir, h.tri, depth + 1, 1, pixel, s, k, more);
+    /* Past a mirror the emission counts; past a glossy lobe not: a lamp
+       found by chance through a lobe is a bright speckle (every surface of
+       the conference room is glossy), so a glossy caustic is left out. */
+    int mirror = p->kind[p->s->triangles[h.tri].material] == QRS_MIRROR;
+    gathered(p, y, dir, h.tri, depth + 1, mirror, pixel, s, k, more);
     for (int c = 0; c < 3; c++) out[c] += w[c] * more[c];
 }
 
@@ -339,29 +387,39 @@ static void gathered(const Pass *p, const double x[3], const double d[3], int32_
    traced, and rho / pi times its irradiance. Past the depth limit the
    solution's diffuse value (the specular light beyond it left out). */
 static void radiance(const Pass *p, const double x[3], const double d[3], int32_t skip,
-                     int depth, uint64_t pixel, int s, double out[3])
+                     int depth, const Lobe *lobe, uint64_t pixel, int s, double out[3])
 {
     qrB_Hit h;
     memset(out, 0, 3 * sizeof *out);
     if (!cast(p, x, d, INFINITY, skip, &h)) return;
-    double n[3], y[3], le[3], ed[3], ei[3], rho[3], dir[3], w[3], sp[3] = {0, 0, 0};
+    double n[3], y[3], le[3], ed[3], ei[3], rho[3], dir[3], w[3], sp[3] = {0, 0, 0}, gd[3];
     hit_frame(p, &h, d, n, y);
     emission(p, &h, d, le);
+    if (lobe) {  /* found by a lobe's sample: weighted against the shadow rays */
+        double pl = light_density(p, lobe->el, h.tri, h.t, -qrU_dot3(d, p->n[h.tri]));
+        for (int c = 0; c < 3; c++) le[c] *= lobe->density / (lobe->ns * pl + lobe->density);
+    }
     if (depth >= p->depth) {
         diffuse_of(p, &h, ed);
         for (int c = 0; c < 3; c++) out[c] = le[c] + ed[c];
         return;
     }
     int32_t m = p->s->triangles[h.tri].material;
+    size_t el = element_of(p, &h);
+    double r[3], dn = qrU_dot3(d, n);
+    for (int c = 0; c < 3; c++) r[c] = d[c] - 2 * dn * n[c];  /* the mirror direction */
+    Glossy gl = {r, p->ks[m], p->ns[m]};
+    int glossy = p->kind[m] == QRS_GLOSSY;
     if (reflection(p, &h, d, n, depth, pixel, s, 0, dir, w)) {
-        radiance(p, y, dir, h.tri, depth + 1, pixel, s, sp);
+        Lobe lb = {el, rays_at(p->shadow, depth), lobe_density(&gl, dir)};
+        radiance(p, y, dir, h.tri, depth + 1, glossy ? &lb : NULL, pixel, s, sp);
         for (int c = 0; c < 3; c++) sp[c] *= w[c];
     }
     mapped(p, h.tri, &p->s->materials[m].kd_map, p->kd[m], h.b1, h.b2, rho);
-    size_t el = element_of(p, &h);
-    direct(p, y, n, h.tri, el, depth, pixel, s, ed);
+    direct(p, y, n, h.tri, el, depth, glossy ? &gl : NULL, pixel, s, ed, gd);
     indirect(p, y, n, h.tri, el, depth, pixel, s, ei);
-    for (int c = 0; c < 3; c++) out[c] = le[c] + sp[c] + rho[c] / PI * (ed[c] + ei[c]);
+    for (int c = 0; c < 3; c++)
+        out[c] = le[c] + sp[c] + gd[c] + rho[c] / PI * (ed[c] + ei[c]);
 }
 
 /* ---- The picture -------------------------------------------------------------- */
@@ -385,7 +443,7 @@ static void trace_samples(void *ud, size_t a, size_t b)
             for (int k = 0; k < 3; k++)
                 d[k] = p->view.f[k] + fx * p->view.r[k] + fy * p->view.u[k];
             qrU_normalize3(d);
-            radiance(p, p->view.eye, d, -1, 0, pixel, s, L);
+            radiance(p, p->view.eye, d, -1, 0, NULL, pixel, s, L);
             float *o = &p->samples[3 * i];
             for (int c = 0; c < 3; c++) o[c] = (float)L[c];
     }

@@ -87,6 +87,31 @@ static double picture(const qr_Solution *sol, const qr_Scene *s,
     return used;
 }
 
+/* The final pass of sol (qr_render_trace: 16 shadow and 16 gather rays a
+   sample, the solve's cloud opt for the shadow rays' importance) from
+   cam, written as name.ppm at the exposure stops (NaN: automatic). */
+static void traced(const qr_Solution *sol, const qr_Scene *s, const qr_Options *opt,
+                   const qr_Camera *cam, int aa, double stops, const char *name,
+                   double *seconds)
+{
+    qr_RenderOptions ro = qr_render_options_default();
+    qr_Image *img;
+    qr_Error err;
+    char path[512];
+    ro.camera = *cam;
+    ro.aa = aa;
+    ro.have_exposure = stops == stops;
+    ro.exposure = stops;
+    ro.walk = opt;
+    double t0 = qrU_seconds();
+    if (qr_render_trace(&img, sol, s, &ro, &err) != QR_OK) die(err.message);
+    *seconds = qrU_seconds() - t0;
+    double used = img->display ? img->stops : stops == stops ? stops : qr_auto_exposure(img);
+    snprintf(path, sizeof path, "%s/%s.ppm", out, name);
+    if (qr_image_save(img, path, used, &err) != QR_OK) die(err.message);
+    qr_image_free(img);
+}
+
 static qr_Camera camera(double ex, double ey, double ez, double ax, double ay,
                         double az, double fov, int w, int h)
 {
@@ -105,14 +130,18 @@ static void figure6(const char *scenes)
     qr_Camera cam = camera(1400, 400, -200, -600, 150, -200, 65, 640, 480);
     static const uint64_t ns[2] = {16384, 1000000};
     static const char *const names[2] = {"fig6-16384", "fig6-1e6"};
-    fprintf(md, "\n| paths | solve (s) | picture 640x480, --aa 2 (s) | file |\n"
-                "|---:|---:|---:|---|\n");
+    static const char *const trace_names[2] = {"fig6-16384-trace", "fig6-1e6-trace"};
+    fprintf(md, "\n| paths | solve (s) | Gouraud 640x480, --aa 2 (s) | file | final pass "
+                "640x480, 16 + 16 rays (s) | file |\n|---:|---:|---:|---|---:|---|\n");
     for (int k = 0; k < 2; k++) {
-        double ts, tr;
+        double ts, tr, tt;
+        qr_Options opt = qr_options_default();
+        opt.paths = ns[k];
         qr_Solution *sol = solve(s, ns[k], &ts);
-        picture(sol, s, &cam, 2, 1, NAN, names[k], &tr);
-        fprintf(md, "| %llu | %.2f | %.2f | %s.png |\n", (unsigned long long)ns[k],
-                ts, tr, names[k]);
+        double stops = picture(sol, s, &cam, 2, 1, NAN, names[k], &tr);
+        traced(sol, s, &opt, &cam, 1, stops, trace_names[k], &tt);
+        fprintf(md, "| %llu | %.2f | %.2f | %s.png | %.2f | %s.png |\n",
+                (unsigned long long)ns[k], ts, tr, names[k], tt, trace_names[k]);
         qr_solution_free(sol);
     }
     qr_scene_free(s);
@@ -251,10 +280,16 @@ static void specular(const char *scenes)
     double stops = picture(sol, s, &cam, 3, 1, NAN, "cornell-specular", &tr);
     qr_Solution *diffuse = solve_opt(s, 4000000, 1, &ts2);
     picture(diffuse, s, &cam, 3, 1, stops, "cornell-specular-off", NULL);
+    qr_Options opt = qr_options_default();
+    opt.paths = 4000000;
+    double tt;
+    traced(sol, s, &opt, &cam, 2, stops, "cornell-specular-trace", &tt);
     fprintf(md, "\n4 x 10^6 paths, 512x512 at --aa 3, both at exposure %+.2f: "
                 "`cornell-specular.png` (solve %.2f s) and the same scene with "
-                "`--no-specular` (`cornell-specular-off.png`, %.2f s).\n",
-            stops, ts, ts2);
+                "`--no-specular` (`cornell-specular-off.png`, %.2f s); the final pass "
+                "of the first, --aa 2 with 16 shadow and 16 gather rays "
+                "(`cornell-specular-trace.png`, %.2f s): its floor mirrors the room.\n",
+            stops, ts, ts2, tt);
     qr_solution_free(sol);
     qr_solution_free(diffuse);
     qr_scene_free(s);
