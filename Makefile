@@ -190,6 +190,12 @@ bench/counts: bench/bench.c bench/embree.c bench/bench.h $(LIB_SRC) $(LIB_HDR)
 bench: bench/bench bench/counts qmcrad
 	./bench/bench scenes/conference-lit.obj
 	./bench/counts --rays 200000 scenes/conference-lit.obj
+	@echo "== the final pass (--render trace), 16 shadow and 16 gather rays a sample"
+	./qmcrad -n 1e6 --render trace --size 512x512 --eye 278,273,-800 --at 278,273,0 \
+	    --fov 39.3 -o /tmp/qmcrad-bench-pass.ppm scenes/cornell.obj 2>&1 | grep 'final pass\|the job'
+	./qmcrad -n 1e6 --render trace --size 640x480 --eye 1400,400,-200 --at -600,150,-200 \
+	    --fov 65 -o /tmp/qmcrad-bench-pass.ppm scenes/conference-lit.obj 2>&1 | grep 'final pass\|the job'
+	rm -f /tmp/qmcrad-bench-pass.ppm
 
 # Instructions, cache and branch misses per ray, qmcrad against Embree,
 # counted by valgrind's callgrind where perf has no counters (docs/

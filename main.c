@@ -305,6 +305,14 @@ static int render_and_save(Cli *cli, const qr_Solution *sol, double *stops)
     }
     *stops = img->display ? img->stops
            : cli->have_exposure ? cli->exposure : qr_auto_exposure(img);
+    if (cli->render_trace && !cli->quiet) {
+        double all = (double)(img->rays[0] + img->rays[1] + img->rays[2]);
+        fprintf(stderr, "qmcrad: final pass: %.0f rays (%.0f%% camera and specular, %.0f%% "
+                "shadow, %.0f%% gather) in %.2f s, %.2f Mrays/s\n", all,
+                100 * (double)img->rays[0] / all, 100 * (double)img->rays[1] / all,
+                100 * (double)img->rays[2] / all, img->seconds,
+                img->seconds > 0 ? all / img->seconds / 1e6 : 0.0);
+    }
     block_signals(1);
     int rc = qr_image_save(img, cli->image, *stops, &err);
     block_signals(0);

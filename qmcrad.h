@@ -619,6 +619,9 @@ typedef struct qr_Image {
                                 the display shows them, clamped to
                                 [0, 2^-stops] (qr_RenderOptions.display) */
     double stops;            /* that exposure; 0 if display is 0 */
+    uint64_t rays[3];        /* qr_render_trace: the rays it cast, camera
+                                and specular, shadow, gather; 0 otherwise */
+    double seconds;          /* qr_render_trace: the tracing's time */
 } qr_Image;
 
 typedef struct qr_RenderOptions {

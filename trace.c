@@ -20,7 +20,11 @@
      where y is specular, what its reflection brings, the emission
      included past a mirror (a lamp seen in a mirror is no shadow ray's)
      but not past a glossy lobe: that light, a glossy caustic, is left out
-     (found by chance it is a bright speckle), a bias, small where Ks is.
+     (found by chance it is a bright speckle), a bias, small where Ks is;
+     through a surface that reflects under 1/4, on by Russian roulette.
+   - A glossy lobe's highlights of the lights by the shadow rays, weighted
+     against its one sample by the balance heuristic; a hit reached by a
+     specular bounce gets a quarter of the rays of the one before.
 
    Numbers: every sample's are hashed from (pixel, sample, use), so a pixel
    is a pure function of its coordinates: the same bytes for any thread
@@ -36,7 +40,12 @@
    mixture 1/2 p_k (by power) + 1/2 c_k / C (x's element's counts), so
    every emitter keeps a density of at least p_k / 2: unbiased wherever an
    element sees a light its particles missed. */
+/* pthreads: POSIX, not C11. */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -72,6 +81,8 @@ typedef struct Pass {
     Importance *imp;          /* per element, or NULL */
     int aa, shadow, gather, depth;
     float *samples;           /* (width aa) x (height aa) x 3 */
+    uint64_t rays[3];         /* cast, by kind (RAY_) */
+    pthread_mutex_t lock;
 } Pass;
 
 /* ---- Numbers ------------------------------------------------------------------ */
@@ -109,11 +120,17 @@ static void point_on(const qr_Scene *s, int32_t t, double b1, double b2, double 
     for (int k = 0; k < 3; k++) x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
 }
 
+/* The rays this thread has cast, by kind: camera and specular, shadow,
+   gather (summed into the pass's at the end of each part). */
+enum { RAY_CAMERA, RAY_SHADOW, RAY_GATHER };
+static _Thread_local uint64_t rays_cast[3];
+
 /* The first hit from x along d before tmax, past hits in the plane of
-   triangle skip (rounding, as in the walk's in_plane_of). */
+   triangle skip (rounding, as in the walk's in_plane_of); a ray of kind. */
 static int cast(const Pass *p, const double x[3], const double d[3], double tmax,
-                int32_t skip, qrB_Hit *hit)
+                int32_t skip, int kind, qrB_Hit *hit)
 {
+    rays_cast[kind]++;
     int found = qrB_intersect(&p->bvh, x, d, tmax, skip, hit);
     while (found && skip >= 0 && hit->t < p->coplanar_t) {
         const double *na = p->n[skip], *nb = p->n[hit->tri];
@@ -169,8 +186,9 @@ typedef struct Lobe {
 
 static void radiance(const Pass *p, const double x[3], const double d[3], int32_t skip,
                      int depth, const Lobe *lobe, uint64_t pixel, int s, double out[3]);
-static void gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
-                     int depth, int via_specular, uint64_t pixel, int s, int k, double out[3]);
+static int gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                    int depth, int via_specular, uint64_t pixel, int s, int k, double out[3],
+                    qrB_Hit *first);
 
 /* A specular reflection at hit h (x the point, n toward the side d came
    from): the new direction and the weight Ks (a glossy lobe's sample
@@ -315,7 +333,7 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
         double cx = qrU_dot3(n, w), cy = -qrU_dot3(p->n[t], w);
         if (!(cx > 0 && cy > 0)) continue;
         qrB_Hit h;
-        if (cast(p, x, w, r * (1 - 1e-9), tri, &h) && h.tri != t) continue;  /* blocked */
+        if (cast(p, x, w, r * (1 - 1e-9), tri, RAY_SHADOW, &h) && h.tri != t) continue;  /* blocked */
         const qr_Material *m = &p->s->materials[p->s->triangles[t].material];
         double le[3], pl = light_density(p, el, t, r, cy), pg = cx / PI;
         mapped(p, t, &m->ke_map, m->ke, su * (1 - v), su * v, le);
@@ -342,10 +360,10 @@ static void indirect(const Pass *p, const double x[3], const double n[3], int32_
         double u, v, dir[3], in[3];
         hammersley(k, ng, o1, o2, &u, &v);
         qrW_cosine_dir(n, u, v, dir);
-        gathered(p, x, dir, tri, depth, 0, pixel, s, k, in);
-        for (int c = 0; c < 3; c++) e[c] += PI * in[c] / ng;
         qrB_Hit h;
-        if (!cast(p, x, dir, INFINITY, tri, &h) || !(qrU_dot3(dir, p->n[h.tri]) < 0)) continue;
+        int hit = gathered(p, x, dir, tri, depth, 0, pixel, s, k, in, &h);
+        for (int c = 0; c < 3; c++) e[c] += PI * in[c] / ng;
+        if (!hit || !(qrU_dot3(dir, p->n[h.tri]) < 0)) continue;
         double le[3], pl = light_density(p, el, h.tri, h.t, -qrU_dot3(dir, p->n[h.tri]));
         double pg = qrU_dot3(n, dir) / PI;
         emission(p, &h, dir, le);
@@ -355,16 +373,18 @@ static void indirect(const Pass *p, const double x[3], const double n[3], int32_
 }
 
 /* What a gather ray from x along d reads at its hit y: the solution's
-   L - Le there, the emission too if it came by a specular reflection (no
-   shadow ray's), and, where y is specular, what its reflection brings, to
-   the depth limit. */
-static void gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
-                     int depth, int via_specular, uint64_t pixel, int s, int k, double out[3])
+   L - Le there, the emission too if it came by a mirror (no shadow ray's),
+   and, where y is specular, what its reflection brings, to the depth
+   limit. 1 and the hit in *first (if not NULL), or 0 if it met nothing. */
+static int gathered(const Pass *p, const double x[3], const double d[3], int32_t skip,
+                    int depth, int via_specular, uint64_t pixel, int s, int k, double out[3],
+                    qrB_Hit *first)
 {
     qrB_Hit h;
     double n[3], y[3], dir[3], w[3], more[3];
     memset(out, 0, 3 * sizeof *out);
-    if (!cast(p, x, d, INFINITY, skip, &h)) return;
+    if (!cast(p, x, d, INFINITY, skip, RAY_GATHER, &h)) return 0;
+    if (first) *first = h;
     diffuse_of(p, &h, out);
     if (via_specular) {
         double le[3];
@@ -373,13 +393,22 @@ static void gathered(const Pass *p, const double x[3], const double d[3], int32_
     }
     hit_frame(p, &h, d, n, y);
     if (depth + 1 >= p->depth || !reflection(p, &h, d, n, depth + 1, pixel, s, k + 1, dir, w))
-        return;
+        return 1;
     /* Past a mirror the emission counts; past a glossy lobe not: a lamp
        found by chance through a lobe is a bright speckle (every surface of
        the conference room is glossy), so a glossy caustic is left out. */
     int mirror = p->kind[p->s->triangles[h.tri].material] == QRS_MIRROR;
-    gathered(p, y, dir, h.tri, depth + 1, mirror, pixel, s, k, more);
+    /* Russian roulette where little would come back (a reflection of
+       under 1/4): on with probability q = max Ks, the weight over q, so
+       unbiased; a gather ray then costs 1 / (1 - q) casts, not depth. */
+    double q = fmax(w[0], fmax(w[1], w[2]));
+    if (q < 0.25) {
+        if (!(number(pixel, s, 0x100000 + k, depth) < q)) return 1;
+        for (int c = 0; c < 3; c++) w[c] /= q;
+    }
+    gathered(p, y, dir, h.tri, depth + 1, mirror, pixel, s, k, more, NULL);
     for (int c = 0; c < 3; c++) out[c] += w[c] * more[c];
+    return 1;
 }
 
 /* The radiance arriving at x from direction d (the ray x + t d), at
@@ -391,7 +420,7 @@ static void radiance(const Pass *p, const double x[3], const double d[3], int32_
 {
     qrB_Hit h;
     memset(out, 0, 3 * sizeof *out);
-    if (!cast(p, x, d, INFINITY, skip, &h)) return;
+    if (!cast(p, x, d, INFINITY, skip, RAY_CAMERA, &h)) return;
     double n[3], y[3], le[3], ed[3], ei[3], rho[3], dir[3], w[3], sp[3] = {0, 0, 0}, gd[3];
     hit_frame(p, &h, d, n, y);
     emission(p, &h, d, le);
@@ -427,7 +456,8 @@ static void radiance(const Pass *p, const double x[3], const double d[3], int32_
 /* Samples a .. b-1, row by row of the (width aa) x (height aa) frame. */
 static void trace_samples(void *ud, size_t a, size_t b)
 {
-    const Pass *p = ud;
+    Pass *p = ud;
+    memset(rays_cast, 0, sizeof rays_cast);
     int W = p->view.width, aa = p->aa;
     for (size_t i = a; i < b; i++) {
             size_t row = i / (size_t)(W * aa);
@@ -447,6 +477,9 @@ static void trace_samples(void *ud, size_t a, size_t b)
             float *o = &p->samples[3 * i];
             for (int c = 0; c < 3; c++) o[c] = (float)L[c];
     }
+    pthread_mutex_lock(&p->lock);
+    for (int k = 0; k < 3; k++) p->rays[k] += rays_cast[k];
+    pthread_mutex_unlock(&p->lock);
 }
 
 /* Per triangle its first element and K (rows of one triangle are
@@ -548,6 +581,7 @@ static int importance(Pass *p, const qr_Scene *s, const qr_Options *walk, qr_Err
 
 static void pass_free(Pass *p)
 {
+    pthread_mutex_destroy(&p->lock);
     QR_FREE(p->imp);
     qrB_free(&p->bvh);
     QR_FREE(p->n);
@@ -568,6 +602,7 @@ int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scen
 {
     Pass p;
     memset(&p, 0, sizeof p);
+    pthread_mutex_init(&p.lock, NULL);
     *out = NULL;
     qr_RenderOptions checked = *opt;
     int rc = qr_render_check(&checked, err);
@@ -598,7 +633,10 @@ int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scen
         pass_free(&p);
         return qrU_error(err, QR_ENOMEM, "out of memory tracing %zux%zu samples", W, H);
     }
+    double t0 = qrU_seconds();
     qrU_parallel(opt->threads > 0 ? opt->threads : qrU_cpus(), W * H, trace_samples, &p);
+    img->seconds = qrU_seconds() - t0;
+    memcpy(img->rays, p.rays, sizeof img->rays);
     qrR_Raster r = {(int)W, (int)H, p.samples, NULL, NULL};
     img->width = opt->camera.width;
     img->height = opt->camera.height;

@@ -61,11 +61,13 @@ static qr_Solution *solve(const qr_Scene *s, uint64_t n, double *seconds)
     return solve_opt(s, n, 0, seconds);
 }
 
-/* Renders sol from cam (aa, display, the exposure: NaN for automatic) and
-   writes name.ppm under out; returns the exposure used. */
-static double picture(const qr_Solution *sol, const qr_Scene *s,
-                      const qr_Camera *cam, int aa, int display, double stops,
-                      const char *name, double *seconds)
+/* Renders sol from cam (aa, display, the exposure: NaN for automatic),
+   by the Gouraud rasterizer, or with walk (the solve's options, for the
+   shadow rays' importance) by the final pass, 16 shadow and 16 gather
+   rays a sample; writes name.ppm under out and returns the exposure used. */
+static double render(const qr_Solution *sol, const qr_Scene *s, const qr_Options *walk,
+                     const qr_Camera *cam, int aa, int display, double stops,
+                     const char *name, double *seconds)
 {
     qr_RenderOptions ro = qr_render_options_default();
     qr_Image *img;
@@ -77,8 +79,11 @@ static double picture(const qr_Solution *sol, const qr_Scene *s,
     ro.display = display;
     ro.have_exposure = stops == stops;
     ro.exposure = stops;
+    ro.walk = walk;
     double t0 = qrU_seconds();
-    if (qr_render(&img, sol, &ro, &err) != QR_OK) die(err.message);
+    if ((walk ? qr_render_trace(&img, sol, s, &ro, &err) : qr_render(&img, sol, &ro, &err)) !=
+        QR_OK)
+        die(err.message);
     if (seconds) *seconds = qrU_seconds() - t0;
     double used = img->display ? img->stops : stops == stops ? stops : qr_auto_exposure(img);
     snprintf(path, sizeof path, "%s/%s.ppm", out, name);
@@ -87,29 +92,18 @@ static double picture(const qr_Solution *sol, const qr_Scene *s,
     return used;
 }
 
-/* The final pass of sol (qr_render_trace: 16 shadow and 16 gather rays a
-   sample, the solve's cloud opt for the shadow rays' importance) from
-   cam, written as name.ppm at the exposure stops (NaN: automatic). */
+static double picture(const qr_Solution *sol, const qr_Scene *s,
+                      const qr_Camera *cam, int aa, int display, double stops,
+                      const char *name, double *seconds)
+{
+    return render(sol, s, NULL, cam, aa, display, stops, name, seconds);
+}
+
 static void traced(const qr_Solution *sol, const qr_Scene *s, const qr_Options *opt,
                    const qr_Camera *cam, int aa, double stops, const char *name,
                    double *seconds)
 {
-    qr_RenderOptions ro = qr_render_options_default();
-    qr_Image *img;
-    qr_Error err;
-    char path[512];
-    ro.camera = *cam;
-    ro.aa = aa;
-    ro.have_exposure = stops == stops;
-    ro.exposure = stops;
-    ro.walk = opt;
-    double t0 = qrU_seconds();
-    if (qr_render_trace(&img, sol, s, &ro, &err) != QR_OK) die(err.message);
-    *seconds = qrU_seconds() - t0;
-    double used = img->display ? img->stops : stops == stops ? stops : qr_auto_exposure(img);
-    snprintf(path, sizeof path, "%s/%s.ppm", out, name);
-    if (qr_image_save(img, path, used, &err) != QR_OK) die(err.message);
-    qr_image_free(img);
+    render(sol, s, opt, cam, aa, 1, stops, name, seconds);
 }
 
 static qr_Camera camera(double ex, double ey, double ez, double ax, double ay,
