@@ -2792,11 +2792,19 @@ static void test_meshes(void)
 
 /* ---- 11b4. Specular reflection ([Kel96] 3.2) -------------------------------------- */
 
+/* A file's bytes with a NUL after them (qr_read_file's buffer has none:
+   a strlen of it would run on into the heap), or NULL. */
 static char *file_text(const char *path)
 {
-    char *d;
+    char *d, *t;
     size_t n;
-    return qr_read_file(NULL, path, &d, &n) ? NULL : d;
+    if (qr_read_file(NULL, path, &d, &n)) return NULL;
+    if ((t = malloc(n + 1))) {
+        memcpy(t, d, n);
+        t[n] = 0;
+    }
+    QR_FREE(d);
+    return t;
 }
 
 /* (a) The mirror furnace: scenes/furnace.obj's closed room, every surface
@@ -4689,6 +4697,7 @@ static void final_pass_importance(void)
     int rc;
     qr_Scene *s = parse_textured(obj, "newmtl emitter\nKd 0 0 0\nKe 1 1 1\nnewmtl receiver\n"
                                  "Kd 1 1 1\nnewmtl bright\nKd 0 0 0\nKe 4 4 4\n", &rc, &err);
+    CHECK(s, "final pass: two lights: %s", s ? "" : err.message);
     qr_Options opt = qr_options_default();
     opt.paths = 100000;
     qr_Solution *sol = s ? solved(s, &opt, "importance") : NULL;
@@ -4741,6 +4750,7 @@ static void test_final_pass(void)
     int n = quick ? 16 : 32;
     for (int k = 0; k < 2; k++) {
         qr_Scene *s = parse_textured(obj, mtl[k], &rc, &err);
+        CHECK(s, "final pass: the furnace: %s", s ? "" : err.message);
         qr_Options opt = qr_options_default();
         opt.paths = 200000;
         qr_Solution *sol = s ? solved(s, &opt, "final pass furnace") : NULL;
@@ -4777,6 +4787,7 @@ static void test_final_pass(void)
     obj = file_text("scenes/squares.obj");
     qr_Scene *s = obj ? parse_textured(obj, "newmtl emitter\nKd 0 0 0\nKe 1 1 1\n"
                                        "newmtl receiver\nKd 1 1 1\n", &rc, &err) : NULL;
+    CHECK(s, "final pass: the squares: %s", s ? "" : err.message);
     free(obj);
     qr_Options opt = qr_options_default();
     opt.paths = 20000;
