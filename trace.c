@@ -11,9 +11,11 @@
      walk scales them), to a depth limit; beyond it the hit's solution value
      L - Le + Le(front) is taken: the specular light past the limit is left
      out, a bias of at most (max Ks)^depth of the radiance.
-   - E_direct: S shadow rays, each to a point of an emitter chosen by its
-     power (|A| s(Le), the walk's p_k) and uniform on it: Le(y) cos_x
-     cos_y / r^2 / p(y), unbiased.
+   - E_direct: S shadow rays, each to a uniform point of an emitter chosen
+     half by its power (|A| s(Le), the walk's p_k) and half by the
+     importance below: Le(y) cos_x cos_y / r^2 / p(y), weighted against
+     the gather rays that meet the same light by the balance heuristic
+     (Veach 1997), unbiased.
    - E_indirect: G cosine-distributed gather rays, pi times the mean of
      what each reads at its hit y: the solution's diffuse radiance without
      emission, L(y) - Le(y) (the emission is the shadow rays' part), plus,
