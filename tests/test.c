@@ -4729,6 +4729,72 @@ static void final_pass_importance(void)
     qr_scene_free(s);
 }
 
+/* A receiver seen only in a mirror is Ks times its direct radiance: the
+   squares (emitter E at z = 0, the receiver R at z = 1 made white) with a
+   mirror M (Ks 0.8, Kd 0) standing at x = 1 across the gap, facing the
+   squares. R cannot see its own image (it lies in R's plane), so R's
+   radiance is exactly Kd (F(y, E) + Ks F(y, E')), E' = E's image in M, the
+   square x = 1 .. 2 (the mirrored light the gather rays find through M).
+   A camera between the squares looks at M: each pixel whose ray meets M
+   and then R, at y, must be Ks L(y). */
+static void final_pass_mirror(void)
+{
+    static const char *const obj =
+        "mtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 0 1 1\nv 1 1 1\n"
+        "v 1 0 1\nusemtl emitter\nf 1 2 3\nf 1 3 4\nusemtl receiver\nf 5 6 7\nf 5 7 8\n"
+        "usemtl mirror\nf 2 8 7\nf 2 7 3\n";
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(obj, "newmtl emitter\nKd 0 0 0\nKe 1 1 1\nnewmtl receiver\n"
+                                 "Kd 1 1 1\nnewmtl mirror\nKd 0 0 0\nKs 0.8 0.8 0.8\nillum 3\n",
+                                 &rc, &err);
+    CHECK(s, "final pass: the mirror: %s", s ? "" : err.message);
+    qr_Options opt = qr_options_default();
+    opt.paths = 20000;
+    qr_Solution *sol = s ? solved(s, &opt, "final pass mirror") : NULL;
+    const double eye[3] = {0.75, 0.5, 0.6}, at[3] = {1, 0.5, 0.8};
+    int m = quick ? 8 : 16;
+    float *px = sol ? traced(s, sol, eye, at, m, m, 1, 1024, 4096, 0, NULL) : NULL;
+    qr_RenderOptions ro = qr_render_options_default();
+    qrR_View v;
+    memcpy(ro.camera.eye, eye, sizeof eye);
+    memcpy(ro.camera.at, at, sizeof at);
+    ro.camera.up[1] = 1;
+    ro.camera.fov = 60;
+    ro.camera.width = ro.camera.height = m;
+    int ok = px && qrR_view_init(&v, &ro.camera, 0) == 0, count = 0;
+    double sum = 0, worst = 0;
+    for (int j = 0; ok && j < m; j++)
+        for (int i = 0; i < m; i++) {
+            /* The pixel's centre ray, as trace.c makes it; to M (x = 1),
+               mirrored, to R (z = 1). */
+            double fx = (i + 0.5 - 0.5 * m) / v.scale, fy = (0.5 * m - j - 0.5) / v.scale, d[3];
+            for (int k = 0; k < 3; k++) d[k] = v.f[k] + fx * v.r[k] + fy * v.u[k];
+            if (!(d[0] > 0)) continue;
+            double t = (1 - eye[0]) / d[0], q[3];
+            for (int k = 0; k < 3; k++) q[k] = eye[k] + t * d[k];
+            if (q[1] < 0.02 || q[1] > 0.98 || q[2] < 0.02 || q[2] > 0.98 || !(d[2] > 0)) continue;
+            double t2 = (1 - q[2]) / d[2], x = q[0] - t2 * d[0], y = q[1] + t2 * d[1];
+            if (x < 0.02 || x > 0.98 || y < 0.02 || y > 0.98) continue;
+            double direct = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
+                            point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+            double image = point_rectangle(2 - x, y, 1) - point_rectangle(1 - x, y, 1) +
+                           point_rectangle(2 - x, 1 - y, 1) - point_rectangle(1 - x, 1 - y, 1);
+            double want = 0.8 * (direct + 0.8 * image), r = px[3 * (j * m + i)] / want - 1;
+            sum += fabs(r);
+            worst = fmax(worst, fabs(r));
+            count++;
+        }
+    if (count) printf("final pass, the receiver seen only in a mirror (Ks 0.8): %d pixels against "
+                      "Ks Kd (F(y, E) + Ks F(y, E')): mean |error| %.2f%%, worst %.2f%%\n", count,
+                      100 * sum / count, 100 * worst);
+    CHECK(count >= m * m / 8 && sum / count < 0.01 && worst < 0.04, "the receiver in the "
+          "mirror: %d pixels, mean %.4f, worst %.4f", count, count ? sum / count : 0, worst);
+    free(px);
+    qr_solution_free(sol);
+    qr_scene_free(s);
+}
+
 /* The final pass (--render trace) against exact answers: the closed
    furnace (Kd 0.5, Ke 1) renders L = 2 everywhere; the mirror furnace (Kd
    0.3, a mirror Ks 0.4, Ke 1) its total radiance 1 / (1 - 0.7) = 10/3, the
@@ -4823,6 +4889,7 @@ static void test_final_pass(void)
     qr_solution_free(sol);
     qr_scene_free(s);
     final_pass_importance();
+    final_pass_mirror();
 }
 
 /* Student's t: closed forms for 1 and 2 degrees of freedom (Cauchy:
