@@ -609,6 +609,8 @@ int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scen
     qr_RenderOptions checked = *opt;
     int rc = qr_render_check(&checked, err);
     if (rc != QR_OK) return rc;
+    if (opt->camera.width < 1 || opt->camera.height < 1)
+        return qrU_error(err, QR_EINPUT, "the final pass needs a camera (its width and height)");
     p.s = scene;
     p.sol = sol;
     p.aa = opt->aa < 1 ? 1 : opt->aa;

@@ -4890,6 +4890,19 @@ static void test_final_pass(void)
     qr_scene_free(s);
     final_pass_importance();
     final_pass_mirror();
+    /* Bad uses, each refused by name before any work. */
+    static const char *const bad[][2] = {
+        {"--render bogus -o x.ppm", "--render: 'bogus' is not gouraud or trace"},
+        {"--render trace", "--render trace draws a picture"},
+        {"--render trace -o x.ply", "--render trace draws a picture"},
+        {"--render trace --shadow 0 -o x.ppm", "--shadow: '0' is not in 1 .. 4096"},
+        {"--render trace --depth 65 -o x.ppm", "--depth: '65' is not in 1 .. 64"}};
+    for (size_t k = 0; k < sizeof bad / sizeof *bad; k++) {
+        char args[300], errs[2000];
+        snprintf(args, sizeof args, "-n 1000 %s /nonexistent/scene.obj", bad[k][0]);
+        int st = run_cli(args, errs, sizeof errs);
+        CHECK(st == 2 && strstr(errs, bad[k][1]), "%s: status %d, %s", bad[k][0], st, errs);
+    }
 }
 
 /* Student's t: closed forms for 1 and 2 degrees of freedom (Cauchy:
