@@ -346,6 +346,7 @@ static uint32_t le32(const unsigned char *p)
 static int gzip_header(Inflate *s)
 {
     const unsigned char *p = s->in;
+    size_t start = s->pos;
     if (p[s->pos] != 0x1f || (s->n - s->pos >= 2 && p[s->pos + 1] != 0x8b))
         return fail(s, s->pos ? "bytes after the last member" : "not gzip data");
     if (s->n - s->pos < 10) return fail(s, "a header cut short");
@@ -365,8 +366,11 @@ static int gzip_header(Inflate *s)
             while (s->pos < s->n && p[s->pos]) s->pos++;
             if (s->pos++ >= s->n) return fail(s, "a header cut short");
         }
-    if (flags & 2) {  /* FHCRC */
+    if (flags & 2) {  /* FHCRC: the CRC-32 of the header's bytes before it, low half */
         if (s->n - s->pos < 2) return fail(s, "a header cut short");
+        uint32_t want = p[s->pos] | (uint32_t)p[s->pos + 1] << 8;
+        if ((qrZ_crc32(0, p + start, s->pos - start) & 0xffff) != want)
+            return fail(s, "a header whose CRC16 (FHCRC) does not match");
         s->pos += 2;
     }
     return 0;
@@ -445,9 +449,17 @@ int qrZ_read_text(const char *path, int regular_only, size_t max_line, const cha
                   char **buf, size_t *n, const char **reason)
 {
     int e = qrU_read(path, regular_only, max_line, magic, buf, n);
-    if (e || !buf || *n < 2 || (unsigned char)(*buf)[0] != 0x1f ||
-        (unsigned char)(*buf)[1] != 0x8b)
-        return e;
+    size_t pl = strlen(path);
+    int named = pl > 3 && !strcmp(path + pl - 3, ".gz");
+    int gz = !e && buf && *n >= 2 && (unsigned char)(*buf)[0] == 0x1f &&
+             (unsigned char)(*buf)[1] == 0x8b;
+    if (!e && buf && named && !gz) {  /* gzip is known by its magic, not its name */
+        QR_FREE(*buf);
+        *buf = NULL;
+        if (reason) *reason = "named .gz, but not gzip data (no 1f 8b at its start)";
+        return QR_READ_GZIP;
+    }
+    if (!gz) return e;
     unsigned char *out;
     size_t len;
     const char *why;

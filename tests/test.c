@@ -5653,6 +5653,46 @@ static int crafted_partial(const char *in, const char *key, const char *line,
     return ok ? 0 : -1;
 }
 
+/* Gzip known by its magic, not its name (issue 29, part 3's first
+   steps): a file named .gz that is not gzip is refused, saying so; gzip
+   data named .obj is read; a header CRC16 (FHCRC) is checked. */
+static void test_gzip_magic(void)
+{
+    char errs[2000];
+    write_text("plain.obj.gz", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    expect_in_tmp("-q plain.obj.gz", 1, "named .gz, but not gzip data", "a .gz that is not gzip");
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "gzip -c scenes/cornell.obj > %s/gz.obj && cp scenes/cornell.mtl %s/",
+             tmpdir, tmpdir);
+    if (system(cmd) == 0) {
+        int st = run_in_tmp("-q -n 1000 --elements gz.el gz.obj", errs, sizeof errs);
+        CHECK(st == 0, "gzip data named .obj: %d %s", st, errs);
+    }
+    /* "hi\n" in one stored block, with FHCRC right and then wrong. */
+    unsigned char g[40] = {0x1f, 0x8b, 8, 2, 0, 0, 0, 0, 0, 3};
+    uint32_t h = qrZ_crc32(0, g, 10) & 0xffff;
+    size_t n = 10;
+    g[n++] = (unsigned char)h;
+    g[n++] = (unsigned char)(h >> 8);
+    static const unsigned char block[] = {1, 3, 0, 0xfc, 0xff, 'h', 'i', '\n'};
+    memcpy(g + n, block, sizeof block);
+    n += sizeof block;
+    uint32_t c = qrZ_crc32(0, (const unsigned char *)"hi\n", 3);
+    for (int k = 0; k < 4; k++) g[n++] = (unsigned char)(c >> (8 * k));
+    g[n++] = 3, g[n++] = 0, g[n++] = 0, g[n++] = 0;
+    unsigned char *out = NULL;
+    size_t len = 0;
+    const char *why = "";
+    int rc = qrZ_gunzip(g, n, 1 << 20, &out, &len, &why);
+    CHECK(rc == QR_OK && len == 3 && !memcmp(out, "hi\n", 3), "FHCRC right: %s", why);
+    QR_FREE(out);
+    out = NULL;
+    g[10] ^= 1;
+    rc = qrZ_gunzip(g, n, 1 << 20, &out, &len, &why);
+    CHECK(rc != QR_OK && strstr(why, "FHCRC"), "FHCRC wrong: %d %s", rc, why);
+    QR_FREE(out);
+}
+
 /* The third hostile round (issue 26): a partial is not a state; states,
    partials and tables from /dev/zero or a FIFO without a writer refused at
    once, never waited on; partials that pass their checksum but say what no
@@ -6024,6 +6064,7 @@ int main(void)
         {"diff", test_diff},
         {"error_bars", test_error_bars},
         {"student_t", test_student_t},
+        {"gzip_magic", test_gzip_magic},
         {"final_pass", test_final_pass},
         {"diff_calibrated", test_diff_calibrated},
         {"golden", test_golden},
