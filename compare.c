@@ -157,22 +157,19 @@ static double shared(const qr_Solution *s, double reflected)
    say their total's se (a table of one solve: 0, exactly); 0 if not. */
 static int totals(const qr_Solution *a, const qr_Solution *b, qr_Difference *d, Test *t)
 {
-    double ta[3] = {0, 0, 0}, tb[3] = {0, 0, 0};
     int ok = 1;
     for (int c = 0; c < 3; c++)
         ok &= (a->replicas < 2 || a->se_area_L[c] > 0) &&
               (b->replicas < 2 || b->se_area_L[c] > 0);
     if (!ok) return 0;
-    for (size_t k = 0; k < a->nelements; k++)
-        for (int c = 0; c < 3; c++) {
-            ta[c] += a->elements[k].area * a->elements[k].L[c];
-            tb[c] += b->elements[k].area * b->elements[k].L[c];
-        }
+    double ta[3] = {0, 0, 0}, tb[3] = {0, 0, 0};  /* sum A L */
     double ra[3] = {0, 0, 0}, rb[3] = {0, 0, 0};  /* the rows' rounding */
     double fa[3] = {0, 0, 0}, fb[3] = {0, 0, 0};  /* reflected: sum A (L - Le) */
     for (size_t k = 0; k < a->nelements; k++)
         for (int c = 0; c < 3; c++) {
             const qr_Element *x = &a->elements[k], *y = &b->elements[k];
+            ta[c] += x->area * x->L[c];
+            tb[c] += y->area * y->L[c];
             ra[c] += 2 * rounding(x->area * x->L[c]);
             rb[c] += 2 * rounding(y->area * y->L[c]);
             fa[c] += x->area * (x->L[c] - x->le[c]);

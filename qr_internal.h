@@ -783,6 +783,15 @@ typedef struct qrW_Recorder {
                                 -1: not told (START has none), so the
                                 absorbing walk traces the path once */
 } qrW_Recorder;
+/* The walk's ray origin on triangle tri at barycentric (b1, b2), moved
+   1e-7 of the way to its centroid (walk.c, ray_origin), for the final pass. */
+void qrW_ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2, double x[3]);
+/* Whether a point x near triangle b (unit normal nb, corner p) lies in the
+   plane of a triangle of unit normal na: parallel within 1e-9 and x
+   within coplanar_d of b's plane (walk.c, in_plane_of: a hit there is
+   rounding, looked past). */
+int qrW_in_plane(const double na[3], const double nb[3], const double p[3],
+                 const double x[3], double coplanar_d);
 /* The specular direction at a hit (walk.c): the mirror image r of the
    unit direction d about the unit normal n (on the side d came from), or
    for a glossy lobe a direction about r of density (n + 1) / (2 pi)

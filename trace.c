@@ -110,18 +110,6 @@ static void hammersley(int k, int n, double o1, double o2, double *u, double *v)
 
 /* ---- The scene ---------------------------------------------------------------- */
 
-/* Position of triangle t at barycentric (b1, b2), moved 1e-7 toward its
-   centroid as the walk's ray origins are (walk.c, ray_origin). */
-static void point_on(const qr_Scene *s, int32_t t, double b1, double b2, double x[3])
-{
-    const double shrink = 1 - 3e-7;
-    b1 = 1e-7 + shrink * b1;
-    b2 = 1e-7 + shrink * b2;
-    const double *a = s->vertices[s->triangles[t].v[0]], *b = s->vertices[s->triangles[t].v[1]],
-                 *c = s->vertices[s->triangles[t].v[2]];
-    for (int k = 0; k < 3; k++) x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
-}
-
 /* The rays this thread has cast, by kind: camera and specular, shadow,
    gather (summed into the pass's at the end of each part). */
 enum { RAY_CAMERA, RAY_SHADOW, RAY_GATHER };
@@ -134,14 +122,10 @@ static int cast(const Pass *p, const double x[3], const double d[3], double tmax
 {
     rays_cast[kind]++;
     int found = qrB_intersect(&p->bvh, x, d, tmax, skip, hit);
-    while (found && skip >= 0 && hit->t < p->coplanar_t) {
-        const double *na = p->n[skip], *nb = p->n[hit->tri];
-        const double *v = p->s->vertices[p->s->triangles[hit->tri].v[0]];
-        double c = qrU_dot3(na, nb), dist = nb[0] * (x[0] - v[0]) + nb[1] * (x[1] - v[1]) +
-                                            nb[2] * (x[2] - v[2]);
-        if (!(fabs(c) > 1 - 1e-9) || fabs(dist) > p->coplanar_d) break;
+    while (found && skip >= 0 && hit->t < p->coplanar_t &&
+           qrW_in_plane(p->n[skip], p->n[hit->tri],
+                        p->s->vertices[p->s->triangles[hit->tri].v[0]], x, p->coplanar_d))
         found = qrB_intersect_after(&p->bvh, x, d, hit->t, tmax, skip, hit);
-    }
     return found;
 }
 
@@ -218,7 +202,7 @@ static void hit_frame(const Pass *p, const qrB_Hit *h, const double d[3], double
     const double *fn = p->n[h->tri];
     double sgn = qrU_dot3(d, fn) > 0 ? -1 : 1;
     for (int c = 0; c < 3; c++) n[c] = sgn * fn[c];
-    point_on(p->s, h->tri, h->b1, h->b2, y);
+    qrW_ray_origin(p->s, h->tri, h->b1, h->b2, y);
 }
 
 /* The index in the emitter list of triangle t, or nemit if it is none. */
@@ -275,6 +259,12 @@ static double light_density(const Pass *p, size_t e, int32_t t, double r, double
     return choice(p, e, k) / p->area[t] * r * r / cy;
 }
 
+/* The same for emitter k of the list, known (a shadow ray's own). */
+static double emitter_density(const Pass *p, size_t e, size_t k, double r, double cy)
+{
+    return choice(p, e, k) / p->area[p->emit[k]] * r * r / cy;
+}
+
 /* The element of hit h. */
 static size_t element_of(const Pass *p, const qrB_Hit *h)
 {
@@ -326,9 +316,10 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
            a band of u). */
         double pick = fmod(o3 + qr_radical_inverse(3, (uint64_t)k), 1.0),
                half = fmod(o4 + qr_radical_inverse(5, (uint64_t)k), 1.0);
-        int32_t t = p->emit[choose(p, el, pick, half)];
+        size_t ke = choose(p, el, pick, half);
+        int32_t t = p->emit[ke];
         double su = sqrt(u);
-        point_on(p->s, t, su * (1 - v), su * v, y);
+        qrW_ray_origin(p->s, t, su * (1 - v), su * v, y);
         for (int c = 0; c < 3; c++) w[c] = y[c] - x[c];
         double r = sqrt(qrU_dot3(w, w));
         for (int c = 0; c < 3; c++) w[c] /= r;
@@ -337,7 +328,7 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
         qrB_Hit h;
         if (cast(p, x, w, r * (1 - 1e-9), tri, RAY_SHADOW, &h) && h.tri != t) continue;  /* blocked */
         const qr_Material *m = &p->s->materials[p->s->triangles[t].material];
-        double le[3], pl = light_density(p, el, t, r, cy), pg = cx / PI;
+        double le[3], pl = emitter_density(p, el, ke, r, cy), pg = cx / PI;
         mapped(p, t, &m->ke_map, m->ke, su * (1 - v), su * v, le);
         double f = cx / pl * (ns * pl / (ns * pl + ng * pg)) / ns;
         for (int c = 0; c < 3; c++) e[c] += le[c] * f;

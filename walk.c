@@ -824,6 +824,11 @@ static inline void ray_origin(const qr_Scene *s, int32_t tri, double b1,
         x[k] = (1 - b1 - b2) * a[k] + b1 * b[k] + b2 * c[k];
 }
 
+void qrW_ray_origin(const qr_Scene *s, int32_t tri, double b1, double b2, double x[3])
+{
+    ray_origin(s, tri, b1, b2, x);
+}
+
 /* [CA74]: cell c covers [c / ncells, (c + 1) / ncells) and holds the
    answer for its lower end; as cdf rises, that of any v in the cell is the
    same or a later one, found by a short scan (with ncells >= 2 n, rarely
@@ -865,6 +870,16 @@ size_t qrW_guide_find(const qrW_Guide *g, double v)
    x within 2^-40 of the scene's largest coordinate of b's plane: rounding
    is 2^-52 of it, and a real gap that thin is below what the float boxes
    tell apart anyway. */
+static inline int in_plane(const double na[3], const double nb[3], const double p[3],
+                           const double x[3], double coplanar_d)
+{
+    double c = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
+    if (!(fabs(c) > 1 - 1e-9)) return 0;
+    double dist = nb[0] * (x[0] - p[0]) + nb[1] * (x[1] - p[1]) +
+                  nb[2] * (x[2] - p[2]);
+    return fabs(dist) <= coplanar_d;
+}
+
 static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
                               const double x[3])
 {
@@ -872,13 +887,14 @@ static inline int in_plane_of(const qrW_Walk *w, int32_t a, int32_t b,
        largest coordinate: a hit in the plane is within 2^-40 of it of the
        plane, and a ray leaves its plane at 2^-26.5 at the least (the cosine
        map's sqrt(1 - u) for u < 1), so it lies nearer than that. */
-    const double *na = w->face[a].n, *nb = w->face[b].n;
-    double c = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
-    if (!(fabs(c) > 1 - 1e-9)) return 0;
-    const double *p = w->scene->vertices[w->scene->triangles[b].v[0]];
-    double dist = nb[0] * (x[0] - p[0]) + nb[1] * (x[1] - p[1]) +
-                  nb[2] * (x[2] - p[2]);
-    return fabs(dist) <= w->coplanar_d;
+    return in_plane(w->face[a].n, w->face[b].n,
+                    w->scene->vertices[w->scene->triangles[b].v[0]], x, w->coplanar_d);
+}
+
+int qrW_in_plane(const double na[3], const double nb[3], const double p[3],
+                 const double x[3], double coplanar_d)
+{
+    return in_plane(na, nb, p, x, coplanar_d);
 }
 
 /* Adds power to a fixed-point sum; the rounding depends on power alone

@@ -4679,6 +4679,16 @@ static double point_rectangle(double a, double b, double h)
             B / sqrt(1 + B * B) * atan(A / sqrt(1 + B * B))) / (2 * PI);
 }
 
+/* The form factor from the point (x, y, 1), facing z = 0, to the unit
+   square [0,1]^2 at z = 0: its four corner rectangles. point_rectangle is
+   odd in a and in b, so the sum holds for a point outside the square too
+   (x < 0: the rectangle to x = 1 less the one to x = 0). */
+static double unit_square(double x, double y)
+{
+    return point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
+           point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+}
+
 /* The shadow rays' importance from the cloud: the squares with a second,
    four times brighter emitter behind the first, facing away from the
    receiver. By power, 4/5 of the shadow rays go to it and count nothing;
@@ -4710,8 +4720,7 @@ static void final_pass_importance(void)
             for (int i = 0; i < m; i++) {
                 double x = 0.5 + 0.5 * t * ((i + 0.5) / m * 2 - 1),
                        y = 0.5 - 0.5 * t * ((j + 0.5) / m * 2 - 1);
-                double F = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
-                           point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+                double F = unit_square(x, y);
                 double r = px[3 * (j * m + i)] / F - 1;
                 rms[with] += r * r / (m * m);
                 mean[with] += r / (m * m);
@@ -4776,10 +4785,7 @@ static void final_pass_mirror(void)
             if (q[1] < 0.02 || q[1] > 0.98 || q[2] < 0.02 || q[2] > 0.98 || !(d[2] > 0)) continue;
             double t2 = (1 - q[2]) / d[2], x = q[0] - t2 * d[0], y = q[1] + t2 * d[1];
             if (x < 0.02 || x > 0.98 || y < 0.02 || y > 0.98) continue;
-            double direct = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
-                            point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
-            double image = point_rectangle(2 - x, y, 1) - point_rectangle(1 - x, y, 1) +
-                           point_rectangle(2 - x, 1 - y, 1) - point_rectangle(1 - x, 1 - y, 1);
+            double direct = unit_square(x, y), image = unit_square(x - 1, y);
             double want = 0.8 * (direct + 0.8 * image), r = px[3 * (j * m + i)] / want - 1;
             sum += fabs(r);
             worst = fmax(worst, fabs(r));
@@ -4871,8 +4877,7 @@ static void test_final_pass(void)
                 double x = 0.5 + 0.5 * t * ((i + 0.5) / m * 2 - 1),
                        y = 0.5 - 0.5 * t * ((j + 0.5) / m * 2 - 1);
                 if (x < 0.02 || x > 0.98 || y < 0.02 || y > 0.98) continue;
-                double F = point_rectangle(x, y, 1) + point_rectangle(1 - x, y, 1) +
-                           point_rectangle(x, 1 - y, 1) + point_rectangle(1 - x, 1 - y, 1);
+                double F = unit_square(x, y);
                 double r = px[3 * (j * m + i)] / F - 1;
                 sum += fabs(r);
                 worst = fmax(worst, fabs(r));
