@@ -26,7 +26,7 @@ REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_im
 
 LIB_SRC  = util.c decimal.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
            camera.c \
-           mesh.c walk.c qmcrad.c table.c compare.c particles.c partial.c trace.c
+           mesh.c outside.c walk.c qmcrad.c table.c compare.c particles.c partial.c trace.c
 LIB_HDR  = qmcrad.h qr_internal.h
 TEST_SRC = tests/test.c tests/alloc.c experiments/study.c
 TEST_DEF = -DQR_ALLOC_HEADER='"tests/alloc.h"'

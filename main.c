@@ -71,6 +71,16 @@ static const char *usage_text =
     "                    online CPUs; loading and writing the table use them\n"
     "                    all); the results are the same bytes for every T\n"
     "\n"
+    "Light from outside the scene (emitters besides the faces with Ke):\n"
+    "  --sky R,G,B       a sky of that radiance, uniform over the hemisphere\n"
+    "                    about +y (a face under it, unshaded, gets E = pi L)\n"
+    "  --sky-up X,Y,Z    the sky's pole instead of +y\n"
+    "  --sun X,Y,Z       parallel light from that direction (toward the sun)\n"
+    "  --sun-irradiance R,G,B  its irradiance on a face facing it (default\n"
+    "                    1,1,1; E cos theta on a face at theta)\n"
+    "  --sun-radius DEG  the sun a disk of that angular radius, 0 .. 45\n"
+    "                    (default 0: parallel light, hard shadows)\n"
+    "\n"
     ;
 /* The rest of --help (a string of over 4095 bytes is past what C requires
    a compiler to take). */
@@ -148,6 +158,7 @@ typedef struct Cli {
     int tty;
     const qrC_Ranks *ranks;  /* qmcrad-mpi's processes; NULL: one */
     int render_trace;        /* --render trace: the final pass (trace.c) */
+    int have_sky_up, have_sun, have_sun_irradiance;
 } Cli;
 
 /* SIGINT and SIGTERM. During the walk they set interrupted, and the walk
@@ -583,6 +594,56 @@ static int set_particles(Cli *c, const char *v)
     return 0;
 }
 
+/* --sky R,G,B and --sun-irradiance R,G,B: a colour of finite numbers >= 0. */
+static int set_colour(const char *name, const char *v, double dst[3])
+{
+    char msg[200];
+    if (!parse_vec(v, dst) && dst[0] >= 0 && dst[1] >= 0 && dst[2] >= 0) return 0;
+    snprintf(msg, sizeof msg, "%s: '%.80s' is not three numbers >= 0, R,G,B", name, v);
+    return usage_error("%s", msg);
+}
+
+/* --sky-up and --sun: a direction, any length but 0. */
+static int set_direction(const char *name, const char *v, double dst[3])
+{
+    char msg[200];
+    if (!parse_vec(v, dst) && (dst[0] != 0 || dst[1] != 0 || dst[2] != 0)) return 0;
+    snprintf(msg, sizeof msg, "%s: '%.80s' is not a direction x,y,z (not 0,0,0)", name, v);
+    return usage_error("%s", msg);
+}
+
+static int set_sky(Cli *c, const char *v)
+{
+    return set_colour("--sky", v, c->opt.outside.sky);
+}
+
+static int set_sky_up(Cli *c, const char *v)
+{
+    c->have_sky_up = 1;
+    return set_direction("--sky-up", v, c->opt.outside.sky_up);
+}
+
+static int set_sun(Cli *c, const char *v)
+{
+    c->have_sun = 1;
+    return set_direction("--sun", v, c->opt.outside.sun_dir);
+}
+
+static int set_sun_irradiance(Cli *c, const char *v)
+{
+    c->have_sun_irradiance = 1;
+    return set_colour("--sun-irradiance", v, c->opt.outside.sun);
+}
+
+static int set_sun_radius(Cli *c, const char *v)
+{
+    double x;
+    if (parse_real(v, &x) || !(x >= 0 && x <= 45))
+        return usage_error("--sun-radius: '%s' is not an angle of 0 .. 45 degrees", v);
+    c->opt.outside.sun_radius = x;
+    return 0;
+}
+
 static int set_no_specular(Cli *c, const char *v)
 {
     (void)v;
@@ -618,6 +679,9 @@ static const Option options[] = {
     {"-n", 1, set_paths},           {"--seq", 1, set_sequence},
     {"--seed", 1, set_seed},        {"--subdiv", 1, set_subdiv},
     {"--walk", 1, set_walk},        {"--no-specular", 0, set_no_specular},
+    {"--sky", 1, set_sky},          {"--sky-up", 1, set_sky_up},
+    {"--sun", 1, set_sun},          {"--sun-irradiance", 1, set_sun_irradiance},
+    {"--sun-radius", 1, set_sun_radius},
     {"--replicas", 1, set_replicas},
     {"--max-edge", 1, set_max_edge}, {"-j", 1, set_threads},
     {"--elements", 1, set_elements}, {"-o", 1, set_image},
@@ -658,6 +722,8 @@ static int parse_args(Cli *c, int argc, char **argv)
         if (rc) return rc;
     }
     if (!c->scene) return usage_error("%s", "no scene given");
+    if (c->have_sun && !c->have_sun_irradiance)  /* the default sun */
+        for (int k = 0; k < 3; k++) c->opt.outside.sun[k] = 1;
     if (c->opt.replicas >= 2 && !qr_sequence_seeded(c->opt.sequence))
         return usage_error("--replicas needs a randomized --seq (halton-"
                            "scrambled, halton-owen or random), not %s",
@@ -699,6 +765,13 @@ static int parse_contradictions(const Cli *c)
     if (c->opt.replicas >= 2 && (c->opt.shard_end || c->partial))
         return usage_error("%s", "--replicas does not go with --paths or --partial "
                            "(a mean of replicas keeps no integer sums)");
+    if (c->have_sun_irradiance && !c->have_sun)
+        return usage_error("%s", "--sun-irradiance needs --sun X,Y,Z, the direction toward the sun");
+    if (c->opt.outside.sun_radius > 0 && !c->have_sun)
+        return usage_error("%s", "--sun-radius needs --sun X,Y,Z");
+    const double *sky = c->opt.outside.sky;
+    if (c->have_sky_up && sky[0] == 0 && sky[1] == 0 && sky[2] == 0)
+        return usage_error("%s", "--sky-up needs --sky R,G,B");
     if (c->render_trace && (!c->image || qr_mesh_format(c->image)))
         return usage_error("%s", "--render trace draws a picture: -o FILE.ppm or .pfm");
     if (c->image && c->elements && !strcmp(c->image, "-") &&

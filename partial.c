@@ -136,6 +136,11 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
     putf(&w, "# emitted: %.17g %.17g %.17g\n# growth: %.17g\n# sum_exp: %d\n"
              "# levels: %d\n", sol->emitted[0], sol->emitted[1], sol->emitted[2],
          sol->growth, sol->sum_exp, sol->nlevels);
+    for (int k = 0; k < 2; k++) {  /* none without outside light, as before */
+        const double *e = k ? sol->emitted_sun : sol->emitted_sky;
+        if (e[0] != 0 || e[1] != 0 || e[2] != 0)
+            putf(&w, "# emitted_%s: %.17g %.17g %.17g\n", k ? "sun" : "sky", e[0], e[1], e[2]);
+    }
     putf(&w, "# escaped_sum:");
     put_sums(&w, sol->sums[n]);
     putf(&w, "\n# truncated_sum:");
@@ -277,6 +282,10 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
     } else if ((v = value_of(line, "emitted"))) {
         if (sscanf(v, " %lf %lf %lf", &s->emitted[0], &s->emitted[1], &s->emitted[2]) != 3)
             return bad(err, p->name, ln, "bad emitted");
+    } else if ((v = value_of(line, "emitted_sky")) || (v = value_of(line, "emitted_sun"))) {
+        double *e = !strncmp(line, "# emitted_sky", 13) ? s->emitted_sky : s->emitted_sun;
+        if (sscanf(v, " %lf %lf %lf", &e[0], &e[1], &e[2]) != 3)
+            return bad(err, p->name, ln, "bad emitted");
     } else if ((v = value_of(line, "growth"))) {
         if (sscanf(v, " %lf", &s->growth) != 1) return bad(err, p->name, ln, "bad growth");
     } else if ((v = value_of(line, "sum_exp"))) {
@@ -351,7 +360,9 @@ static int check_fields(Partial *p, qr_Error *err)
     int ok = s->rho_bar >= 0 && s->rho_bar <= 1 && s->growth >= 0 && isfinite(s->growth) &&
              s->trace_seconds >= 0 && isfinite(s->trace_seconds) && s->build_seconds >= 0 &&
              isfinite(s->build_seconds);
-    for (int c = 0; c < 3; c++) ok &= s->emitted[c] >= 0 && isfinite(s->emitted[c]);
+    for (int c = 0; c < 3; c++)
+        ok &= s->emitted[c] >= 0 && isfinite(s->emitted[c]) && s->emitted_sky[c] >= 0 &&
+              isfinite(s->emitted_sky[c]) && s->emitted_sun[c] >= 0 && isfinite(s->emitted_sun[c]);
     if (!ok) why = "a header number that is not finite or out of its range";
     else if (s->threads < 1 || s->threads > 1024 || s->max_reflections < 0 ||
              s->max_reflections > QR_MAX_REFLECTIONS || s->untraced > s->paths ||
@@ -531,7 +542,9 @@ static int same_solution(const qr_Solution *a, const qr_Solution *b)
         a->seed != b->seed || a->walk != b->walk || a->specular != b->specular ||
         a->rho_bar != b->rho_bar || a->nelements != b->nelements ||
         a->growth != b->growth || a->sum_exp != b->sum_exp ||
-        a->nlevels != b->nlevels || memcmp(a->emitted, b->emitted, sizeof a->emitted))
+        a->nlevels != b->nlevels || memcmp(a->emitted, b->emitted, sizeof a->emitted) ||
+        memcmp(a->emitted_sky, b->emitted_sky, sizeof a->emitted_sky) ||
+        memcmp(a->emitted_sun, b->emitted_sun, sizeof a->emitted_sun))
         return 0;
     for (size_t e = 0; e < a->nelements; e++) {
         const qr_Element *x = &a->elements[e], *y = &b->elements[e];

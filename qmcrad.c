@@ -256,13 +256,15 @@ static void element_fixed(void *ud, size_t a, size_t b)
 
 /* What of the rows does not depend on the sums, once a run: the fixed
    part (on sol->threads threads) and the emitted power P0, summed in the
-   triangles' order. */
+   triangles' order, then the sky's and the sun's. */
 static void solution_fixed(qr_Solution *sol, const qrW_Walk *w)
 {
     const qr_Scene *s = w->scene;
     Fixed fixed = {sol, w};
     qrU_parallel(sol->threads, s->ntriangles, element_fixed, &fixed);
     memset(sol->emitted, 0, sizeof sol->emitted);
+    memset(sol->emitted_sky, 0, sizeof sol->emitted_sky);
+    memset(sol->emitted_sun, 0, sizeof sol->emitted_sun);
     for (size_t t = 0; t < s->ntriangles; t++) {
         const qr_Material *m = &s->materials[s->triangles[t].material];
         size_t K = w->face[t].ksub, first = w->face[t].first;
@@ -274,6 +276,14 @@ static void solution_fixed(qr_Solution *sol, const qrW_Walk *w)
                 le /= (double)K * K;
             }
             sol->emitted[c] += PI * w->area[t] * le;
+        }
+    }
+    for (size_t k = 0; k < w->noutside; k++) {
+        const qrO_Light *o = &w->outside[k];
+        for (int c = 0; c < 3; c++) {
+            double phi = o->gain * o->colour[c];
+            (o->sun ? sol->emitted_sun : sol->emitted_sky)[c] = phi;
+            sol->emitted[c] += phi;
         }
     }
 }
@@ -363,7 +373,7 @@ static int check_options(const qr_Scene *s, const qr_Options *opt,
         opt->threads < 0 || opt->threads > MAX_THREADS)
         return qrU_error(err, QR_EINPUT, "%s: subdiv must be 1 .. 4096, "
                          "max_edge >= 0, threads 0 .. 64", s->name);
-    return QR_OK;
+    return qrO_check(&opt->outside, err);
 }
 
 /* The solution, its element rows, the summed tally and one worker per
@@ -434,6 +444,8 @@ static uint64_t scene_hash(const qr_Scene *s, const qr_Options *opt)
     double o[8] = {0, opt->sequence, (double)opt->seed, opt->walk,
                    opt->no_specular, opt->subdiv, opt->max_edge, QRW_VERSION};
     h[6] = qrU_hash(o, sizeof o);
+    if (qrO_any(&opt->outside))  /* else 0, as before outside light */
+        h[7] = qrU_hash(&opt->outside, sizeof opt->outside);
     return qrU_hash(h, sizeof h);
 }
 

@@ -317,6 +317,20 @@ typedef int (*qr_ProgressFn)(void *ud, uint64_t done, uint64_t total);
 typedef int (*qr_PreviewFn)(void *ud, const qr_Solution *partial,
                             uint64_t remaining);
 
+/* Light from outside the scene (qr_Options.outside; docs/ALGORITHM.md
+   section 9): a sky of uniform radiance over the hemisphere about sky_up,
+   and the sun, parallel light (or a disk of angular radius sun_radius)
+   from direction sun_dir with irradiance sun on a surface facing it. Both
+   start particles on a disk outside the scene's bounding sphere, facing
+   in; all zero: none. */
+typedef struct qr_Outside {
+    double sky[3];           /* radiance, >= 0; 0, 0, 0: no sky */
+    double sky_up[3];        /* the sky's pole; 0, 0, 0: +y */
+    double sun[3];           /* irradiance, >= 0; 0, 0, 0: no sun */
+    double sun_dir[3];       /* toward the sun, any length > 0 */
+    double sun_radius;       /* degrees, 0 .. 45; 0: parallel light */
+} qr_Outside;
+
 typedef struct qr_Options {
     uint64_t paths;          /* N, 1 .. QR_MAX_PATHS */
     qr_Sequence sequence;
@@ -340,6 +354,7 @@ typedef struct qr_Options {
                                 state to resume (qr_solve, qr_resume) */
     int no_specular;         /* 1: Ks ignored, the diffuse-only walk of
                                 earlier versions, byte for byte */
+    qr_Outside outside;      /* the sky and the sun; zeroed: none */
     /* One solve on several processes (qmcrad-mpi): this one traces part
        `part` (0 .. parts-1) of the paths (of the shard, if one is set),
        the part-th of `parts` contiguous blocks, and then calls combine,
@@ -378,7 +393,11 @@ struct qr_Solution {
     int max_reflections;     /* the most any path made (paper: path 0's j) */
     int threads;
     double rho_bar;          /* area-weighted mean reflectance */
-    double emitted[3];       /* P0 = sum pi A Le */
+    double emitted[3];       /* P0 = sum pi A Le, and the sky's and the
+                                sun's power, which are also apart: */
+    double emitted_sky[3];   /* what their start disks send in (qr_Outside;
+                                what misses the scene is escaped) */
+    double emitted_sun[3];
     double escaped[3];       /* power of particles that left the scene */
     double truncated[3];     /* power the walk left out: what particles still
                                 carried (rho w) when nothing stood for their

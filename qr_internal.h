@@ -5,9 +5,9 @@
    qr_Noun, macros QR_). A name shared between the library's files carries
    its module's letter after the prefix, as Lua's luaH_ marks lua_'s
    internals: qrU_ util.c, qrZ_ inflate.c, qrN_ png.c, qrH_ halton.c, qrB_
-   bvh.c, qrE_ elements.c, qrP_ ppm.c, qrT_ texture.c, qrS_ scene.c, qrR_
-   raster.c, qrW_ walk.c (macros QRH_, QRB_, QRT_). A name used in one
-   file only is static and has no prefix.
+   bvh.c, qrE_ elements.c, qrP_ ppm.c, qrT_ texture.c, qrS_ scene.c, qrO_
+   outside.c, qrR_ raster.c, qrW_ walk.c (macros QRH_, QRB_, QRT_, QRO_).
+   A name used in one file only is static and has no prefix.
 
    Citations. "ALGORITHM.md section N" is a section of docs/ALGORITHM.md,
    the method in the project's words; "[Kel96] 3.1" is a section of the
@@ -26,7 +26,8 @@
        walk.c                  the scene's quantities, the scheduler, a path
        mesh.c                  a solution as PLY or glTF, for 3D viewers
        obj.c  raster.c         the OBJ/MTL loader; the rasterizer
-       scene.c                 scenes from arrays, their checks
+       scene.c  outside.c      scenes from arrays, their checks; light
+                               from outside the scene (the sky, the sun)
        texture.c               textures: decoded, their pyramids, lookups
        elements.c  ppm.c       the element grid of a subdivided triangle;
        png.c                   image files; PNG images decoded
@@ -553,6 +554,34 @@ void qrT_element_mean(const qr_Scene *s, size_t t, const qr_TexMap *m,
                       const double plain[3], uint32_t K, size_t local,
                       double out[3]);
 
+/* ---- outside.c: light from outside the scene ------------------------------ */
+
+/* The sky or the sun as an emitter of the walk (outside.c's top comment):
+   its particles start on a disk of radius disk about centre + radius w,
+   perpendicular to w (the sky: w the particle's own direction back to the
+   sky; the sun: w = axis), and its power is Phi_c = gain colour_c. */
+enum { QRO_MAX = 2 };
+typedef struct qrO_Light {
+    int sun;                 /* 0: the sky, 1: the sun */
+    double colour[3];        /* the sky's radiance; the sun's irradiance */
+    double axis[3];          /* unit: the sky's pole; toward the sun */
+    double centre[3];        /* the scene's bounding sphere, a little */
+    double radius;           /* larger (its start points are off the scene) */
+    double disk;             /* the start disk's radius */
+    double sin2;             /* the sun: sin^2 of its angular radius */
+    double gain;             /* the sky 2 pi^2 R^2, the sun pi disk^2 */
+} qrO_Light;
+
+/* o's numbers as qr_Outside says they must be: QR_OK, or QR_EINPUT and
+   what is wrong. */
+int qrO_check(const qr_Outside *o, qr_Error *err);
+/* 1 if o has a sky or a sun. */
+int qrO_any(const qr_Outside *o);
+/* The lights of a checked o, the sky first, for a scene inside the box
+   lo .. hi: into l (room for QRO_MAX), and their count. */
+size_t qrO_lights(const qr_Outside *o, const double lo[3], const double hi[3],
+                  qrO_Light *l);
+
 /* ---- scene.c: what a valid scene is --------------------------------------- */
 
 /* The loader's rules for one value, shared with qr_scene_new and qr_solve
@@ -710,7 +739,10 @@ typedef struct qrW_Walk {
     int absorb;              /* the absorbing walk, else the paper's */
     double growth;           /* max q (rho / q)^2 (qr_Solution.growth) */
     double rho_bar;
-    size_t nemit;
+    size_t nemit;            /* emitters: nfaces faces, then the outside */
+    size_t nfaces;           /* lights (emit -1), outside[k - nfaces] */
+    qrO_Light outside[QRO_MAX];
+    size_t noutside;
     int32_t *emit;           /* triangle of emitter k */
     double *cdf;             /* P(k) = sum_{m<=k} p_m, cdf[nemit-1] = 1 */
     qrW_Guide guide;         /* the emitter of v0, by the cdf */

@@ -36,6 +36,11 @@ static void put3(FILE *f, const double v[3])
             unsigned_zero(v[2]));
 }
 
+static int nonzero3(const double v[3])
+{
+    return v[0] != 0 || v[1] != 0 || v[2] != 0;
+}
+
 /* Rows a .. b-1 of the table, formatted by one thread into a buffer of
    their own: printf's %.9g bytes (qrU_g9), so those a serial fprintf
    would give. */
@@ -166,6 +171,14 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "# max_reflections: %d\n", sol->max_reflections);
     fprintf(f, "# emitted:");
     put3(f, sol->emitted);
+    if (nonzero3(sol->emitted_sky)) {  /* else as before outside light */
+        fprintf(f, "\n# emitted_sky:");
+        put3(f, sol->emitted_sky);
+    }
+    if (nonzero3(sol->emitted_sun)) {
+        fprintf(f, "\n# emitted_sun:");
+        put3(f, sol->emitted_sun);
+    }
     fprintf(f, "\n# escaped:");
     put3(f, sol->escaped);
     fprintf(f, "\n# truncated:");
@@ -263,10 +276,12 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
         if (numbers(v, x, 3) || (KEY("# se_area_L") && !(x[0] >= 0 && x[1] >= 0 && x[2] >= 0)))
             return bad(r, "bad area_L");
         memcpy(KEY("# area_L") ? sol->area_L : sol->se_area_L, x, sizeof x);
-    } else if (KEY("# emitted") || KEY("# escaped") || KEY("# truncated")) {
+    } else if (KEY("# emitted") || KEY("# escaped") || KEY("# truncated") ||
+               KEY("# emitted_sky") || KEY("# emitted_sun")) {
         if (numbers(v, x, 3)) return bad(r, "bad power");
         memcpy(KEY("# emitted") ? sol->emitted : KEY("# escaped") ? sol->escaped
-                                                                   : sol->truncated,
+               : KEY("# emitted_sky") ? sol->emitted_sky
+               : KEY("# emitted_sun") ? sol->emitted_sun : sol->truncated,
                x, sizeof x);
     } else if (KEY("# replicas")) {
         if (numbers(v, x, 1) || x[0] < 2 || x[0] > 1024 || x[0] != floor(x[0]))

@@ -76,6 +76,8 @@ typedef struct Pass {
     int32_t *emit;
     double *cdf;
     size_t nemit;
+    qrO_Light outside[QRO_MAX];  /* the sky and the sun (outside.c) */
+    size_t noutside;
     int *kind;                /* per material: QRS_ kind */
     double (*kd)[3], (*ks)[3], *ns;
     double coplanar_t, coplanar_d;
@@ -299,6 +301,42 @@ static double lobe_density(const Glossy *g, const double w[3])
     return ca > 0 ? (g->n + 1) / (2 * PI) * pow(ca, g->n) : 0;
 }
 
+/* The sun's irradiance at x (normal n) into e: S shadow rays toward the
+   sun's disk, each w cos(w, s)-distributed over it as the walk's
+   particles leave it (outside.c), so each gives E cos_x / cos(w, s) where
+   it is unblocked; parallel light one ray, E cos_x. The sun is found by
+   these rays only: a gather ray that escapes reads the sky alone, and a
+   glossy lobe's highlight of the sun is left out. */
+static void sunlight(const Pass *p, const double x[3], const double n[3], int32_t tri,
+                     int depth, uint64_t pixel, int s, double e[3])
+{
+    for (size_t k = 0; k < p->noutside; k++) {
+        const qrO_Light *o = &p->outside[k];
+        if (!o->sun) continue;
+        int rays = o->sin2 > 0 ? rays_at(p->shadow, depth) : 1;
+        double o1 = number(pixel, s, 0x200000, depth), o2 = number(pixel, s, 0x200001, depth);
+        for (int i = 0; i < rays; i++) {
+            double u, v, w[3];
+            hammersley(i, rays, o1, o2, &u, &v);
+            qrW_cosine_dir(o->axis, u * o->sin2, v, w);
+            double cx = qrU_dot3(n, w), cs = qrU_dot3(o->axis, w);
+            qrB_Hit h;
+            if (!(cx > 0 && cs > 0) || cast(p, x, w, INFINITY, tri, RAY_SHADOW, &h)) continue;
+            for (int c = 0; c < 3; c++) e[c] += o->colour[c] * cx / cs / rays;
+        }
+    }
+}
+
+/* The sky's radiance along a ray that escaped in direction d into out:
+   L_sky above the horizon of its pole, else 0 (the sun is sunlight's). */
+static void skylight(const Pass *p, const double d[3], double out[3])
+{
+    memset(out, 0, 3 * sizeof *out);
+    for (size_t k = 0; k < p->noutside; k++)
+        if (!p->outside[k].sun && qrU_dot3(d, p->outside[k].axis) > 0)
+            memcpy(out, p->outside[k].colour, 3 * sizeof *out);
+}
+
 static void direct(const Pass *p, const double x[3], const double n[3], int32_t tri,
                    size_t el, int depth, const Glossy *gl, uint64_t pixel, int s, double e[3],
                    double glossy[3])
@@ -308,7 +346,8 @@ static void direct(const Pass *p, const double x[3], const double n[3], int32_t 
            o3 = number(pixel, s, 0, 3 * depth + 4), o4 = number(pixel, s, 0, 3 * depth + 7);
     int ns = rays_at(p->shadow, depth), ng = rays_at(p->gather, depth);
     memset(e, 0, 3 * sizeof *e);
-    for (int k = 0; k < ns; k++) {
+    sunlight(p, x, n, tri, depth, pixel, s, e);
+    for (int k = 0; k < ns && p->nemit > 0; k++) {
         double u, v, y[3], w[3];
         hammersley(k, ns, o1, o2, &u, &v);
         /* The emitter by further coordinates, the radical inverses of k in
@@ -375,8 +414,10 @@ static int gathered(const Pass *p, const double x[3], const double d[3], int32_t
 {
     qrB_Hit h;
     double n[3], y[3], dir[3], w[3], more[3];
-    memset(out, 0, 3 * sizeof *out);
-    if (!cast(p, x, d, INFINITY, skip, RAY_GATHER, &h)) return 0;
+    if (!cast(p, x, d, INFINITY, skip, RAY_GATHER, &h)) {
+        skylight(p, d, out);
+        return 0;
+    }
     if (first) *first = h;
     diffuse_of(p, &h, out);
     if (via_specular) {
@@ -412,8 +453,10 @@ static void radiance(const Pass *p, const double x[3], const double d[3], int32_
                      int depth, const Lobe *lobe, uint64_t pixel, int s, double out[3])
 {
     qrB_Hit h;
-    memset(out, 0, 3 * sizeof *out);
-    if (!cast(p, x, d, INFINITY, skip, RAY_CAMERA, &h)) return;
+    if (!cast(p, x, d, INFINITY, skip, RAY_CAMERA, &h)) {
+        skylight(p, d, out);
+        return;
+    }
     double n[3], y[3], le[3], ed[3], ei[3], rho[3], dir[3], w[3], sp[3] = {0, 0, 0}, gd[3];
     hit_frame(p, &h, d, n, y);
     emission(p, &h, d, le);
@@ -478,9 +521,25 @@ static void trace_samples(void *ud, size_t a, size_t b)
 /* Per triangle its first element and K (rows of one triangle are
    contiguous, K * K of them); the emitters by power; the materials'
    specular parts. */
-static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol, qr_Error *err)
+static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol,
+                     const qr_Options *walk, qr_Error *err)
 {
     size_t nt = s->ntriangles;
+    int outside = sol->emitted_sky[0] + sol->emitted_sky[1] + sol->emitted_sky[2] > 0 ||
+                  sol->emitted_sun[0] + sol->emitted_sun[1] + sol->emitted_sun[2] > 0;
+    if (outside && !walk)
+        return qrU_error(err, QR_EINPUT, "%s: the solution is lit by the sky or the sun: the "
+                         "final pass needs the solve's options (qr_RenderOptions.walk)", s->name);
+    if (outside) {
+        double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+        for (size_t t = 0; t < nt; t++)
+            for (int v = 0; v < 3; v++)
+                for (int k = 0; k < 3; k++) {
+                    lo[k] = fmin(lo[k], s->vertices[s->triangles[t].v[v]][k]);
+                    hi[k] = fmax(hi[k], s->vertices[s->triangles[t].v[v]][k]);
+                }
+        p->noutside = qrO_lights(&walk->outside, lo, hi, p->outside);
+    }
     p->n = QR_MALLOC((nt + 1) * sizeof *p->n);
     p->area = QR_MALLOC((nt + 1) * sizeof *p->area);
     p->first = qrU_calloc(nt + 1, sizeof *p->first);
@@ -519,9 +578,10 @@ static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol, qr_Erro
             p->cdf[p->nemit++] = total;
         }
     }
-    if (!p->nemit) return qrU_error(err, QR_EINPUT, "%s: the scene has no light", s->name);
+    if (!p->nemit && !p->noutside)
+        return qrU_error(err, QR_EINPUT, "%s: the scene has no light", s->name);
     for (size_t k = 0; k < p->nemit; k++) p->cdf[k] /= total;
-    p->cdf[p->nemit - 1] = 1;
+    if (p->nemit) p->cdf[p->nemit - 1] = 1;
     for (size_t m = 0; m < s->nmaterials; m++) {
         double lobe, scale;
         const qr_Material *mt = &s->materials[m];
@@ -547,7 +607,7 @@ static void on_particle(void *ud, const qr_PathEvent *ev)
 {
     Cloud *c = ud;
     if (ev->kind == QR_PATH_START) c->from = ev->tri;
-    if (ev->kind != QR_PATH_HIT || ev->segment != 0) return;
+    if (ev->kind != QR_PATH_HIT || ev->segment != 0 || c->from < 0) return;  /* < 0: sky, sun */
     Importance *im = &c->p->imp[ev->element];
     for (int i = 0; i < IMPORTANT; i++)
         if (!im->count[i] || im->tri[i] == c->from) {
@@ -610,7 +670,7 @@ int qr_render_trace(qr_Image **out, const qr_Solution *sol, const qr_Scene *scen
     p.depth = opt->trace_depth > 0 ? opt->trace_depth : 8;
     if (qrR_view_init(&p.view, &opt->camera, 0) != 0)
         return qrU_error(err, QR_EINPUT, "the camera is degenerate");
-    if ((rc = pass_init(&p, scene, sol, err)) != QR_OK ||
+    if ((rc = pass_init(&p, scene, sol, opt->walk, err)) != QR_OK ||
         (opt->walk && (rc = importance(&p, scene, opt->walk, err)) != QR_OK) ||
         (rc = qrB_build_threads(&p.bvh, scene, opt->threads, err)) != QR_OK) {
         pass_free(&p);

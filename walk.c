@@ -86,7 +86,8 @@ void qrW_free(qrW_Walk *w)
 }
 
 /* The per-triangle and per-material arrays (one more than needed, so that
-   an empty scene allocates too). */
+   an empty scene allocates too); the emitters' with room for the outside
+   lights. */
 static int walk_alloc(qrW_Walk *w, qr_Error *err)
 {
     const qr_Scene *s = w->scene;
@@ -95,11 +96,11 @@ static int walk_alloc(qrW_Walk *w, qr_Error *err)
     w->face = qrU_aligned_alloc(sizeof *w->face, nt * sizeof *w->face);
     w->atten = QR_MALLOC((s->nmaterials + 1) * sizeof *w->atten);
     w->surv = QR_MALLOC((s->nmaterials + 1) * sizeof *w->surv);
-    w->emit = QR_MALLOC(nt * sizeof *w->emit);
-    w->cdf = QR_MALLOC(nt * sizeof *w->cdf);
-    w->w0 = QR_MALLOC(nt * sizeof *w->w0);
-    w->ele = QR_MALLOC(nt * sizeof *w->ele);
-    w->etex = QR_MALLOC(nt * sizeof *w->etex);
+    w->emit = QR_MALLOC((nt + QRO_MAX) * sizeof *w->emit);
+    w->cdf = QR_MALLOC((nt + QRO_MAX) * sizeof *w->cdf);
+    w->w0 = QR_MALLOC((nt + QRO_MAX) * sizeof *w->w0);
+    w->ele = QR_MALLOC((nt + QRO_MAX) * sizeof *w->ele);
+    w->etex = QR_MALLOC((nt + QRO_MAX) * sizeof *w->etex);
     w->textured = qrU_calloc(s->nmaterials + 1, 1);
     if (!w->area || !w->face || !w->atten || !w->surv || !w->emit || !w->cdf ||
         !w->w0 || !w->ele || !w->etex || !w->textured)
@@ -149,6 +150,8 @@ static int ke_exponent(const qrW_Walk *w)
         texel_max(w, mt->ke_map.texture ? &s->textures[mt->ke_map.texture - 1] : NULL, hi);
         for (int c = 0; c < 3; c++) m = fmax(m, mt->ke[c] * hi[c]);
     }
+    for (int c = 0; c < 3; c++)
+        m = fmax(m, fmax(w->opt->outside.sky[c], w->opt->outside.sun[c]));
     if (m > 0) frexp(m, &e);
     return e;
 }
@@ -219,6 +222,30 @@ static void tri_mean(const qrW_Walk *w, size_t t, int emitter, double out[3])
                      emitter ? m->ke : m->kd, 1, 0, out);
 }
 
+/* The sky and the sun (outside.c) after the faces as emitters k = nfaces
+   ..., for the scene's box lo .. hi: their cdf weight Phi / pi in units of
+   2^ke_exp, the faces' |A_k| s(Le_k) (a face's Phi is pi A Le), added to
+   *emitted, and the most of it in a channel to *brightest; emit[k] -1, no
+   triangle. */
+static void walk_outside(qrW_Walk *w, const double lo[3], const double hi[3],
+                         double *emitted, double *brightest)
+{
+    if (!qrO_any(&w->opt->outside) || w->scene->ntriangles == 0) return;
+    qrO_Light l[QRO_MAX];
+    size_t n = qrO_lights(&w->opt->outside, lo, hi, l);
+    for (size_t k = 0; k < n; k++) {
+        double c[3];
+        ke_scaled(w, l[k].colour, c);
+        if (!(mean3(c) > 0)) continue;  /* 0, or below 2^ke_exp's range */
+        *emitted += l[k].gain / PI * mean3(c);
+        *brightest += l[k].gain / PI * fmax(c[0], fmax(c[1], c[2]));
+        memcpy(w->ele[w->nemit], c, sizeof c);
+        w->emit[w->nemit] = -1;
+        w->cdf[w->nemit++] = *emitted;
+        w->outside[w->noutside++] = l[k];
+    }
+}
+
 /* Areas and normals; rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-
    weighted, rho_k a textured triangle's mean reflectance, and the
    survival rates (walk_survival); the emitters, with the cumulative sum
@@ -256,6 +283,8 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
             w->cdf[w->nemit++] = *emitted;
         }
     }
+    w->nfaces = w->nemit;
+    walk_outside(w, lo, hi, emitted, &brightest);
     double extent = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
     if (nt > 0 && !(extent >= QR_MIN_EXTENT))
         return qrU_error(err, QR_EINPUT, "%s: the scene is %g across, below "
@@ -272,7 +301,8 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
     if (w->nemit == 0)
         return qrU_error(err, QR_EINPUT,
                          "%s: the scene has no light: no face of non-zero area "
-                         "has a material with Ke > 0", s->name);
+                         "has a material with Ke > 0, and there is no sky or "
+                         "sun", s->name);
     w->rho_bar = total > 0 ? reflect / total : 0;
     if (w->rho_bar >= 1 && !w->absorb)
         return qrU_error(err, QR_EINPUT,
@@ -285,15 +315,19 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
 
 /* p_k = |A_k| s(Le_k) / sum, as the cumulative P(k) with its guide table;
    N w_0 = P_k / p_k = pi sum Le_k / s(Le_k) (the 1/N is qmcrad.c's, at
-   the end); each emitter's frame. */
+   the end; for the sky and the sun, Le_k their colour); each emitter's
+   frame (about the sky's pole, toward the sun). */
 static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
 {
     const qr_Scene *s = w->scene;
     for (size_t k = 0; k < w->nemit; k++) {
         const double *le = w->ele[k];
-        const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
-        double uv[3][2];
-        w->etex[k] = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) != NULL;
+        w->etex[k] = 0;
+        if (k < w->nfaces) {
+            const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
+            double uv[3][2];
+            w->etex[k] = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) != NULL;
+        }
         w->cdf[k] /= emitted;
         for (int c = 0; c < 3; c++)
             w->w0[k][c] = PI * emitted * le[c] / mean3(le);
@@ -303,7 +337,8 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
     if (!w->eframe || qrW_guide_init(&w->guide, w->cdf, w->nemit) != QR_OK)
         return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
     for (size_t k = 0; k < w->nemit; k++)
-        frame_of(w->face[w->emit[k]].n, w->eframe[k][0], w->eframe[k][1]);
+        frame_of(k < w->nfaces ? w->face[w->emit[k]].n : w->outside[k - w->nfaces].axis,
+                 w->eframe[k][0], w->eframe[k][1]);
     return QR_OK;
 }
 
@@ -380,14 +415,17 @@ static void emission_factor(const qrW_Walk *w, size_t k, double b1, double b2,
 static void start_max(const qrW_Walk *w, size_t k, double most[3])
 {
     const qr_Scene *s = w->scene;
+    if (!w->etex[k]) {
+        memcpy(most, w->w0[k], 3 * sizeof *most);
+        return;
+    }
     const qr_Material *m = &s->materials[s->triangles[w->emit[k]].material];
     double uv[3][2], hi[3], ke[3];
-    const qr_Texture *tex = w->etex[k] ? qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv) : NULL;
+    const qr_Texture *tex = qrT_map(s, (size_t)w->emit[k], &m->ke_map, uv);
     texel_max(w, tex, hi);
     ke_scaled(w, m->ke, ke);
     for (int c = 0; c < 3; c++)
-        most[c] = !tex ? w->w0[k][c]
-                : w->ele[k][c] > 0 ? w->w0[k][c] * ke[c] * hi[c] / w->ele[k][c] : 0;
+        most[c] = w->ele[k][c] > 0 ? w->w0[k][c] * ke[c] * hi[c] / w->ele[k][c] : 0;
 }
 
 /* The paper's schedule's bound on the sum of all deposits, in units of
@@ -1109,6 +1147,42 @@ static inline void hook_escape(const qrW_Walk *w, Hook *hk, const Particle *p)
     record(w, hk->rec, &hk->ev);
 }
 
+/* A start from the sky or the sun, emitter k >= nfaces (outside.c): w,
+   the direction back to the light, by (v_2, v_3): for the sky uniform over
+   the hemisphere about its pole, cos = v_2, phi = 2 pi v_3; for the sun
+   cos(w, s)-distributed in its cone, sin^2 = v_2 sin^2 a (the sky's
+   frame, and the sun's, made once in walk_emitters). The start point x by
+   (u, v_1), uniform on the disk: at radius disk sqrt(u), angle 2 pi v_1,
+   about centre + radius w' (w' = w for the sky, the sun's axis), in a
+   frame about w'; the particle travels along -w. */
+static void outside_start(const qrW_Walk *w, size_t k, double u, const double *v,
+                          double x[3], double d[3])
+{
+    const qrO_Light *o = &w->outside[k - w->nfaces];
+    double l[3], back[3], t[3], b[3], c, s;
+    if (o->sun) {
+        cosine_local(v[2] * o->sin2, v[3], l);
+    } else {
+        double r = sqrt(fmax(0, 1 - v[2] * v[2]));
+        turn(v[3], &c, &s);
+        l[0] = c * r, l[1] = s * r, l[2] = v[2];
+    }
+    from_frame(w->eframe[k][0], w->eframe[k][1], o->axis, l, back);
+    const double *pole = o->sun ? o->axis : back;
+    if (o->sun) {
+        memcpy(t, w->eframe[k][0], sizeof t);
+        memcpy(b, w->eframe[k][1], sizeof b);
+    } else {
+        frame_of(back, t, b);
+    }
+    double r = o->disk * sqrt(u);
+    turn(v[1], &c, &s);
+    for (int i = 0; i < 3; i++) {
+        x[i] = o->centre[i] + o->radius * pole[i] + r * (c * t[i] + s * b[i]);
+        d[i] = -back[i];
+    }
+}
+
 /* The start (ALGORITHM.md section 3): v_0 chooses the emitter k, P(k-1) <=
    v_0 < P(k), and is rescaled inside that interval to u; (u, v_1) the start
    point, area preserving [SWZ96]: s = sqrt(u), barycentric (s (1 - v_1),
@@ -1123,15 +1197,19 @@ static inline void particle_start(const qrW_Walk *w, const double *v, int j, Par
     if (u >= 1) u = 0x1.fffffffffffffp-1;  /* rounding only; keeps s < 1 */
     double s = sqrt(u), local[3];
     p->tri = w->emit[k];
-    ray_origin(w->scene, p->tri, s * (1 - v[1]), s * v[1], p->x);
     memcpy(p->power, w->w0[k], sizeof p->power);
-    if (w->etex[k]) {
-        double f[3];
-        emission_factor(w, k, s * (1 - v[1]), s * v[1], f);
-        for (int c = 0; c < 3; c++) p->power[c] *= f[c];
+    if (k >= w->nfaces) {
+        outside_start(w, k, u, v, p->x, p->d);
+    } else {
+        ray_origin(w->scene, p->tri, s * (1 - v[1]), s * v[1], p->x);
+        if (w->etex[k]) {
+            double f[3];
+            emission_factor(w, k, s * (1 - v[1]), s * v[1], f);
+            for (int c = 0; c < 3; c++) p->power[c] *= f[c];
+        }
+        cosine_local(v[2], v[3], local);
+        from_frame(w->eframe[k][0], w->eframe[k][1], w->face[p->tri].n, local, p->d);
     }
-    cosine_local(v[2], v[3], local);
-    from_frame(w->eframe[k][0], w->eframe[k][1], w->face[p->tri].n, local, p->d);
     p->l = p->seg = 0;
     p->prod = 1;
     p->have_next = 0;
@@ -1146,7 +1224,8 @@ static inline int particle_cast(const qrW_Walk *w, qrW_Tally *tally, Particle *p
     qrB_Hit hit;
     tally->rays++;
     int found = qrB_intersect(&w->bvh, p->x, p->d, INFINITY, p->tri, &hit);
-    while (found && hit.t < w->coplanar_t && in_plane_of(w, p->tri, hit.tri, p->x))
+    while (found && hit.t < w->coplanar_t && p->tri >= 0 &&
+           in_plane_of(w, p->tri, hit.tri, p->x))
         found = qrB_intersect_after(&w->bvh, p->x, p->d, hit.t, INFINITY, p->tri, &hit);
     if (!found) {
         deposit(w, tally->escaped, p->power);

@@ -38,7 +38,8 @@ for case in "cornell absorb 1 2 3" "cornell paper 2 3" "cornell-specular absorb 
 done
 
 # The rest of qmcrad's command line, one process against 2 or 3 ranks.
-for opts in "-n 64000 --replicas 4" "-n 50000 --max-edge 40" "-n 50000 --subdiv 2 -j 2"; do
+for opts in "-n 64000 --replicas 4" "-n 50000 --max-edge 40" "-n 50000 --subdiv 2 -j 2" \
+            "-n 50000 --sky 0.5,0.6,0.7 --sun 1,2,-3 --sun-radius 1"; do
     ./qmcrad -q $opts --elements "$tmp/one" scenes/cornell.obj || bad=1
     $run -n 3 ./qmcrad-mpi -q $opts --elements "$tmp/mpi" scenes/cornell.obj &&
         same_table "$tmp/one" "$tmp/mpi" && ok "$opts, 3 ranks: the one-process table" ||

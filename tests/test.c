@@ -5468,6 +5468,296 @@ static void expect_in_tmp(const char *args, int status, const char *want,
           errs);
 }
 
+/* ---- Light from outside the scene ------------------------------------------ */
+
+/* The area-weighted mean L (channel 0) of the elements of material m. */
+static double mean_L_of(const qr_Solution *sol, int32_t m)
+{
+    double al = 0, a = 0;
+    for (size_t e = 0; sol && e < sol->nelements; e++)
+        if (sol->elements[e].material == m) {
+            al += sol->elements[e].area * sol->elements[e].L[0];
+            a += sol->elements[e].area;
+        }
+    return a > 0 ? al / a : NAN;
+}
+
+/* A unit square (Kd 0.5) in the plane y = 0, or z = 0 (tilt 1); and with
+   over 1, a black unit square 1 above it. */
+static qr_Scene *sky_squares(int over, int tilt)
+{
+    char obj[600];
+    qr_Error err;
+    int rc;
+    const char *v = tilt ? "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                         : "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\n";
+    snprintf(obj, sizeof obj, "mtllib x.mtl\n%susemtl grey\nf 1 2 3\nf 1 3 4\n%s", v,
+             over ? "usemtl black\nf 5 6 7\nf 5 7 8\n" : "");
+    qr_Scene *s = parse_textured(obj, "newmtl grey\nKd 0.5 0.5 0.5\nnewmtl black\nKd 0 0 0\n",
+                                 &rc, &err);
+    CHECK(rc == QR_OK, "sky squares: %s", rc ? err.message : "");
+    return rc == QR_OK ? s : NULL;
+}
+
+/* Parallel directly opposed unit squares at distance 1: the form factor of
+   [Howell, C-11], X = Y = 1. */
+static double opposed_squares_F(void)
+{
+    double X = 1, Y = 1, a = sqrt(1 + Y * Y), b = sqrt(1 + X * X);
+    return 2 / (PI * X * Y) *
+           (0.5 * log((1 + X * X) * (1 + Y * Y) / (1 + X * X + Y * Y)) + X * a * atan(X / a) +
+            Y * b * atan(Y / b) - X * atan(X) - Y * atan(Y));
+}
+
+/* Exact answers under the sky and the sun (outside.c): an unoccluded
+   square, E = pi L_sky on its upper side and none on the lower, so L =
+   rho L_sky; the sun at theta, E = E_sun cos theta, parallel or a disk;
+   another sky pole; a square under a black one, (1 - F) of the sky; a
+   closed box's inside, nothing; the header's powers and the balance; the
+   same bytes for any threads, shards merged and a continuation. */
+static void test_outside_light(void)
+{
+    qr_Scene *sq = sky_squares(0, 0), *tilted = sky_squares(0, 1), *over = sky_squares(1, 0);
+    qr_Options opt = qr_options_default();
+    opt.paths = 1000000;
+    opt.threads = 2;
+    opt.outside.sky[0] = opt.outside.sky[1] = opt.outside.sky[2] = 1;
+    for (int walk = 0; walk < 2; walk++) {
+        opt.walk = walk ? QR_WALK_PAPER : QR_WALK_ABSORB;
+        qr_Solution *sol = solved(sq, &opt, "sky");
+        double L = mean_L_of(sol, 0);
+        printf("outside light: a square under the sky, %s walk: L %.6f (exact 0.5)\n",
+               qr_walk_name(opt.walk), L);
+        CHECK(fabs(L - 0.5) < 1e-3, "sky over a square, %s walk: L %.6f, not 0.5",
+              qr_walk_name(opt.walk), L);
+        /* The header: the sky's power through its disks, 2 pi^2 R^2 L. */
+        double R = 1.01 * sqrt(0.5) * (1 + 0x1p-20), want = 2 * PI * PI * R * R;
+        double absorbed = 0;
+        for (size_t e = 0; sol && e < sol->nelements; e++)
+            absorbed += (1 - sol->elements[e].rho[0]) * sol->elements[e].phi[0];
+        CHECK(sol && fabs(sol->emitted_sky[0] / want - 1) < 1e-14 &&
+              sol->emitted[0] == sol->emitted_sky[0] && sol->emitted_sun[0] == 0 &&
+              fabs((absorbed + sol->escaped[0] + sol->truncated[0]) / sol->emitted[0] - 1) < 1e-3,
+              "sky's power %.17g, want %.17g; balance %.17g of %.17g", sol ? sol->emitted_sky[0] : 0,
+              want, absorbed + (sol ? sol->escaped[0] + sol->truncated[0] : 0),
+              sol ? sol->emitted[0] : 0);
+        qr_solution_free(sol);
+    }
+    opt.walk = QR_WALK_ABSORB;
+    /* The pole along +z over the square in z = 0. */
+    opt.outside.sky_up[2] = 1;
+    qr_Solution *sol = solved(tilted, &opt, "sky up z");
+    CHECK(fabs(mean_L_of(sol, 0) - 0.5) < 1e-3, "sky up z: L %.6f", mean_L_of(sol, 0));
+    qr_solution_free(sol);
+    memset(opt.outside.sky_up, 0, sizeof opt.outside.sky_up);
+    /* Under a black square: (1 - F) of the sky reaches it. */
+    double F = opposed_squares_F();
+    sol = solved(over, &opt, "overhang");
+    printf("outside light: under a black square, L %.6f (exact 0.5 (1 - F) = %.6f, F %.6f)\n",
+           mean_L_of(sol, 0), 0.5 * (1 - F), F);
+    CHECK(fabs(mean_L_of(sol, 0) - 0.5 * (1 - F)) < 1.5e-3, "overhang: L %.6f, want %.6f",
+          mean_L_of(sol, 0), 0.5 * (1 - F));
+    qr_solution_free(sol);
+    /* The sun at 0, 30 and 60 degrees from the normal, parallel and a 5
+       degree disk: E = E_sun cos theta, here 2 cos theta. */
+    memset(opt.outside.sky, 0, sizeof opt.outside.sky);
+    for (int k = 0; k < 6; k++) {
+        double th = (k % 3) * PI / 6;
+        opt.outside.sun[0] = opt.outside.sun[1] = opt.outside.sun[2] = 2;
+        opt.outside.sun_dir[0] = sin(th);
+        opt.outside.sun_dir[1] = cos(th);
+        opt.outside.sun_dir[2] = 0;
+        opt.outside.sun_radius = k < 3 ? 0 : 5;
+        sol = solved(sq, &opt, "sun");
+        double want = 0.5 * 2 * cos(th) / PI, L = mean_L_of(sol, 0);
+        printf("outside light: the sun at %2.0f degrees, radius %.0f: L %.6f (exact %.6f)\n",
+               th * 180 / PI, opt.outside.sun_radius, L, want);
+        CHECK(fabs(L / want - 1) < 1e-3, "sun at %g degrees: L %.6f, want %.6f",
+              th * 180 / PI, L, want);
+        qr_solution_free(sol);
+    }
+    qr_scene_free(sq);
+    qr_scene_free(tilted);
+    qr_scene_free(over);
+}
+
+/* A closed box under the sky and the sun: nothing reaches the square
+   inside it; the same bytes on one thread and two, from shards merged, and
+   from a continuation; the options' bad values refused. */
+static void test_outside_closed(void)
+{
+    static const char *const box =
+        "mtllib x.mtl\nusemtl grey\n"
+        "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+        "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 7 3\nf 4 8 7\n"
+        "f 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n"
+        "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\nusemtl inside\nf 9 11 10\nf 9 12 11\n";
+    qr_Error err;
+    int rc;
+    qr_Scene *s = parse_textured(box, "newmtl grey\nKd 0.5 0.5 0.5\nnewmtl inside\nKd 0.8 0.8 0.8\n",
+                                 &rc, &err);
+    CHECK(rc == QR_OK, "closed box: %s", rc ? err.message : "");
+    if (rc != QR_OK) return;
+    qr_Options opt = qr_options_default();
+    opt.paths = 200000;
+    opt.threads = 1;
+    opt.outside.sky[0] = opt.outside.sky[1] = opt.outside.sky[2] = 1;
+    opt.outside.sun[0] = 3, opt.outside.sun[1] = 2, opt.outside.sun[2] = 1;
+    opt.outside.sun_dir[0] = 1, opt.outside.sun_dir[1] = 2, opt.outside.sun_dir[2] = 0.5;
+    opt.outside.sun_radius = 2;
+    qr_Solution *one = solved(s, &opt, "closed box"), *two;
+    double inside = 0, outside = 0;
+    for (size_t e = 0; one && e < one->nelements; e++)
+        for (int c = 0; c < 3; c++)
+            *(one->elements[e].material == 1 ? &inside : &outside) += one->elements[e].phi[c];
+    CHECK(one && inside == 0 && outside > 0 && one->emitted_sun[0] > 0 && one->emitted_sky[0] > 0,
+          "closed box: %g reached the inside (%g the outside)", inside, outside);
+    opt.threads = 2;
+    two = solved(s, &opt, "closed box, 2 threads");
+    CHECK(same_rows(one, two), "closed box: 1 and 2 threads differ");
+    qr_solution_free(two);
+    /* Shards 0 .. 70000 and 70000 .. N, merged. */
+    const char *parts[2] = {in_tmp("o1.p"), NULL};
+    char second[400];
+    snprintf(second, sizeof second, "%s", in_tmp("o2.p"));
+    parts[1] = second;
+    opt.shard_begin = 0, opt.shard_end = 70000;
+    qr_Solution *p = solved(s, &opt, "shard 1");
+    rc = p ? qr_partial_save(p, parts[0], &err) : QR_EIO;
+    qr_solution_free(p);
+    opt.shard_begin = 70000, opt.shard_end = opt.paths;
+    p = solved(s, &opt, "shard 2");
+    if (rc == QR_OK) rc = p ? qr_partial_save(p, parts[1], &err) : QR_EIO;
+    qr_solution_free(p);
+    qr_Solution *merged = NULL;
+    if (rc == QR_OK) rc = qr_partials_merge(&merged, parts, 2, &err);
+    CHECK(rc == QR_OK && same_rows(one, merged) &&
+          !memcmp(merged->emitted_sky, one->emitted_sky, sizeof one->emitted_sky) &&
+          !memcmp(merged->emitted_sun, one->emitted_sun, sizeof one->emitted_sun),
+          "closed box: shards merged are not the whole: %s", rc ? err.message : "rows differ");
+    qr_solution_free(merged);
+    /* A continuation 50000 -> N. */
+    opt.shard_begin = opt.shard_end = 0;
+    opt.keep_stops = 1;
+    opt.paths = 50000;
+    qr_Solution *st = through_file(solved(s, &opt, "first"), "o.state");
+    opt.keep_stops = 0;
+    qr_Solution *cont = resumed(s, opt, 200000, st, &rc);
+    char *a = sol_text(one), *b = sol_text(cont);
+    CHECK(rc == QR_OK && a && b && !strcmp(a, b), "closed box: the continuation is not the "
+          "direct table");
+    free(a);
+    free(b);
+    qr_solution_free(cont);
+    qr_solution_free(one);
+    /* Bad values. */
+    static const struct { int field; double x; } bad[] = {
+        {0, -1}, {0, NAN}, {1, INFINITY}, {2, 50}, {2, -1}, {3, 0},
+    };
+    for (size_t k = 0; k < sizeof bad / sizeof *bad; k++) {
+        qr_Options o = qr_options_default();
+        o.paths = 100;
+        o.outside.sky[0] = 1;
+        o.outside.sun[0] = 1, o.outside.sun_dir[1] = 1;
+        if (bad[k].field == 0) o.outside.sky[1] = bad[k].x;
+        if (bad[k].field == 1) o.outside.sun[2] = bad[k].x;
+        if (bad[k].field == 2) o.outside.sun_radius = bad[k].x;
+        if (bad[k].field == 3) o.outside.sun_dir[1] = bad[k].x;
+        qr_Solution *x = NULL;
+        rc = qr_solve(&x, s, &o, &err);
+        CHECK(rc == QR_EINPUT && !x, "outside light, bad value %zu: %d", k, rc);
+        qr_solution_free(x);
+    }
+    qr_scene_free(s);
+    write_text("lid.mtl", "newmtl grey\nKd 0.5 0.5 0.5\n");
+    write_text("lid.obj", "mtllib lid.mtl\nusemtl grey\nv 0 0 0\nv 1 0 0\nv 1 0 1\nf 1 2 3\n");
+    expect_in_tmp("-q -n 100 lid.obj", 1, "no light: no face of non-zero area has a material "
+                  "with Ke > 0, and there is no sky or sun", "no light");
+    expect_in_tmp("-q -n 100 --sky 1,-1,1 lid.obj", 2, "--sky: '1,-1,1' is not three numbers",
+                  "--sky negative");
+    expect_in_tmp("-q -n 100 --sun 0,0,0 lid.obj", 2, "is not a direction", "--sun 0");
+    expect_in_tmp("-q -n 100 --sun-irradiance 1,1,1 lid.obj", 2, "--sun-irradiance needs --sun",
+                  "--sun-irradiance alone");
+    expect_in_tmp("-q -n 100 --sun 0,1,0 --sun-radius 46 lid.obj", 2, "0 .. 45 degrees",
+                  "--sun-radius 46");
+    expect_in_tmp("-q -n 100 --sky-up 0,0,1 lid.obj", 2, "--sky-up needs --sky", "--sky-up alone");
+    expect_in_tmp("-q -n 1000 --sun 0,1,0 --elements lid.el lid.obj", 0, "", "the sun alone");
+    char *t = table_text(in_tmp("lid.el"));
+    CHECK(t && strstr(t, "\n# emitted_sun: ") && !strstr(t, "emitted_sky"),
+          "the sun's table: %s", t ? t : "none");
+    free(t);
+}
+
+/* The final pass under the sky and the sun: a square under a black one
+   (sky_squares), pixel by pixel, reads L = 0.5 (1 - F(x)) under the sky,
+   F(x) the point's form factor to the black square, and under the sun at
+   30 degrees 0.5 E cos 30 / pi where the black square does not shade it,
+   0 where it does; without the solve's options it is refused. */
+static void final_pass_outside(void)
+{
+    qr_Scene *s = sky_squares(1, 0);
+    qr_Options opt = qr_options_default();
+    opt.paths = 20000;
+    const double eye[3] = {0.5, 0.6, -0.6}, at[3] = {0.5, 0, 0.5};
+    int m = quick ? 8 : 16;
+    for (int sun = 0; sun < 2 && s; sun++) {
+        memset(&opt.outside, 0, sizeof opt.outside);
+        if (sun) {
+            opt.outside.sun[0] = opt.outside.sun[1] = opt.outside.sun[2] = 2;
+            opt.outside.sun_dir[0] = sin(PI / 6);
+            opt.outside.sun_dir[1] = cos(PI / 6);
+        } else {
+            opt.outside.sky[0] = opt.outside.sky[1] = opt.outside.sky[2] = 1;
+        }
+        qr_Solution *sol = solved(s, &opt, "final pass outside");
+        float *px = sol ? traced(s, sol, eye, at, m, m, 1, 4, sun ? 4 : 1024, 0, &opt) : NULL;
+        qr_RenderOptions ro = qr_render_options_default();
+        qrR_View v;
+        memcpy(ro.camera.eye, eye, sizeof eye);
+        memcpy(ro.camera.at, at, sizeof at);
+        ro.camera.up[1] = 1;
+        ro.camera.fov = 60;
+        ro.camera.width = ro.camera.height = m;
+        int ok = px && qrR_view_init(&v, &ro.camera, 0) == 0, count = 0;
+        double sum = 0, worst = 0;
+        for (int j = 0; ok && j < m; j++)
+            for (int i = 0; i < m; i++) {
+                double fx = (i + 0.5 - 0.5 * m) / v.scale, fy = (0.5 * m - j - 0.5) / v.scale, d[3];
+                for (int k = 0; k < 3; k++) d[k] = v.f[k] + fx * v.r[k] + fy * v.u[k];
+                if (!(d[1] < 0)) continue;
+                double t = -eye[1] / d[1], x = eye[0] + t * d[0], z = eye[2] + t * d[2];
+                if (x < 0.02 || x > 0.98 || z < 0.02 || z > 0.98) continue;
+                double sx = x + tan(PI / 6), want = 0.5 * (1 - unit_square(x, z));
+                if (sun) {
+                    if (fabs(sx - 1) < 0.02) continue;  /* the shadow's edge */
+                    want = sx < 1 ? 0 : 0.5 * 2 * cos(PI / 6) / PI;
+                }
+                double got = px[3 * (j * m + i)], r = want > 0 ? got / want - 1 : got;
+                sum += fabs(r);
+                worst = fmax(worst, fabs(r));
+                count++;
+            }
+        if (count) printf("final pass, a square under a black one, %s: %d pixels against the "
+                          "exact: mean |error| %.3f%%, worst %.3f%%\n", sun ? "the sun at 30 degrees"
+                          : "the sky", count, 100 * sum / count, 100 * worst);
+        CHECK(count >= m * m / 4 && sum / count < (sun ? 1e-6 : 0.01) && worst < (sun ? 1e-6 : 0.04),
+              "final pass under the %s: %d pixels, mean %.4f, worst %.4f", sun ? "sun" : "sky",
+              count, count ? sum / count : 0, worst);
+        free(px);
+        if (sun && sol) {
+            qr_RenderOptions bare = ro;
+            qr_Image *img = NULL;
+            qr_Error err;
+            int rc = qr_render_trace(&img, sol, s, &bare, &err);
+            CHECK(rc == QR_EINPUT && !img && strstr(err.message, "needs the solve's options"),
+                  "the final pass without the sun's options: %d %s", rc, rc ? err.message : "");
+            qr_image_free(img);
+        }
+        qr_solution_free(sol);
+    }
+    qr_scene_free(s);
+}
+
 static void test_outputs_never_harm_inputs(void)
 {
     char errs[4096], path[400];
@@ -6071,6 +6361,9 @@ int main(void)
         {"student_t", test_student_t},
         {"gzip_magic", test_gzip_magic},
         {"final_pass", test_final_pass},
+        {"outside_light", test_outside_light},
+        {"outside_closed", test_outside_closed},
+        {"final_pass_outside", final_pass_outside},
         {"diff_calibrated", test_diff_calibrated},
         {"golden", test_golden},
         {"reading", test_reading},
