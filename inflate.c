@@ -27,14 +27,25 @@
 #define MAXDCODES 30   /* distance symbols */
 #define FASTBITS 9     /* the codes looked up at once: up to this length */
 
+#define WINDOW 32768          /* the farthest a match reaches back */
+#define PIECE (1 << 20)       /* what a stream hands its reader at a time */
+
 typedef struct Inflate {
     const unsigned char *in;
     size_t n, pos;           /* input bytes, and the next one to read */
     uint32_t bitbuf;         /* bits not yet used, the low ones first: */
     int bitcnt;              /* up to 32, whole bytes read ahead among them */
     unsigned char *out;      /* QR_MALLOC'd, grown by doubling */
-    size_t len, cap, max;    /* bytes written, allocated, allowed */
+    size_t len, cap, max;    /* bytes written, allocated, allowed in all */
+    size_t end;              /* what of cap may be written (room) */
     const char *why;         /* set by the first error */
+    /* A stream (qrZ_gunzip_to): out holds the last WINDOW bytes given to
+       sink and those since; base counts the bytes dropped before out[0]. */
+    int (*sink)(void *ud, const unsigned char *p, size_t n);
+    void *ud;
+    size_t base;
+    size_t mark;             /* out[mark ..] not yet in crc nor given away */
+    uint32_t crc;            /* the member's CRC-32 up to mark */
 } Inflate;
 
 typedef struct Huffman {
@@ -69,18 +80,47 @@ static uint32_t bits(Inflate *s, int need)
     return v & (uint32_t)((1ull << need) - 1);
 }
 
-/* Room for need more bytes of output: 0, or -1 past the bound. */
+static const char stopped[] = "stopped by its reader";
+
+/* The bytes since mark into the member's CRC and, in a stream, to the
+   sink; then (slide 1) all but the last WINDOW of out dropped. 0, or -1
+   if the sink said stop. */
+static int drain(Inflate *s, int slide)
+{
+    if (s->len > s->mark) {
+        s->crc = qrZ_crc32(s->crc, s->out + s->mark, s->len - s->mark);
+        if (s->sink && s->sink(s->ud, s->out + s->mark, s->len - s->mark))
+            return fail(s, stopped);
+        s->mark = s->len;
+    }
+    if (slide && s->len > WINDOW) {
+        memmove(s->out, s->out + s->len - WINDOW, WINDOW);
+        s->base += s->len - WINDOW;
+        s->len = s->mark = WINDOW;
+    }
+    return 0;
+}
+
+/* Room for need more bytes of output: 0, or -1 past the bound. out[len ..
+   end) is free, and end is never past max - base. A stream, once out is
+   at its largest (WINDOW + PIECE), drains it instead of growing it. */
 static int room(Inflate *s, size_t need)
 {
-    if (s->cap - s->len >= need) return 0;
-    if (need > s->max - s->len) return fail(s, "it expands past the size qmcrad reads");
+    if (s->end - s->len >= need) return 0;
+    if (s->sink && s->cap >= WINDOW + PIECE) {
+        if (drain(s, 1)) return -1;
+        s->end = s->cap < s->max - s->base ? s->cap : s->max - s->base;
+        if (s->end - s->len >= need) return 0;
+    }
+    if (need > s->max - s->base - s->len) return fail(s, "it expands past the size qmcrad reads");
     size_t cap = s->cap ? 2 * s->cap : 1 << 16;
+    if (s->sink && cap > WINDOW + PIECE) cap = WINDOW + PIECE;
     if (cap < s->len + need) cap = s->len + need;
-    if (cap > s->max) cap = s->max;
+    if (cap > s->max - s->base) cap = s->max - s->base;
     unsigned char *b = QR_REALLOC(s->out, cap);
     if (!b) return fail(s, "out of memory");
     s->out = b;
-    s->cap = cap;
+    s->cap = s->end = cap;
     return 0;
 }
 
@@ -390,10 +430,32 @@ static int finish(Inflate *s, unsigned char **out, size_t *len, const char **why
     return QR_OK;
 }
 
+/* Every member from s->pos on, each CRC-32 and size checked (drained at
+   its end: into the CRC, and to a stream's sink). */
+static void members(Inflate *s)
+{
+    while (s->pos < s->n && !s->why) {
+        size_t start = s->base + s->len;
+        s->crc = 0;
+        s->mark = s->len;
+        if (gzip_header(s) || inflate_stream(s) || drain(s, 0)) break;
+        if (s->n - s->pos < 8) {
+            fail(s, "the data ends before the member's CRC and size");
+            break;
+        }
+        if (le32(s->in + s->pos) != s->crc)
+            fail(s, "its CRC-32 does not match the data");
+        else if (le32(s->in + s->pos + 4) != (uint32_t)(s->base + s->len - start))
+            fail(s, "its size field does not match the data");
+        s->pos += 8;
+    }
+    if (s->pos == 0 && !s->why) fail(s, "an empty file");
+}
+
 int qrZ_gunzip(const unsigned char *in, size_t n, size_t max, unsigned char **out,
                size_t *len, const char **why)
 {
-    Inflate s = {in, n, 0, 0, 0, NULL, 0, 0, max, NULL};
+    Inflate s = {.in = in, .n = n, .max = max};
     /* The last member's size field, ISIZE, as a hint for the first block
        (one member: the whole output, never grown and copied), if it is
        within what DEFLATE can expand n bytes to (1032:1). Only a hint: a
@@ -401,29 +463,28 @@ int qrZ_gunzip(const unsigned char *in, size_t n, size_t max, unsigned char **ou
     if (n >= 18) {
         size_t hint = le32(in + n - 4);
         if (hint > 0 && hint <= max && hint / 1032 <= n && (s.out = QR_MALLOC(hint)))
-            s.cap = hint;
+            s.cap = s.end = hint;
     }
-    while (s.pos < n && !s.why) {
-        size_t start = s.len;
-        if (gzip_header(&s) || inflate_stream(&s)) break;
-        if (n - s.pos < 8) {
-            fail(&s, "the data ends before the member's CRC and size");
-            break;
-        }
-        if (le32(in + s.pos) != qrZ_crc32(0, s.out + start, s.len - start))
-            fail(&s, "its CRC-32 does not match the data");
-        else if (le32(in + s.pos + 4) != (uint32_t)(s.len - start))
-            fail(&s, "its size field does not match the data");
-        s.pos += 8;
-    }
-    if (s.pos == 0 && !s.why) fail(&s, "an empty file");
+    members(&s);
     return finish(&s, out, len, why);
+}
+
+int qrZ_gunzip_to(const unsigned char *in, size_t n, size_t max,
+                  int (*sink)(void *ud, const unsigned char *p, size_t n), void *ud,
+                  const char **why)
+{
+    Inflate s = {.in = in, .n = n, .max = max, .sink = sink, .ud = ud};
+    members(&s);
+    QR_FREE(s.out);
+    *why = s.why ? s.why : "";
+    return !s.why ? QR_OK : s.why == stopped ? QRZ_STOPPED
+         : strcmp(s.why, "out of memory") ? QR_EINPUT : QR_ENOMEM;
 }
 
 int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
              size_t *len, const char **why)
 {
-    Inflate s = {in, n, 2, 0, 0, NULL, 0, 0, max, NULL};
+    Inflate s = {.in = in, .n = n, .pos = 2, .max = max};
     if (n < 2) fail(&s, "a header cut short");
     else if ((in[0] & 15) != 8 || in[0] >> 4 > 7) fail(&s, "a compression method other than deflate");
     else if ((in[0] << 8 | in[1]) % 31) fail(&s, "a corrupt header (FCHECK)");
@@ -445,21 +506,28 @@ int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
 
 /* ---- Files that may be gzipped --------------------------------------------- */
 
-int qrZ_read_text(const char *path, int regular_only, size_t max_line, const char *magic,
-                  char **buf, size_t *n, const char **reason)
+int qrZ_read(const char *path, int regular_only, size_t max_line, const char *magic,
+             char **buf, size_t *n, int *gz, const char **reason)
 {
     int e = qrU_read(path, regular_only, max_line, magic, buf, n);
     size_t pl = strlen(path);
     int named = pl > 3 && !strcmp(path + pl - 3, ".gz");
-    int gz = !e && buf && *n >= 2 && (unsigned char)(*buf)[0] == 0x1f &&
-             (unsigned char)(*buf)[1] == 0x8b;
-    if (!e && buf && named && !gz) {  /* gzip is known by its magic, not its name */
+    *gz = !e && buf && *n >= 2 && (unsigned char)(*buf)[0] == 0x1f &&
+          (unsigned char)(*buf)[1] == 0x8b;
+    if (!e && buf && named && !*gz) {  /* gzip is known by its magic, not its name */
         QR_FREE(*buf);
         *buf = NULL;
         if (reason) *reason = "named .gz, but not gzip data (no 1f 8b at its start)";
         return QR_READ_GZIP;
     }
-    if (!gz) return e;
+    return e;
+}
+
+int qrZ_read_text(const char *path, int regular_only, size_t max_line, const char *magic,
+                  char **buf, size_t *n, const char **reason)
+{
+    int gz, e = qrZ_read(path, regular_only, max_line, magic, buf, n, &gz, reason);
+    if (e || !gz) return e;
     unsigned char *out;
     size_t len;
     const char *why;

@@ -235,51 +235,104 @@ static void warn_counts(Parser *p)
     p->line = line;
 }
 
-/* Calls fn on every line of buf, NUL-terminated, with comments cut. A
-   line ends at "\n", "\r\n" or a lone "\r"; a UTF-8 byte-order mark at
-   the start is skipped. */
+/* The lines of a text that may arrive in pieces (a buffer whole, or a
+   gzip member as it is inflated, lines_feed), each given to fn NUL-
+   terminated with its comment cut. A line ends at "\n", "\r\n" or a lone
+   "\r"; a UTF-8 byte-order mark at the start is skipped. Memory: the
+   longest line, at most QR_MAX_LINE. */
+typedef struct Lines {
+    Parser *p;
+    int (*fn)(Parser *, char *, void *);
+    void *ud;
+    char *line;
+    size_t n, cap;           /* the line so far */
+    int cr;                  /* the last piece ended with "\r" */
+    int rc;                  /* QR_OK, or the first failure */
+    long outer[W_KINDS];     /* the warning counts of the file that named this one */
+} Lines;
+
+static int lines_begin(Lines *ln, Parser *p, int (*fn)(Parser *, char *, void *), void *ud)
+{
+    memset(ln, 0, sizeof *ln);
+    ln->p = p;
+    ln->fn = fn;
+    ln->ud = ud;
+    ln->cap = 256;
+    memcpy(ln->outer, p->wcount, sizeof ln->outer);
+    memset(p->wcount, 0, sizeof p->wcount);
+    p->line = 0;
+    if (!(ln->line = QR_MALLOC(ln->cap))) return ln->rc = nomem(p);
+    return QR_OK;
+}
+
+/* The line at hand is complete: to fn. */
+static void line_done(Lines *ln)
+{
+    Parser *p = ln->p;
+    char *l = ln->line;
+    size_t n = ln->n;
+    p->line++;
+    l[n] = 0;
+    if (p->line == 1 && n >= 3 && !memcmp(l, "\xEF\xBB\xBF", 3)) l += 3, n -= 3;
+    for (size_t k = 0; k < n; k++)
+        if (l[k] == '#' || l[k] == 0) {
+            l[k] = 0;
+            break;
+        }
+    ln->n = 0;
+    ln->rc = ln->fn(p, l, ln->ud);
+}
+
+/* The next piece of the text: QR_OK, or the failure (then and later). */
+static int lines_feed(Lines *ln, const char *b, size_t len)
+{
+    size_t i = 0;
+    if (ln->cr && len > 0 && b[0] == '\n') i = 1;  /* "\r\n" across pieces */
+    ln->cr = 0;
+    while (i < len && ln->rc == QR_OK) {
+        size_t j = i;
+        while (j < len && b[j] != '\n' && b[j] != '\r') j++;
+        if (j - i > (size_t)QR_MAX_LINE - ln->n) {
+            ln->p->line++;
+            return ln->rc = fail(ln->p, QR_EINPUT, "a line longer than %d bytes (the limit)",
+                                 QR_MAX_LINE);
+        }
+        if (ln->n + (j - i) + 1 > ln->cap) {
+            size_t cap = 2 * ln->cap > ln->n + (j - i) + 1 ? 2 * ln->cap : ln->n + (j - i) + 1;
+            char *l = QR_REALLOC(ln->line, cap);
+            if (!l) return ln->rc = nomem(ln->p);
+            ln->line = l;
+            ln->cap = cap;
+        }
+        memcpy(ln->line + ln->n, b + i, j - i);
+        ln->n += j - i;
+        if (j == len) break;  /* the line goes on in the next piece */
+        line_done(ln);
+        if (b[j] == '\r' && j + 1 == len) ln->cr = 1;
+        i = j + 1 + (b[j] == '\r' && j + 1 < len && b[j + 1] == '\n');
+    }
+    return ln->rc;
+}
+
+/* The end of the text: its last line, if it had no end, to fn; the
+   warning counts. Returns what the text's lines came to. */
+static int lines_end(Lines *ln)
+{
+    if (ln->rc == QR_OK && ln->n > 0) line_done(ln);
+    QR_FREE(ln->line);
+    ln->line = NULL;
+    if (ln->rc == QR_OK) warn_counts(ln->p);
+    memcpy(ln->p->wcount, ln->outer, sizeof ln->outer);
+    return ln->rc;
+}
+
+/* Calls fn on every line of buf (Lines). */
 static int each_line(Parser *p, const char *buf, size_t len,
                      int (*fn)(Parser *, char *, void *), void *ud)
 {
-    size_t cap = 256;
-    char *line = QR_MALLOC(cap);
-    int rc = QR_OK;
-    long outer[W_KINDS];
-    if (!line) return nomem(p);
-    memcpy(outer, p->wcount, sizeof outer);
-    memset(p->wcount, 0, sizeof p->wcount);
-    p->line = 0;
-    size_t i = len >= 3 && !memcmp(buf, "\xEF\xBB\xBF", 3) ? 3 : 0;
-    while (i < len && rc == QR_OK) {
-        size_t j = i;
-        while (j < len && buf[j] != '\n' && buf[j] != '\r') j++;
-        size_t n = j - i;
-        p->line++;
-        if (n > QR_MAX_LINE) {
-            rc = fail(p, QR_EINPUT, "line of %zu bytes (limit %d)", n,
-                      QR_MAX_LINE);
-            break;
-        }
-        if (n + 1 > cap) {
-            char *l = QR_REALLOC(line, n + 1);
-            if (!l) { rc = nomem(p); break; }
-            line = l;
-            cap = n + 1;
-        }
-        memcpy(line, buf + i, n);
-        line[n] = 0;
-        for (size_t k = 0; k < n; k++)
-            if (line[k] == '#' || line[k] == 0) {
-                line[k] = 0;
-                break;
-            }
-        rc = fn(p, line, ud);
-        i = j + (j + 1 < len && buf[j] == '\r' && buf[j + 1] == '\n' ? 2 : 1);
-    }
-    QR_FREE(line);
-    if (rc == QR_OK) warn_counts(p);
-    memcpy(p->wcount, outer, sizeof outer);
-    return rc;
+    Lines ln;
+    if (lines_begin(&ln, p, fn, ud) == QR_OK) lines_feed(&ln, buf, len);
+    return lines_end(&ln);
 }
 
 static void warn_unknown(Parser *p, const char *kw)
@@ -923,8 +976,50 @@ static int obj_line(Parser *p, char *line, void *ud)
 
 /* ---- Public ---------------------------------------------------------------- */
 
+/* Where a scene's text comes from: a buffer whole (gz NULL), or gzip data
+   inflated as it is parsed. */
+typedef struct Text {
+    const char *data;
+    size_t len;
+    int gz;
+} Text;
+
+static int gz_piece(void *ud, const unsigned char *b, size_t n)
+{
+    return lines_feed(ud, (const char *)b, n);
+}
+
+/* The text into ln's lines; a gzip failure is ln's (and its message). */
+static void feed_text(Lines *ln, const Text *t)
+{
+    if (!t->gz) {
+        lines_feed(ln, t->data, t->len);
+        return;
+    }
+    const char *why;
+    int rc = qrZ_gunzip_to((const unsigned char *)t->data, t->len, QR_MAX_UNZIPPED, gz_piece,
+                           ln, &why);
+    const char *name = ln->p->file;
+    if (rc == QR_ENOMEM) ln->rc = nomem(ln->p);
+    else if (rc == QR_EINPUT && strstr(why, "expands"))
+        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s (%zu bytes)",
+                           name, why, (size_t)QR_MAX_UNZIPPED);
+    else if (rc == QR_EINPUT)
+        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s", name, why);
+}
+
+static int scene_parse(qr_Scene **out, const char *name, const Text *text, qr_ReadFn read,
+                       void *ud, qr_Error *err);
+
 int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
                    size_t len, qr_ReadFn read, void *ud, qr_Error *err)
+{
+    Text t = {obj, len, 0};
+    return scene_parse(out, name, &t, read, ud, err);
+}
+
+static int scene_parse(qr_Scene **out, const char *name, const Text *text, qr_ReadFn read,
+                       void *ud, qr_Error *err)
 {
     *out = NULL;
     qr_Scene *s = qrU_calloc(1, sizeof *s);
@@ -951,7 +1046,9 @@ int qr_scene_parse(qr_Scene **out, const char *name, const char *obj,
     ObjState st = {dir, read, ud, NULL, NULL, 0, 0, 0};
     qrU_Locale loc;
     qrU_locale_begin(&loc);
-    int rc = each_line(&p, obj, len, obj_line, &st);
+    Lines ln;
+    if (lines_begin(&ln, &p, obj_line, &st) == QR_OK) feed_text(&ln, text);
+    int rc = lines_end(&ln);
     qrU_locale_end(&loc);
     QR_FREE(st.face);
     QR_FREE(st.uv);
@@ -1113,7 +1210,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
     size_t len;
     *out = NULL;
     const char *why = "";
-    int e = qrZ_read_text(path, 0, QR_MAX_LINE, NULL, &data, &len, &why);
+    int gz = 0, e = qrZ_read(path, 0, QR_MAX_LINE, NULL, &data, &len, &gz, &why);
     if (e == ENOMEM) return qrU_error(err, QR_ENOMEM, "%s: out of memory", path);
     if (e == QR_READ_LONGLINE)
         return qrU_error(err, QR_EINPUT, "%s: a line longer than %d bytes (the "
@@ -1137,7 +1234,8 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
                          "resolve its folder: %s", path, strerror(errno));
     }
     Inside in = {root, 0, NULL};
-    int rc = qr_scene_parse(out, path, data, len, read_inside, &in, err);
+    Text text = {data, len, gz};  /* gzip: inflated as it is parsed */
+    int rc = scene_parse(out, path, &text, read_inside, &in, err);
     free(root);
     QR_FREE(data);
     return rc;

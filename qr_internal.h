@@ -259,6 +259,11 @@ void qrU_locale_end(qrU_Locale *l);
    it opens. */
 int qrU_read(const char *path, int regular_only, size_t max_line, const char *magic,
              char **data, size_t *len);
+/* qrU_read, and *gz 1 if the bytes are gzip data (RFC 1952), known by
+   their magic: left as they are, for qrZ_gunzip_to. A file whose name ends
+   in .gz but is not gzip data is QR_READ_GZIP, with *reason saying so. */
+int qrZ_read(const char *path, int regular_only, size_t max_line, const char *magic,
+             char **buf, size_t *n, int *gz, const char **reason);
 /* qrU_read, and if the bytes are gzip data (RFC 1952), inflated in their
    place (at most QR_MAX_UNZIPPED bytes) and their lines then held to
    max_line, and the magic checked on what they inflate to. QR_READ_GZIP
@@ -297,6 +302,15 @@ uint32_t qrZ_crc32(uint32_t crc, const unsigned char *p, size_t n);
    (corrupt, cut short, too large) or QR_ENOMEM, with the reason in *why. */
 int qrZ_gunzip(const unsigned char *in, size_t n, size_t max, unsigned char **out,
                size_t *len, const char **why);
+/* The same, streamed: the inflated bytes handed to sink in order, in
+   pieces of up to about a megabyte, as they are made (memory: the window
+   and one piece, whatever the data's size fields say), at most max in all.
+   QR_OK; QR_EINPUT or QR_ENOMEM with the reason in *why (what sink was
+   given before is valid data); or QRZ_STOPPED once sink returned non-zero. */
+enum { QRZ_STOPPED = 1 };
+int qrZ_gunzip_to(const unsigned char *in, size_t n, size_t max,
+                  int (*sink)(void *ud, const unsigned char *p, size_t n), void *ud,
+                  const char **why);
 /* The Adler-32 of RFC 1950 of n bytes, continuing adler (1 to start). */
 uint32_t qrZ_adler32(uint32_t adler, const unsigned char *p, size_t n);
 /* One zlib stream in[0 .. n) (RFC 1950, as a PNG's IDAT data), inflated as

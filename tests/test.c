@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -5988,6 +5989,260 @@ static void test_gzip_magic(void)
     QR_FREE(out);
 }
 
+/* ./qmcrad -q -n 1 scene, stderr into errs: its status, and its peak
+   resident memory in *kb, that process's alone (a child that runs it and
+   reports its own RUSAGE_CHILDREN). */
+static int run_measured(const char *scene, char *errs, size_t len, long *kb)
+{
+    const char *errpath = in_tmp("measured.txt");
+    int fds[2];
+    if (pipe(fds)) return -1;
+    pid_t pid = fork();
+    if (pid == 0) {
+        pid_t q = fork();
+        if (q == 0) {
+            int fd = open(errpath, O_WRONLY | O_CREAT | O_TRUNC, 0600);
+            if (fd >= 0) dup2(fd, 2);
+            execl("./qmcrad", "qmcrad", "-q", "-n", "1", scene, (char *)NULL);
+            _exit(127);
+        }
+        int st = 0;
+        struct rusage ru;
+        memset(&ru, 0, sizeof ru);
+        if (q > 0) waitpid(q, &st, 0);
+        getrusage(RUSAGE_CHILDREN, &ru);
+        long m = ru.ru_maxrss;
+        if (write(fds[1], &m, sizeof m) != (ssize_t)sizeof m) _exit(126);
+        _exit(WIFEXITED(st) ? WEXITSTATUS(st) : 125);
+    }
+    close(fds[1]);
+    int st = 0;
+    if (pid < 0 || read(fds[0], kb, sizeof *kb) != (ssize_t)sizeof *kb) *kb = -1;
+    close(fds[0]);
+    if (pid < 0 || waitpid(pid, &st, 0) != pid) return -1;
+    FILE *f = fopen(errpath, "rb");
+    size_t n = f ? fread(errs, 1, len - 1, f) : 0;
+    errs[n] = 0;
+    if (f) fclose(f);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+/* A sink that keeps what it is given, in one buffer. */
+typedef struct Kept {
+    unsigned char *p;
+    size_t n, cap, pieces;
+} Kept;
+
+static int keep_piece(void *ud, const unsigned char *b, size_t n)
+{
+    Kept *k = ud;
+    if (k->n + n > k->cap) {
+        k->cap = 2 * (k->n + n);
+        k->p = realloc(k->p, k->cap);
+        if (!k->p) return 1;
+    }
+    memcpy(k->p + k->n, b, n);
+    k->n += n;
+    k->pieces++;
+    return 0;
+}
+
+/* Bits into a buffer, the first in the lowest place (RFC 1951 3.1.1); a
+   Huffman code highest bit first. */
+typedef struct Bits {
+    unsigned char *p;
+    size_t n;
+    int used;
+} Bits;
+
+static void put_bits(Bits *b, uint32_t v, int count, int code)
+{
+    for (int i = 0; i < count; i++) {
+        int bit = code ? (int)(v >> (count - 1 - i)) & 1 : (int)(v >> i) & 1;
+        if (!b->used) b->p[b->n] = 0;
+        b->p[b->n] |= (unsigned char)(bit << b->used);
+        if (++b->used == 8) b->used = 0, b->n++;
+    }
+}
+
+/* A gzip member of 1 + 258 k bytes of 'a' and a newline at the end or
+   none: a literal, k matches of length 258 at distance 1 in the fixed
+   code (13 bits each), ISIZE and the CRC right. Into a new buffer. */
+static unsigned char *line_bomb(size_t k, int newline, size_t *len)
+{
+    Bits b = {malloc(k * 2 + 64), 0, 0};
+    static const unsigned char head[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 3};
+    memcpy(b.p, head, 10);
+    b.n = 10;
+    put_bits(&b, 1, 1, 0);          /* BFINAL */
+    put_bits(&b, 1, 2, 0);          /* BTYPE 01, the fixed code */
+    put_bits(&b, 0x30 + 'a', 8, 1);
+    for (size_t i = 0; i < k; i++) {
+        put_bits(&b, 0xc0 + 5, 8, 1);  /* symbol 285, length 258 */
+        put_bits(&b, 0, 5, 1);         /* distance 1 */
+    }
+    if (newline) put_bits(&b, 0x30 + '\n', 8, 1);
+    put_bits(&b, 0, 7, 1);             /* end of block, 256 */
+    if (b.used) b.n++, b.used = 0;
+    unsigned char a[258];
+    memset(a, 'a', sizeof a);
+    uint32_t crc = qrZ_crc32(0, a, 1);
+    for (size_t i = 0; i < k; i++) crc = qrZ_crc32(crc, a, 258);
+    if (newline) crc = qrZ_crc32(crc, (const unsigned char *)"\n", 1);
+    uint32_t size = (uint32_t)(1 + 258 * k + (size_t)newline);
+    for (int i = 0; i < 4; i++) b.p[b.n++] = (unsigned char)(crc >> (8 * i));
+    for (int i = 0; i < 4; i++) b.p[b.n++] = (unsigned char)(size >> (8 * i));
+    *len = b.n;
+    return b.p;
+}
+
+/* text[0 .. n) as one gzip member of stored blocks, into a new buffer. */
+static unsigned char *stored_gzip(const char *text, size_t n, size_t *len)
+{
+    unsigned char *g = malloc(n + n / 65535 * 5 + 64), *o = g;
+    static const unsigned char head[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 3};
+    memcpy(o, head, 10);
+    o += 10;
+    size_t at = 0;
+    do {
+        size_t m = n - at > 65535 ? 65535 : n - at;
+        *o++ = at + m == n;  /* BFINAL, BTYPE 00 */
+        *o++ = (unsigned char)m, *o++ = (unsigned char)(m >> 8);
+        *o++ = (unsigned char)~m, *o++ = (unsigned char)(~m >> 8);
+        memcpy(o, text + at, m);
+        o += m;
+        at += m;
+    } while (at < n);
+    uint32_t crc = qrZ_crc32(0, (const unsigned char *)text, n);
+    for (int i = 0; i < 4; i++) *o++ = (unsigned char)(crc >> (8 * i));
+    for (int i = 0; i < 4; i++) *o++ = (unsigned char)((uint32_t)n >> (8 * i));
+    *len = (size_t)(o - g);
+    return g;
+}
+
+static void write_bytes(const char *name, const unsigned char *p, size_t n)
+{
+    FILE *f = fopen(in_tmp(name), "wb");
+    if (f) {
+        fwrite(p, 1, n, f);
+        fclose(f);
+    }
+}
+
+/* Two scenes the same: vertices, triangles, materials' numbers. */
+static int same_scene(const qr_Scene *a, const qr_Scene *b)
+{
+    if (!a || !b || a->nvertices != b->nvertices || a->ntriangles != b->ntriangles ||
+        a->nmaterials != b->nmaterials)
+        return 0;
+    if (memcmp(a->vertices, b->vertices, a->nvertices * sizeof *a->vertices) ||
+        memcmp(a->triangles, b->triangles, a->ntriangles * sizeof *a->triangles))
+        return 0;
+    for (size_t m = 0; m < a->nmaterials; m++)
+        if (memcmp(a->materials[m].kd, b->materials[m].kd, sizeof a->materials[m].kd) ||
+            memcmp(a->materials[m].ke, b->materials[m].ke, sizeof a->materials[m].ke))
+            return 0;
+    return 1;
+}
+
+/* Gzipped scenes read as a stream (qrZ_gunzip_to): every fixture the same
+   bytes as inflated whole, and every hostile one refused with the same
+   reason; lines and "\r\n" across the pieces; the conference room the
+   same scene streamed as inflated whole; a 70 MB line inflated from
+   440 KB stopped at the line limit in bounded memory. */
+static void test_gzip_stream(void)
+{
+    static const char *const all[] = {"stored.gz", "fixed.gz", "dynamic.gz", "runs.gz", "flags.gz",
+        "members.gz", "empty.gz", "bad-truncated.gz", "bad-no-trailer.gz", "bad-crc.gz",
+        "bad-size.gz", "bad-method.gz", "bad-reserved-flag.gz", "bad-trailing.gz",
+        "bad-type3.gz", "bad-nlen.gz", "bad-distance.gz", "bomb.gz"};
+    for (size_t k = 0; k < sizeof all / sizeof *all; k++) {
+        size_t n, len = 0;
+        unsigned char *in = fixture(all[k], &n), *whole = NULL;
+        const char *why1 = "", *why2 = "";
+        Kept kept = {0};
+        int rc1 = in ? qrZ_gunzip(in, n, 1000000, &whole, &len, &why1) : -9;
+        int rc2 = in ? qrZ_gunzip_to(in, n, 1000000, keep_piece, &kept, &why2) : -9;
+        CHECK(rc1 == rc2 && (rc1 != QR_OK || (len == kept.n && (!len || !memcmp(whole, kept.p, len)))) &&
+              (rc1 == QR_OK || !strcmp(why1, why2)),
+              "%s streamed: %d '%s' against %d '%s'", all[k], rc2, why2, rc1, why1);
+        QR_FREE(whole);
+        free(kept.p);
+        free(in);
+    }
+    /* 2.2 MB of "v" lines ending in "\r\n", one pair split by the first
+       piece's end (WINDOW + PIECE = 1081344 bytes of stored data), a line
+       by the second's; a plain copy to compare. */
+    size_t n = 2300000, at = 0;
+    char *text = malloc(n + 64);
+    for (int i = 0; at < n; i++) {
+        size_t cut = 1081344, next = cut + 1048576;
+        if (at < cut - 1 && at + 40 > cut - 1) {
+            while (at < cut - 8) text[at++] = ' ';
+            memcpy(text + at, "v 1 2 3\r\n", 9);  /* "\r" the piece's last byte */
+            at += 9;
+            continue;
+        }
+        if (at < next && at + 40 > next) {
+            while (at < next - 10) text[at++] = ' ';
+            at += (size_t)sprintf(text + at, "v %d 0.25 1e-3\r\n", i);  /* across */
+            continue;
+        }
+        at += (size_t)sprintf(text + at, "v %d 0.5 %d.25\r\n", i, -i);
+    }
+    at += (size_t)sprintf(text + at, "f 1 2 3\r\nf -1 -2 -3");  /* no end */
+    size_t glen;
+    unsigned char *g = stored_gzip(text, at, &glen);
+    Kept kept = {0};
+    const char *why = "";
+    int rc0 = qrZ_gunzip_to(g, glen, 1 << 30, keep_piece, &kept, &why);
+    CHECK(rc0 == QR_OK && kept.pieces == 3 && kept.n == at && !memcmp(kept.p, text, at),
+          "stored member streamed: %d %s, %zu pieces", rc0, why, kept.pieces);
+    free(kept.p);
+    write_bytes("crlf.obj.gz", g, glen);
+    write_bytes("crlf.obj", (const unsigned char *)text, at);
+    qr_Error err;
+    qr_Scene *a = NULL, *b = NULL;
+    int rc1 = qr_scene_load(&a, in_tmp("crlf.obj.gz"), &err);
+    int rc2 = qr_scene_load(&b, in_tmp("crlf.obj"), &err);
+    CHECK(rc1 == QR_OK && rc2 == QR_OK && same_scene(a, b) && a->ntriangles == 2,
+          "\\r\\n across pieces: %d %d %s", rc1, rc2, rc2 ? err.message : "");
+    printf("gzip streamed: %zu bytes of \\r\\n lines in stored blocks, pieces cut at \\r|\\n and "
+           "inside a line: %zu vertices, the plain file's\n", at, a ? a->nvertices : 0);
+    qr_scene_free(a);
+    qr_scene_free(b);
+    free(g);
+    free(text);
+    /* The conference room streamed, and from its text inflated whole. */
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "gzip -dc scenes/conference.obj.gz > %s/conf.obj && cp "
+             "scenes/conference.mtl %s/", tmpdir, tmpdir);
+    if (!quick && system(cmd) == 0) {
+        a = b = NULL;
+        rc1 = qr_scene_load(&a, "scenes/conference.obj.gz", &err);
+        rc2 = qr_scene_load(&b, in_tmp("conf.obj"), &err);
+        CHECK(rc1 == QR_OK && rc2 == QR_OK && same_scene(a, b), "the conference room "
+              "streamed is not the inflated one: %d %d", rc1, rc2);
+        qr_scene_free(a);
+        qr_scene_free(b);
+    }
+    /* A line of 70 MB from 440 KB: stopped at the line limit, in memory
+       well under the inflated size (the whole was 1.03 GB resident when
+       inflated first, for a 4 GB one). */
+    size_t blen;
+    unsigned char *bomb = line_bomb(quick ? 262000 : 272000, 1, &blen);
+    write_bytes("line.obj.gz", bomb, blen);
+    free(bomb);
+    char errs[2000];
+    long kb = 0;
+    int st = run_measured(in_tmp("line.obj.gz"), errs, sizeof errs, &kb);
+    CHECK(st == 1 && strstr(errs, ":1: a line longer than 67108864 bytes (the limit)"),
+          "the line bomb: %d '%s'", st, errs);
+    printf("gzip streamed: a %zu-byte member of one 70 MB line: refused at the line limit, "
+           "%.0f MB resident at most\n", blen, kb / 1024.0);
+    CHECK(kb > 0 && kb < 200 * 1024, "the line bomb took %ld KB", kb);
+}
+
 /* The third hostile round (issue 26): a partial is not a state; states,
    partials and tables from /dev/zero or a FIFO without a writer refused at
    once, never waited on; partials that pass their checksum but say what no
@@ -6360,6 +6615,7 @@ int main(void)
         {"error_bars", test_error_bars},
         {"student_t", test_student_t},
         {"gzip_magic", test_gzip_magic},
+        {"gzip_stream", test_gzip_stream},
         {"final_pass", test_final_pass},
         {"outside_light", test_outside_light},
         {"outside_closed", test_outside_closed},
