@@ -19,12 +19,12 @@ FUZZ_SECONDS ?= 60
 FUZZ_FLAGS    = -g -O1 -fsanitize=fuzzer,address,undefined -I.
 FUZZERS       = tests/fuzz/fuzz_obj tests/fuzz/fuzz_mtl tests/fuzz/fuzz_image \
                 tests/fuzz/fuzz_cli tests/fuzz/fuzz_gzip tests/fuzz/fuzz_png \
-                tests/fuzz/fuzz_partial
+                tests/fuzz/fuzz_partial tests/fuzz/fuzz_jpeg
 REPLAYS       = tests/fuzz/replay_obj tests/fuzz/replay_mtl tests/fuzz/replay_image \
                 tests/fuzz/replay_cli tests/fuzz/replay_gzip tests/fuzz/replay_png \
-                tests/fuzz/replay_partial
+                tests/fuzz/replay_partial tests/fuzz/replay_jpeg
 
-LIB_SRC  = util.c decimal.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
+LIB_SRC  = util.c decimal.c inflate.c png.c jpeg.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c \
            camera.c \
            mesh.c outside.c walk.c qmcrad.c table.c compare.c particles.c partial.c trace.c
 LIB_HDR  = qmcrad.h qr_internal.h
@@ -107,6 +107,7 @@ test:
 	./tests/fuzz/replay_gzip tests/corpus/gzip
 	./tests/fuzz/replay_png tests/corpus/png
 	./tests/fuzz/replay_partial tests/corpus/partial
+	./tests/fuzz/replay_jpeg tests/corpus/jpeg
 	@if command -v npm >/dev/null 2>&1 && [ ! -d build/node_modules/gltf-validator ]; then \
 	    timeout 120 $(MAKE) -s validator >/dev/null 2>&1 || \
 	    echo "no gltf-validator from npm: the glTF files get structural checks only"; fi
@@ -228,7 +229,7 @@ tests/fuzz/replay_%: tests/fuzz/fuzz_%.c tests/fuzz/replay.c tests/fuzz/solve.h 
 
 fuzz: $(FUZZERS)
 	@mkdir -p tests/fuzz/work
-	for f in obj mtl image cli gzip png partial; do \
+	for f in obj mtl image cli gzip png partial jpeg; do \
 	    mkdir -p tests/fuzz/work/$$f && \
 	    ./tests/fuzz/fuzz_$$f -max_total_time=$(FUZZ_SECONDS) -timeout=10 \
 	        -rss_limit_mb=2048 -artifact_prefix=tests/fuzz/work/$$f- \

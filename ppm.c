@@ -1,7 +1,7 @@
 /* ppm.c - image files: binary PPM (P6, 8-bit sRGB, for looking at) and PFM
    (linear 32-bit floats, for measuring), written and read; and the whole
    PNM family read for textures (qrP_pnm_parse: P2, P3, P5, P6 of 1 to 16
-   bits, Pf and PF).
+   bits, Pf and PF), and TGA (qrP_tga_parse, at the end).
 
    PPM: "P6\n<w> <h>\n255\n", then rows top-down, 3 bytes a pixel, the
    radiance times 2^stops through the sRGB transfer curve. PFM: "PF\n<w>
@@ -269,4 +269,89 @@ int qr_image_load(qr_Image **out, const char *path, qr_Error *err)
     int rc = qr_image_parse(out, path, (const unsigned char *)data, len, err);
     QR_FREE(data);
     return rc;
+}
+
+/* ---- TGA ------------------------------------------------------------------- */
+
+/* Truevision TGA (the 1989 specification, version 2.0): true-colour (8-bit
+   BGR or BGRA samples, 24 or 32 bits a pixel) and greyscale (8 bits),
+   uncompressed (types 2, 3) or run-length encoded (10, 11), rows from the
+   bottom (the default) or from the top (descriptor bit 5), and right to
+   left where bit 4 says so. A TGA has no magic number: a header that is
+   none of these is not taken for one. Colour-mapped and 15- or 16-bit
+   images are refused with their reason. */
+int qrP_tga_parse(const unsigned char *d, size_t len, qrP_Tga *img, const char **why)
+{
+    memset(img, 0, sizeof *img);
+    if (len < 18) return (*why = "not a TGA: shorter than its header"), QR_EINPUT;
+    int idlen = d[0], cmtype = d[1], type = d[2], bits = d[16], desc = d[17];
+    size_t cmlen = (size_t)(d[5] | d[6] << 8), cmbits = d[7];
+    int w = d[12] | d[13] << 8, h = d[14] | d[15] << 8;
+    int grey = type == 3 || type == 11, rle = type >= 9;
+    if (cmtype > 1 || (type != 1 && type != 2 && type != 3 && type != 9 && type != 10 && type != 11))
+        return (*why = "not a TGA (its header's image type is none of TGA's)"), QR_EINPUT;
+    if (type == 1 || type == 9)
+        return (*why = "a colour-mapped TGA, not read"), QR_EINPUT;
+    if (grey ? bits != 8 : bits != 24 && bits != 32)
+        return (*why = grey ? "a greyscale TGA of other than 8 bits, not read"
+                            : "a true-colour TGA of other than 24 or 32 bits (15 or 16), not read"),
+               QR_EINPUT;
+    if (w == 0 || h == 0) return (*why = "a TGA of no pixels"), QR_EINPUT;
+    if (w > QR_MAX_IMAGE || h > QR_MAX_IMAGE || (uint64_t)w * (uint64_t)h > QR_MAX_TEXELS)
+        return (*why = "the image is larger than qmcrad reads (QR_MAX_IMAGE per side, "
+                       "QR_MAX_TEXELS in all)"), QR_EINPUT;
+    size_t at = 18 + (size_t)idlen + (cmtype ? cmlen * ((cmbits + 7) / 8) : 0);
+    if (at > len) return (*why = "a TGA cut short"), QR_EINPUT;
+    int in = bits / 8, ch = grey ? 1 : 3;
+    size_t n = (size_t)w * (size_t)h;
+    unsigned char *px = QR_MALLOC(n * (size_t)in + 1);
+    img->v = QR_MALLOC(n * (size_t)ch + 1);
+    if (!px || !img->v) {
+        QR_FREE(px);
+        qrP_tga_free(img);
+        return (*why = "out of memory"), QR_ENOMEM;
+    }
+    /* The pixels in file order, RLE packets expanded: a header byte, 128
+       + count - 1 for one pixel repeated, count - 1 for count pixels. */
+    size_t got = 0, size = n * (size_t)in;
+    while (got < size) {
+        size_t count = size - got, run = 0;
+        if (rle) {
+            if (at >= len) break;
+            run = d[at] & 128;
+            count = ((size_t)(d[at++] & 127) + 1) * (size_t)in;
+            if (count > size - got) count = size - got;  /* a packet past the image: cut */
+        }
+        size_t take = run ? (size_t)in : count;
+        if (len - at < take) break;
+        for (size_t k = 0; k < count; k++) px[got + k] = d[at + (run ? k % (size_t)in : k)];
+        at += take;
+        got += count;
+    }
+    if (got < size) {
+        QR_FREE(px);
+        qrP_tga_free(img);
+        return (*why = "a TGA cut short"), QR_EINPUT;
+    }
+    /* Rows top-down, left to right, BGR as RGB; alpha dropped. */
+    int top = desc & 32, right = desc & 16;
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            size_t fy = top ? (size_t)y : (size_t)(h - 1 - y), fx = right ? (size_t)(w - 1 - x) : (size_t)x;
+            const unsigned char *s = px + (fy * (size_t)w + fx) * (size_t)in;
+            unsigned char *o = img->v + ((size_t)y * (size_t)w + (size_t)x) * (size_t)ch;
+            if (grey) o[0] = s[0];
+            else o[0] = s[2], o[1] = s[1], o[2] = s[0];
+        }
+    QR_FREE(px);
+    img->width = w;
+    img->height = h;
+    img->channels = ch;
+    return QR_OK;
+}
+
+void qrP_tga_free(qrP_Tga *img)
+{
+    QR_FREE(img->v);
+    memset(img, 0, sizeof *img);
 }

@@ -4,9 +4,10 @@
    Conventions. Public names are qr_ (functions qr_noun_verb, types
    qr_Noun, macros QR_). A name shared between the library's files carries
    its module's letter after the prefix, as Lua's luaH_ marks lua_'s
-   internals: qrU_ util.c, qrZ_ inflate.c, qrN_ png.c, qrH_ halton.c, qrB_
-   bvh.c, qrE_ elements.c, qrP_ ppm.c, qrT_ texture.c, qrS_ scene.c, qrO_
-   outside.c, qrR_ raster.c, qrW_ walk.c (macros QRH_, QRB_, QRT_, QRO_).
+   internals: qrU_ util.c, qrZ_ inflate.c, qrN_ png.c, qrJ_ jpeg.c, qrH_
+   halton.c, qrB_ bvh.c, qrE_ elements.c, qrP_ ppm.c, qrT_ texture.c, qrS_
+   scene.c, qrO_ outside.c, qrR_ raster.c, qrW_ walk.c (macros QRH_, QRB_,
+   QRT_, QRO_).
    A name used in one file only is static and has no prefix.
 
    Citations. "ALGORITHM.md section N" is a section of docs/ALGORITHM.md,
@@ -30,7 +31,7 @@
                                from outside the scene (the sky, the sun)
        texture.c               textures: decoded, their pyramids, lookups
        elements.c  ppm.c       the element grid of a subdivided triangle;
-       png.c                   image files; PNG images decoded
+       png.c  jpeg.c           image files; PNG and JPEG images decoded
        halton.c  bvh.c         the sequences; the ray caster
        util.c  inflate.c       errors, normals, files, memory, the C locale;
                                gzip and zlib data inflated
@@ -479,6 +480,21 @@ int qrN_decode(const unsigned char *data, size_t len, qrN_Png *img,
                const char **why);
 void qrN_free(qrN_Png *img);
 
+/* ---- jpeg.c: JPEG images ------------------------------------------------- */
+
+/* A JPEG's pixels: channels (1 grey, 3 RGB) 8-bit samples a pixel, rows
+   top-down, as libjpeg's djpeg writes them. */
+typedef struct qrJ_Image {
+    int width, height, channels;
+    unsigned char *v;
+} qrJ_Image;
+/* Decodes the JPEG file data[0 .. len) (jpeg.c's top comment says which):
+   QR_OK and *img; or QR_EINPUT (not a JPEG, a kind not read, corrupt, cut
+   short, too large) or QR_ENOMEM, with the reason in *why and *img empty.
+   qrJ_free releases it (and takes an empty one). */
+int qrJ_decode(const unsigned char *data, size_t len, qrJ_Image *img, const char **why);
+void qrJ_free(qrJ_Image *img);
+
 /* ---- ppm.c: image files ---------------------------------------------------- */
 
 /* The 8-bit sRGB code of a linear value (IEC 61966-2-1), clamped. */
@@ -499,6 +515,16 @@ typedef struct qrP_Pnm {
 int qrP_pnm_parse(const unsigned char *data, size_t len, qrP_Pnm *img,
                   const char **why);
 void qrP_pnm_free(qrP_Pnm *img);
+/* A TGA file's pixels (ppm.c says which): channels 8-bit samples a pixel
+   (1 grey, 3 RGB), rows top-down. QR_OK; or QR_EINPUT (not a TGA, a kind
+   not read, cut short, too large) or QR_ENOMEM, with the reason in *why.
+   qrP_tga_free releases it. */
+typedef struct qrP_Tga {
+    int width, height, channels;
+    unsigned char *v;
+} qrP_Tga;
+int qrP_tga_parse(const unsigned char *data, size_t len, qrP_Tga *img, const char **why);
+void qrP_tga_free(qrP_Tga *img);
 
 /* ---- elements.c: a triangle cut into elements ------------------------------- */
 

@@ -1,7 +1,7 @@
 /* texture.c - textures: an image file decoded to linear RGB (PNG by png.c,
-   PNM and PFM by ppm.c), its mip pyramid, and the lookups of the walk, the
-   element means and the rasterizer ([Kel96] section 5: rho(x) = rho_k
-   T_k(x), Le(x) = Le_k T_k(x)).
+   JPEG by jpeg.c, TGA, PNM and PFM by ppm.c), its mip pyramid, and the
+   lookups of the walk, the element means and the rasterizer ([Kel96]
+   section 5: rho(x) = rho_k T_k(x), Le(x) = Le_k T_k(x)).
 
    Values. An image of at most 8 bits a sample (PNG of 1 to 8 bits, palette
    PNG, PNM of maxval <= 255) holds sRGB codes: decoded to linear with the
@@ -104,6 +104,18 @@ static int from_samples(qr_Texture *t, int w, int h, int channels,
     return build_pyramid(t);
 }
 
+/* Level 0 from 8-bit sRGB codes, channels a pixel. */
+static int from_codes8(qr_Texture *t, int w, int h, int channels, const unsigned char *v)
+{
+    size_t n = (size_t)w * (size_t)h * (size_t)channels;
+    uint16_t *codes = QR_MALLOC(n * sizeof *codes + 1);
+    if (!codes) return QR_ENOMEM;
+    for (size_t k = 0; k < n; k++) codes[k] = v[k];
+    int rc = from_samples(t, w, h, channels, NULL, codes, 255, 1);
+    QR_FREE(codes);
+    return rc;
+}
+
 int qrT_decode(qr_Texture *t, const unsigned char *data, size_t len,
                const char **why)
 {
@@ -135,9 +147,20 @@ int qrT_decode(qr_Texture *t, const unsigned char *data, size_t len,
             : QR_ENOMEM;
         QR_FREE(codes);
         qrP_pnm_free(&pnm);
+    } else if (len >= 3 && data[0] == 0xFF && data[1] == 0xD8 && data[2] == 0xFF) {
+        qrJ_Image jpg;
+        rc = qrJ_decode(data, len, &jpg, why);
+        if (rc != QR_OK) return rc;
+        rc = from_codes8(t, jpg.width, jpg.height, jpg.channels, jpg.v);
+        qrJ_free(&jpg);
     } else {
-        *why = "not an image qmcrad reads (PNG, PNM, PFM)";
-        return QR_EINPUT;
+        qrP_Tga tga;  /* no magic: last, and a header that is none is no TGA */
+        rc = qrP_tga_parse(data, len, &tga, why);
+        if (rc != QR_OK && !strncmp(*why, "not a TGA", 9))
+            *why = "not an image qmcrad reads (PNG, JPEG, TGA, PNM, PFM)";
+        if (rc != QR_OK) return rc;
+        rc = from_codes8(t, tga.width, tga.height, tga.channels, tga.v);
+        qrP_tga_free(&tga);
     }
     if (rc == QR_ENOMEM) *why = "out of memory";
     if (rc != QR_OK) qrT_free(t);

@@ -11,7 +11,7 @@ set -u
 cd "$(dirname "$0")/.."
 want=$(cat tests/cornell-1e5.sha256)
 want_default=$(cat tests/cornell-1e5-default.sha256)
-src="main.c util.c decimal.c inflate.c png.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c camera.c mesh.c outside.c walk.c qmcrad.c table.c compare.c particles.c partial.c trace.c"
+src="main.c util.c decimal.c inflate.c png.c jpeg.c halton.c bvh.c elements.c ppm.c texture.c scene.c obj.c raster.c camera.c mesh.c outside.c walk.c qmcrad.c table.c compare.c particles.c partial.c trace.c"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 bad=0 ran=0
