@@ -17,7 +17,8 @@
    outside, only its walls' backs), the views from near each wall across
    the room, along the four horizontal axes, are scored instead, the
    longer axis first. y is up but for the views
-   along y, whose up is -z or +z. */
+   along y, whose up is -z or +z. A scene lit by a sky
+   (qr_camera_scene_lit) is not looked at from below it. */
 #include <math.h>
 #include <string.h>
 
@@ -86,6 +87,12 @@ static int fronts_seen(const qrB_Bvh *bvh, const qr_Scene *s, const qr_Camera *c
 
 qr_Camera qr_camera_scene(const qr_Scene *s, int width, int height, double fov)
 {
+    return qr_camera_scene_lit(s, width, height, fov, NULL);
+}
+
+qr_Camera qr_camera_scene_lit(const qr_Scene *s, int width, int height, double fov,
+                              const double *sky_up)
+{
     double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
     for (size_t t = 0; t < s->ntriangles; t++)
         for (int k = 0; k < 3; k++)
@@ -113,6 +120,8 @@ qr_Camera qr_camera_scene(const qr_Scene *s, int width, int height, double fov)
         const double zup[3] = {0, 0, dirs[v][1] < 0 ? 1 : -1};
         const double *up = dirs[v][1] == 1 || dirs[v][1] == -1 ? zup : ydir;
         qr_Camera c = outside_view(lo, hi, dirs[v], up, width, height, fov);
+        if (sky_up && qrU_dot3(dirs[v], sky_up) > 0.1 * sqrt(qrU_dot3(sky_up, sky_up)))
+            continue;  /* from below: undersides, which the sky does not light */
         int seen = fronts_seen(&bvh, s, &c);
         if (seen > most) {
             most = seen;

@@ -4671,6 +4671,26 @@ static float *traced(const qr_Scene *s, const qr_Solution *sol, const double eye
     return px;
 }
 
+/* The view traced() renders, m x m: 1, or 0 if it is degenerate. */
+static int traced_view(const double eye[3], const double at[3], int m, qrR_View *v)
+{
+    qr_Camera c;
+    memset(&c, 0, sizeof c);
+    memcpy(c.eye, eye, sizeof c.eye);
+    memcpy(c.at, at, sizeof c.at);
+    c.up[1] = 1;
+    c.fov = 60;
+    c.width = c.height = m;
+    return qrR_view_init(v, &c, 0) == 0;
+}
+
+/* The direction of pixel (i, j)'s centre ray, as trace.c makes it. */
+static void centre_ray(const qrR_View *v, int m, int i, int j, double d[3])
+{
+    double fx = (i + 0.5 - 0.5 * m) / v->scale, fy = (0.5 * m - j - 0.5) / v->scale;
+    for (int k = 0; k < 3; k++) d[k] = v->f[k] + fx * v->r[k] + fy * v->u[k];
+}
+
 /* The form factor from a point at height h above a corner of a parallel
    a x b rectangle to it (the classic closed form). */
 static double point_rectangle(double a, double b, double h)
@@ -4765,21 +4785,15 @@ static void final_pass_mirror(void)
     const double eye[3] = {0.75, 0.5, 0.6}, at[3] = {1, 0.5, 0.8};
     int m = quick ? 8 : 16;
     float *px = sol ? traced(s, sol, eye, at, m, m, 1, 1024, 4096, 0, NULL) : NULL;
-    qr_RenderOptions ro = qr_render_options_default();
     qrR_View v;
-    memcpy(ro.camera.eye, eye, sizeof eye);
-    memcpy(ro.camera.at, at, sizeof at);
-    ro.camera.up[1] = 1;
-    ro.camera.fov = 60;
-    ro.camera.width = ro.camera.height = m;
-    int ok = px && qrR_view_init(&v, &ro.camera, 0) == 0, count = 0;
+    int ok = px && traced_view(eye, at, m, &v), count = 0;
     double sum = 0, worst = 0;
     for (int j = 0; ok && j < m; j++)
         for (int i = 0; i < m; i++) {
             /* The pixel's centre ray, as trace.c makes it; to M (x = 1),
                mirrored, to R (z = 1). */
-            double fx = (i + 0.5 - 0.5 * m) / v.scale, fy = (0.5 * m - j - 0.5) / v.scale, d[3];
-            for (int k = 0; k < 3; k++) d[k] = v.f[k] + fx * v.r[k] + fy * v.u[k];
+            double d[3];
+            centre_ray(&v, m, i, j, d);
             if (!(d[0] > 0)) continue;
             double t = (1 - eye[0]) / d[0], q[3];
             for (int k = 0; k < 3; k++) q[k] = eye[k] + t * d[k];
@@ -5617,6 +5631,21 @@ static void test_outside_closed(void)
     two = solved(s, &opt, "closed box, 2 threads");
     CHECK(same_rows(one, two), "closed box: 1 and 2 threads differ");
     qr_solution_free(two);
+    /* Replicas: the same means and standard errors on 1 and 2 threads. */
+    opt.replicas = 4;
+    opt.paths = 40000;
+    qr_Solution *r1 = solved(s, &opt, "replicas, 2 threads");
+    opt.threads = 1;
+    qr_Solution *r2 = solved(s, &opt, "replicas, 1 thread");
+    int same_se = r1 && r2 && r1->nelements == r2->nelements;
+    for (size_t e = 0; same_se && e < r1->nelements; e++)
+        same_se = !memcmp(r1->elements[e].se_L, r2->elements[e].se_L, sizeof r1->elements[e].se_L);
+    CHECK(same_rows(r1, r2) && same_se, "closed box: replicas differ between 1 and 2 threads");
+    qr_solution_free(r1);
+    qr_solution_free(r2);
+    opt.replicas = 0;
+    opt.paths = 200000;
+    opt.threads = 2;
     /* Shards 0 .. 70000 and 70000 .. N, merged. */
     const char *parts[2] = {in_tmp("o1.p"), NULL};
     char second[400];
@@ -5712,19 +5741,13 @@ static void final_pass_outside(void)
         }
         qr_Solution *sol = solved(s, &opt, "final pass outside");
         float *px = sol ? traced(s, sol, eye, at, m, m, 1, 4, sun ? 4 : 1024, 0, &opt) : NULL;
-        qr_RenderOptions ro = qr_render_options_default();
         qrR_View v;
-        memcpy(ro.camera.eye, eye, sizeof eye);
-        memcpy(ro.camera.at, at, sizeof at);
-        ro.camera.up[1] = 1;
-        ro.camera.fov = 60;
-        ro.camera.width = ro.camera.height = m;
-        int ok = px && qrR_view_init(&v, &ro.camera, 0) == 0, count = 0;
+        int ok = px && traced_view(eye, at, m, &v), count = 0;
         double sum = 0, worst = 0;
         for (int j = 0; ok && j < m; j++)
             for (int i = 0; i < m; i++) {
-                double fx = (i + 0.5 - 0.5 * m) / v.scale, fy = (0.5 * m - j - 0.5) / v.scale, d[3];
-                for (int k = 0; k < 3; k++) d[k] = v.f[k] + fx * v.r[k] + fy * v.u[k];
+                double d[3];
+                centre_ray(&v, m, i, j, d);
                 if (!(d[1] < 0)) continue;
                 double t = -eye[1] / d[1], x = eye[0] + t * d[0], z = eye[2] + t * d[2];
                 if (x < 0.02 || x > 0.98 || z < 0.02 || z > 0.98) continue;
@@ -5746,7 +5769,12 @@ static void final_pass_outside(void)
               count, count ? sum / count : 0, worst);
         free(px);
         if (sun && sol) {
-            qr_RenderOptions bare = ro;
+            qr_RenderOptions bare = qr_render_options_default();
+            memcpy(bare.camera.eye, eye, sizeof eye);
+            memcpy(bare.camera.at, at, sizeof at);
+            bare.camera.up[1] = 1;
+            bare.camera.fov = 60;
+            bare.camera.width = bare.camera.height = m;
             qr_Image *img = NULL;
             qr_Error err;
             int rc = qr_render_trace(&img, sol, s, &bare, &err);
@@ -6438,11 +6466,29 @@ static void test_jpeg(void)
     qr_Scene *s = system(cmd) == 0
         ? parse_textured(quad, "newmtl a\nmap_Kd pil-420.jpg\nnewmtl b\nmap_Kd pil-420.pnm\n",
                          &rc, &err) : NULL;
+    /* A JPEG of a kind not read: one warning naming it and why, plain Kd. */
+    snprintf(cmd, sizeof cmd, "cp tests/jpeg/arith.jpg %s/", tmpdir);
+    qr_Scene *ar = system(cmd) == 0
+        ? parse_textured(quad, "newmtl a\nKd 0.4 0.4 0.4\nmap_Kd arith.jpg\nnewmtl b\nKd 1 1 1\n",
+                         &rc, &err) : NULL;
+    CHECK(ar && !ar->materials[0].kd_map.texture && ar->warnings &&
+          strstr(ar->warnings, "texture 'arith.jpg': an arithmetic-coded JPEG, not read; the "
+                 "plain Kd is used"), "an arithmetic JPEG as a texture: %s",
+          ar && ar->warnings ? ar->warnings : "no warning");
+    qr_scene_free(ar);
     qr_Scene *atrium = NULL;
     rc = qr_scene_load(&atrium, "scenes/atrium.obj", &err);
     CHECK(rc == QR_OK && atrium->ntextures == 1 && atrium->textures[0].width == 256 &&
           !atrium->warnings, "scenes/atrium.obj and its JPEG: %d %s", rc,
           rc ? err.message : atrium->warnings ? atrium->warnings : "");
+    /* Its default view: from below under the plain rule (its slab's
+       underside fills that view), never from below under a sky. */
+    static const double up[3] = {0, 1, 0};
+    qr_Camera plain = atrium ? qr_camera_scene(atrium, 512, 512, 40) : (qr_Camera){0};
+    qr_Camera lit = atrium ? qr_camera_scene_lit(atrium, 512, 512, 40, up) : (qr_Camera){0};
+    CHECK(atrium && plain.eye[1] < plain.at[1] && lit.eye[1] >= lit.at[1],
+          "the atrium's default view under the sky: eye %g,%g,%g at %g,%g,%g", lit.eye[0],
+          lit.eye[1], lit.eye[2], lit.at[0], lit.at[1], lit.at[2]);
     qr_scene_free(atrium);
     CHECK(s && s->ntextures == 2 && s->textures[0].width == 53 &&
           !memcmp(s->textures[0].level[0], s->textures[1].level[0], 53 * 37 * 3 * sizeof(float)),

@@ -21,7 +21,7 @@ md="$out/gallery.md.tmp"
     echo "through openings that few of 16 gather rays find."
     echo
 } > "$md"
-atrium="-n 1.6e7 --sky 0.5,0.6,0.8 --sun 1,1.1,0.35 --sun-irradiance 9,8.5,7.5 --eye 0.8,1.7,0.8 --at 9,1,7"
+atrium="-n 1.6e7 --max-edge 0.5 --sky 0.5,0.6,0.8 --sun 1,1.1,0.35 --sun-irradiance 9,8.5,7.5 --eye 0.8,1.7,0.8 --at 9,1,7"
 for entry in cornell box-plus-z box-minus-z box-spheres cornell-specular cornell-checker \
              conference-lit "atrium|$atrium|--gather 128 --shadow 4"; do
     s=${entry%%|*}
