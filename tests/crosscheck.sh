@@ -6,7 +6,9 @@
 # 10^5 paths of the paper's method (plain Halton, the paper's walk) and of
 # the defaults; the SHA-256 of
 # each table without the _seconds and threads lines must be
-# tests/cornell-1e5.sha256's and tests/cornell-1e5-default.sha256's.
+# tests/cornell-1e5.sha256's and tests/cornell-1e5-default.sha256's. The
+# random sequence, the textured Cornell box and the atrium under the sky
+# and a disk sun must give the first build's bytes.
 set -u
 cd "$(dirname "$0")/.."
 want=$(cat tests/cornell-1e5.sha256)
@@ -29,12 +31,17 @@ check() {  # name, then the command that runs the build's qmcrad
     got_tex=$("$@" -q -n 1e5 --elements - scenes/cornell-checker.obj 2>/dev/null |
           grep -v '_seconds\|^# threads' | sha256sum | cut -d' ' -f1)
     [ -n "${want_tex:-}" ] || want_tex=$got_tex
+    # the sky and a disk sun (libm's sin and tan in its disk) over a JPEG floor
+    got_out=$("$@" -q -n 1e5 --sky 0.5,0.6,0.8 --sun 1,1.1,0.35 --sun-radius 2 --elements - \
+          scenes/atrium.obj 2>/dev/null | grep -v '_seconds\|^# threads' | sha256sum | cut -d' ' -f1)
+    [ -n "${want_out:-}" ] || want_out=$got_out
     ran=$((ran + 1))
     if [ "$got" = "$want" ] && [ "$got_default" = "$want_default" ] &&
-       [ "$got_random" = "$want_random" ] && [ "$got_tex" = "$want_tex" ]; then
+       [ "$got_random" = "$want_random" ] && [ "$got_tex" = "$want_tex" ] &&
+       [ "$got_out" = "$want_out" ]; then
         echo "same   $name"
     else
-        echo "DIFFER $name: $got $got_default $got_random $got_tex"; bad=$((bad + 1))
+        echo "DIFFER $name: $got $got_default $got_random $got_tex $got_out"; bad=$((bad + 1))
     fi
 }
 for cc in gcc clang; do
