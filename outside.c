@@ -37,11 +37,15 @@ static int zero3(const double v[3])
     return v[0] == 0 && v[1] == 0 && v[2] == 0;
 }
 
+/* v made unit, through v / max |v_k| first, so that 1e-300 and 1e300 are
+   directions as well as 1: 0, or -1 for 0 or not finite. */
 static int unit3(const double v[3], double out[3])
 {
-    double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    if (!(n > 0) || !isfinite(n)) return -1;
-    for (int k = 0; k < 3; k++) out[k] = v[k] / n;
+    double m = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2])));
+    if (!(m > 0) || !isfinite(m)) return -1;
+    double w[3] = {v[0] / m, v[1] / m, v[2] / m};
+    double n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    for (int k = 0; k < 3; k++) out[k] = w[k] / n;
     return 0;
 }
 

@@ -293,8 +293,9 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
                          QR_MIN_EXTENT);
     if (!isfinite(ldexp(PI * brightest, w->ke_exp)))
         return qrU_error(err, QR_EINPUT, "%s: the emitted power (pi A Ke "
-                         "summed) is beyond a double's range: Ke too large "
-                         "for the scene's size", s->name);
+                         "summed, and the sky's and the sun's) is beyond a "
+                         "double's range: Ke (or --sky, --sun-irradiance) too "
+                         "large for the scene's size", s->name);
     if (nt == 0 || ndegenerate == nt)
         return qrU_error(err, QR_EINPUT, nt ? "%s: all %zu triangles have zero "
                          "area" : "%s: the scene has no triangles", s->name, nt);

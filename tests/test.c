@@ -5706,6 +5706,10 @@ static void test_outside_closed(void)
     expect_in_tmp("-q -n 100 --sky 1,-1,1 lid.obj", 2, "--sky: '1,-1,1' is not three numbers",
                   "--sky negative");
     expect_in_tmp("-q -n 100 --sun 0,0,0 lid.obj", 2, "is not a direction", "--sun 0");
+    expect_in_tmp("-q -n 1000 --sun 1e-300,1e-300,0 --elements lid.el lid.obj", 0, "",
+                  "a direction of length 1e-300");
+    expect_in_tmp("-q -n 100 --sky 1e308,1e308,1e308 lid.obj", 1, "the sky's and the sun's) "
+                  "is beyond a double's range", "a sky of 1e308");
     expect_in_tmp("-q -n 100 --sun-irradiance 1,1,1 lid.obj", 2, "--sun-irradiance needs --sun",
                   "--sun-irradiance alone");
     expect_in_tmp("-q -n 100 --sun 0,1,0 --sun-radius 46 lid.obj", 2, "0 .. 45 degrees",
