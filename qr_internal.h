@@ -237,6 +237,10 @@ int qrU_cpus(void);
    result is the same for any nthreads. */
 void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
                   void *ud);
+/* fn(ud, i) for every i < n, for costly independent items (a triangle's
+   texture means): item i on part i mod nthreads, so that a run of costly
+   items is shared out, and for any n. The same results for any nthreads. */
+void qrU_parallel_each(int nthreads, size_t n, void (*fn)(void *ud, size_t i), void *ud);
 
 /* The calling thread's numbers in the "C" locale until the matching
    qrU_locale_end, whatever the host set with setlocale: a decimal point,

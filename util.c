@@ -269,15 +269,20 @@ int qrU_cpus(void)
 
 #define PARALLEL_MIN 16384  /* iterations below which a loop stays on one thread */
 
-void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
-                  void *ud)
+enum { MAX_PARTS = 64 };
+
+static int parts_of(int nthreads)
 {
-    enum { MAX_PARTS = 64 };
+    return nthreads < 1 ? 1 : nthreads > MAX_PARTS ? MAX_PARTS : nthreads;
+}
+
+/* fn over [0, n) in parts consecutive parts, each on a thread of its own. */
+static void run_parts(int parts, size_t n, void (*fn)(void *ud, size_t a, size_t b), void *ud)
+{
     Part part[MAX_PARTS];
     pthread_t tid[MAX_PARTS];
     int started[MAX_PARTS] = {0};
-    int k, parts = nthreads < 1 ? 1 : nthreads > MAX_PARTS ? MAX_PARTS : nthreads;
-    if (n < PARALLEL_MIN) parts = 1;  /* a thread costs more than it saves */
+    int k;
     size_t q = n / (size_t)parts, r = n % (size_t)parts;  /* r k < 64^2 */
     for (k = 0; k < parts; k++)
         part[k] = (Part){fn, ud, q * (size_t)k + r * (size_t)k / (size_t)parts, 0};
@@ -288,6 +293,35 @@ void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t 
     for (k = 1; k < parts; k++)
         if (started[k]) pthread_join(tid[k], NULL);
         else run_part(&part[k]);
+}
+
+void qrU_parallel(int nthreads, size_t n, void (*fn)(void *ud, size_t a, size_t b),
+                  void *ud)
+{
+    /* Below PARALLEL_MIN a thread costs more than it saves. */
+    run_parts(n < PARALLEL_MIN ? 1 : parts_of(nthreads), n, fn, ud);
+}
+
+/* qrU_parallel_each's parts: part k does items k, k + parts, ... */
+typedef struct Each {
+    void (*fn)(void *ud, size_t i);
+    void *ud;
+    size_t n, parts;
+} Each;
+
+static void each_part(void *ud, size_t a, size_t b)
+{
+    const Each *e = ud;
+    for (size_t k = a; k < b; k++)
+        for (size_t i = k; i < e->n; i += e->parts) e->fn(e->ud, i);
+}
+
+void qrU_parallel_each(int nthreads, size_t n, void (*fn)(void *ud, size_t i), void *ud)
+{
+    int parts = n < 2 ? 1 : parts_of(nthreads);
+    if ((size_t)parts > n) parts = (int)n;
+    Each e = {fn, ud, n, (size_t)parts};
+    run_parts(parts, (size_t)parts, each_part, &e);
 }
 
 /* The block from QR_MALLOC, rounded up to the alignment; the byte before

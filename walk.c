@@ -246,6 +246,26 @@ static void walk_outside(qrW_Walk *w, const double lo[3], const double hi[3],
     }
 }
 
+/* The threads of the set-up's costly loops: the solve's. */
+static int walk_threads(const qrW_Walk *w)
+{
+    return w->opt->threads > 0 ? w->opt->threads : qrU_cpus();
+}
+
+/* Every triangle's mean Kd and Le (tri_mean), into v[t][0], v[t][1]: one
+   triangle's own, so on any threads the same numbers. */
+typedef struct Means {
+    const qrW_Walk *w;
+    double (*v)[2][3];
+} Means;
+
+static void tri_means(void *ud, size_t t)
+{
+    Means *m = ud;
+    tri_mean(m->w, t, 0, m->v[t][0]);
+    tri_mean(m->w, t, 1, m->v[t][1]);
+}
+
 /* Areas and normals; rho_bar = sum |A_k| s(rho_k) / sum |A_k|, area-
    weighted, rho_k a textured triangle's mean reflectance, and the
    survival rates (walk_survival); the emitters, with the cumulative sum
@@ -258,10 +278,21 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
     double total = 0, reflect = 0, brightest = 0, lo[3], hi[3];
     for (int k = 0; k < 3; k++) lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
     *emitted = 0;
+    Means means = {w, NULL};
+    if (s->ntextures > 0) {  /* textured means are the work: on threads first */
+        if (!(means.v = QR_MALLOC((nt + 1) * sizeof *means.v)))
+            return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
+        qrU_parallel_each(walk_threads(w), nt, tri_means, &means);
+    }
     for (size_t i = 0; i < nt; i++) {
         double ke[3], kd[3], le[3];
-        tri_mean(w, i, 0, kd);
-        tri_mean(w, i, 1, le);
+        if (means.v) {
+            memcpy(kd, means.v[i][0], sizeof kd);
+            memcpy(le, means.v[i][1], sizeof le);
+        } else {
+            tri_mean(w, i, 0, kd);
+            tri_mean(w, i, 1, le);
+        }
         const qrW_Spec *sp = w->spec ? &w->spec[s->triangles[i].material] : NULL;
         if (sp && sp->kind)  /* the diffuse branch's rho' = rho / (1 - ps) */
             for (int c = 0; c < 3; c++) kd[c] = sp->ps < 1 ? kd[c] / (1 - sp->ps) : 0;
@@ -283,6 +314,7 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
             w->cdf[w->nemit++] = *emitted;
         }
     }
+    QR_FREE(means.v);
     w->nfaces = w->nemit;
     walk_outside(w, lo, hi, emitted, &brightest);
     double extent = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
@@ -343,6 +375,20 @@ static int walk_emitters(qrW_Walk *w, double emitted, qr_Error *err)
     return QR_OK;
 }
 
+/* Triangle t's elements' means into el_rho, el_le (their own rows). */
+static void element_means(void *ud, size_t t)
+{
+    qrW_Walk *w = ud;
+    const qr_Scene *s = w->scene;
+    const qr_Material *m = &s->materials[s->triangles[t].material];
+    uint32_t K = w->face[t].ksub;
+    for (size_t e = 0; e < (size_t)K * K; e++) {
+        size_t at = w->face[t].first + e;
+        qrT_element_mean(s, t, &m->kd_map, m->kd, K, e, w->el_rho[at]);
+        qrT_element_mean(s, t, &m->ke_map, m->ke, K, e, w->el_le[at]);
+    }
+}
+
 /* Where a triangle is textured, its elements' mean rho and Le (the table's
    rho and le columns, and (3.4)'s): each the mean over the element's own
    part of the uv triangle (qrT_element_mean). */
@@ -360,15 +406,7 @@ static int walk_element_means(qrW_Walk *w, qr_Error *err)
     w->el_le = QR_MALLOC(w->nelements * sizeof *w->el_le);
     if (!w->el_rho || !w->el_le)
         return qrU_error(err, QR_ENOMEM, "%s: out of memory", s->name);
-    for (size_t t = 0; t < s->ntriangles; t++) {
-        const qr_Material *m = &s->materials[s->triangles[t].material];
-        uint32_t K = w->face[t].ksub;
-        for (size_t e = 0; e < (size_t)K * K; e++) {
-            size_t at = w->face[t].first + e;
-            qrT_element_mean(s, t, &m->kd_map, m->kd, K, e, w->el_rho[at]);
-            qrT_element_mean(s, t, &m->ke_map, m->ke, K, e, w->el_le[at]);
-        }
-    }
+    qrU_parallel_each(walk_threads(w), s->ntriangles, element_means, w);
     return QR_OK;
 }
 
