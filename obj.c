@@ -116,7 +116,7 @@ static void warn(Parser *p, const char *fmt, ...)
 }
 
 /* The first warning of its kind in a file is given; the others are
-   counted, and each_line gives the count when the file ends, so that a
+   counted, and lines_end gives the count when the file ends, so that a
    file of 10^6 unknown statements makes two lines, not 10^6. */
 static void warn_kind(Parser *p, int kind, const char *fmt, ...)
 {
@@ -236,7 +236,7 @@ static void warn_counts(Parser *p)
 }
 
 /* The lines of a text that may arrive in pieces (a buffer whole, or a
-   gzip member as it is inflated, lines_feed), each given to fn NUL-
+   gzip member as it is inflated: lines_feed), each given to fn NUL-
    terminated with its comment cut. A line ends at "\n", "\r\n" or a lone
    "\r"; a UTF-8 byte-order mark at the start is skipped. Memory: the
    longest line, at most QR_MAX_LINE. */
@@ -326,13 +326,36 @@ static int lines_end(Lines *ln)
     return ln->rc;
 }
 
-/* Calls fn on every line of buf (Lines). */
-static int each_line(Parser *p, const char *buf, size_t len,
-                     int (*fn)(Parser *, char *, void *), void *ud)
+/* Where a file's text comes from: a buffer whole (gz 0), or gzip data
+   inflated as it is parsed. */
+typedef struct Text {
+    const char *data;
+    size_t len;
+    int gz;
+} Text;
+
+static int gz_piece(void *ud, const unsigned char *b, size_t n)
 {
-    Lines ln;
-    if (lines_begin(&ln, p, fn, ud) == QR_OK) lines_feed(&ln, buf, len);
-    return lines_end(&ln);
+    return lines_feed(ud, (const char *)b, n);
+}
+
+/* The text into ln's lines; a gzip failure is ln's (and its message). */
+static void feed_text(Lines *ln, const Text *t)
+{
+    if (!t->gz) {
+        lines_feed(ln, t->data, t->len);
+        return;
+    }
+    const char *why;
+    int rc = qrZ_gunzip_to((const unsigned char *)t->data, t->len, QR_MAX_UNZIPPED, gz_piece,
+                           ln, &why);
+    const char *name = ln->p->file;
+    if (rc == QR_ENOMEM) ln->rc = nomem(ln->p);
+    else if (rc == QR_EINPUT && strstr(why, "expands"))
+        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s (%zu bytes)",
+                           name, why, (size_t)QR_MAX_UNZIPPED);
+    else if (rc == QR_EINPUT)
+        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s", name, why);
 }
 
 static void warn_unknown(Parser *p, const char *kw)
@@ -416,6 +439,7 @@ typedef struct Inside {
     const char *root;
     int binary;
     char *used;
+    int raw_gzip;            /* a called OBJ: gzip data as it is, streamed */
 } Inside;
 static int read_inside(void *ud, const char *path, char **data, size_t *len);
 static int warn_used(Parser *p, qr_ReadFn read, void *ud, const char *what,
@@ -696,15 +720,20 @@ static int read_named(Parser *p, const char *dir, const char *name,
     return rc;
 }
 
-/* Parses data as the lines of file path with fn, then goes back to the
-   file and line it was named at. */
+/* Parses data as the lines of file path with fn (gzip data, known by its
+   magic, inflated as it is parsed), then goes back to the file and line it
+   was named at. */
 static int parse_named(Parser *p, const char *path, const char *data,
                        size_t len, int (*fn)(Parser *, char *, void *), void *st)
 {
     const char *file = p->file;
     int line = p->line;
     p->file = path;
-    int rc = each_line(p, data, len, fn, st);
+    Text text = {data, len, len >= 2 && (unsigned char)data[0] == 0x1f &&
+                            (unsigned char)data[1] == 0x8b};
+    Lines ln;
+    if (lines_begin(&ln, p, fn, st) == QR_OK) feed_text(&ln, &text);
+    int rc = lines_end(&ln);
     p->file = file;
     p->line = line;
     return rc;
@@ -904,8 +933,11 @@ static int obj_call(Parser *p, ObjState *st, char **tok, int n)
     char *path, *data;
     size_t len;
     int seen;
+    Inside *in = st->read == read_inside ? st->ud : NULL;
+    if (in) in->raw_gzip = 1;  /* a gzipped OBJ is inflated as it is parsed */
     int rc = read_named(p, st->dir, tok[1], "called file", st->read, st->ud, 0,
                         &path, &data, &len, &seen);
+    if (in) in->raw_gzip = 0;
     if (rc) return rc;
     st->depth++;
     rc = parse_named(p, path, data, len, obj_line, st);
@@ -975,38 +1007,6 @@ static int obj_line(Parser *p, char *line, void *ud)
 }
 
 /* ---- Public ---------------------------------------------------------------- */
-
-/* Where a scene's text comes from: a buffer whole (gz NULL), or gzip data
-   inflated as it is parsed. */
-typedef struct Text {
-    const char *data;
-    size_t len;
-    int gz;
-} Text;
-
-static int gz_piece(void *ud, const unsigned char *b, size_t n)
-{
-    return lines_feed(ud, (const char *)b, n);
-}
-
-/* The text into ln's lines; a gzip failure is ln's (and its message). */
-static void feed_text(Lines *ln, const Text *t)
-{
-    if (!t->gz) {
-        lines_feed(ln, t->data, t->len);
-        return;
-    }
-    const char *why;
-    int rc = qrZ_gunzip_to((const unsigned char *)t->data, t->len, QR_MAX_UNZIPPED, gz_piece,
-                           ln, &why);
-    const char *name = ln->p->file;
-    if (rc == QR_ENOMEM) ln->rc = nomem(ln->p);
-    else if (rc == QR_EINPUT && strstr(why, "expands"))
-        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s (%zu bytes)",
-                           name, why, (size_t)QR_MAX_UNZIPPED);
-    else if (rc == QR_EINPUT)
-        ln->rc = qrU_error(ln->p->err, QR_EINPUT, "%s: not readable gzip data: %s", name, why);
-}
 
 static int scene_parse(qr_Scene **out, const char *name, const Text *text, qr_ReadFn read,
                        void *ud, qr_Error *err);
@@ -1179,8 +1179,10 @@ static int read_inside(void *ud, const char *path, char **data, size_t *len)
     size_t n = strlen(root);
     int inside = !strncmp(real, root, n) && (real[n] == '/' || !strcmp(root, "/"));
     free(real);  /* realpath's own malloc */
+    int gz;
     int e = !inside ? QR_READ_OUTSIDE
           : in->binary ? qrU_read(path, 1, 0, NULL, data, len)
+          : in->raw_gzip ? qrZ_read(path, 1, QR_MAX_LINE, NULL, data, len, &gz, NULL)
           : qrZ_read_text(path, 1, QR_MAX_LINE, NULL, data, len, NULL);
     if (e) {
         QR_FREE(in->used);
@@ -1233,7 +1235,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
         return qrU_error(err, errno == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot "
                          "resolve its folder: %s", path, strerror(errno));
     }
-    Inside in = {root, 0, NULL};
+    Inside in = {root, 0, NULL, 0};
     Text text = {data, len, gz};  /* gzip: inflated as it is parsed */
     int rc = scene_parse(out, path, &text, read_inside, &in, err);
     free(root);

@@ -6272,6 +6272,12 @@ static void test_gzip_stream(void)
           "the line bomb: %d '%s'", st, errs);
     printf("gzip streamed: a %zu-byte member of one 70 MB line: refused at the line limit, "
            "%.0f MB resident at most\n", blen, kb / 1024.0);
+    /* The same bomb named by a call statement: streamed as well. */
+    write_text("calls-bomb.obj", "v 0 0 0\ncall line.obj.gz\n");
+    long kb2 = 0;
+    st = run_measured(in_tmp("calls-bomb.obj"), errs, sizeof errs, &kb2);
+    CHECK(st == 1 && strstr(errs, "line.obj.gz:1: a line longer than 67108864 bytes") &&
+          kb2 > 0 && (quick || kb2 < 200 * 1024), "the bomb called: %d '%s', %ld KB", st, errs, kb2);
     /* Under the sanitizers (the quick run) memory is theirs to double. */
     CHECK(kb > 0 && (quick || kb < 200 * 1024), "the line bomb took %ld KB", kb);
 }
