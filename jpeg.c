@@ -17,7 +17,8 @@
    Refused, each with its reason: arithmetic coding, lossless and
    hierarchical modes, 12-bit samples, four components (CMYK, YCCK), a
    DNL marker, sampling factors without an integer ratio; and hostile data:
-   sizes past QR_MAX_IMAGE or QR_MAX_TEXELS, a Huffman table that
+   sizes past QR_MAX_IMAGE or QR_MAX_TEXELS or past what the file's bytes
+   can code (an eighth of a byte a block at least), a Huffman table that
    over-fills its code space, a code that no table has, a scan cut short
    or past its end, progressive scans out of order, marker segments of a
    wrong length. */
@@ -62,6 +63,7 @@ typedef struct Component {
 
 typedef struct Jpeg {
     const unsigned char *p, *end;
+    size_t len;              /* the whole file's */
     const char *why;
     int width, height, ncomp, progressive, hmax, vmax, mcux, mcuy;
     Component comp[3];
@@ -261,12 +263,23 @@ static int read_sof(Jpeg *j, const unsigned char *s, size_t n)
     }
     j->mcux = (j->width + 8 * j->hmax - 1) / (8 * j->hmax);
     j->mcuy = (j->height + 8 * j->vmax - 1) / (8 * j->vmax);
+    uint64_t blocks = 0;
     for (int c = 0; c < j->ncomp; c++) {
         Component *k = &j->comp[c];
         if (j->hmax % k->h || j->vmax % k->v)
             return fail(j, "sampling factors without an integer ratio, not upsampled");
         k->w = (j->width * k->h + j->hmax - 1) / j->hmax;
         k->h_px = (j->height * k->v + j->vmax - 1) / j->vmax;
+        blocks += (uint64_t)((k->w + 7) / 8) * (uint64_t)((k->h_px + 7) / 8);
+    }
+    /* Every block's DC is coded in some scan, in one bit at least: a file
+       shorter than an eighth of its blocks cannot hold its image, and is
+       refused before its coefficients are allocated (a few bytes cannot
+       ask for hundreds of megabytes). */
+    if (blocks > 8 * (uint64_t)j->len)
+        return fail(j, "a JPEG too short for its size (every 8 x 8 block needs a bit at least)");
+    for (int c = 0; c < j->ncomp; c++) {
+        Component *k = &j->comp[c];
         k->bw = j->mcux * k->h;
         k->bh = j->mcuy * k->v;
         k->coef = qrU_calloc((size_t)k->bw * (size_t)k->bh, 64 * sizeof *k->coef);
@@ -724,6 +737,7 @@ int qrJ_decode(const unsigned char *data, size_t len, qrJ_Image *img, const char
     }
     j->p = data;
     j->end = data + len;
+    j->len = len;
     int rc = read_file(j, img) ? (strcmp(j->why, "out of memory") ? QR_EINPUT : QR_ENOMEM) : QR_OK;
     *why = j->why;
     jpeg_free(j);

@@ -6396,8 +6396,9 @@ static void test_jpeg(void)
     size_t sof = marker_at(p, pn, 0xC2, 0);
     static const struct { int off; unsigned char v[4]; int nv; const char *why; } frame[] = {
         {4, {12}, 1, "12-bit"}, {5, {0xFF, 0xFF, 0xFF, 0xFF}, 4, "larger than qmcrad reads"},
+        {5, {0x10, 0, 0x10, 0}, 4, "too short for its size"},  /* 4096 x 4096 in 1.6 KB */
         {7, {0, 0}, 2, "width 0"}, {5, {0, 0}, 2, "DNL"}};
-    for (int k = 0; k < 4 && sof; k++) {
+    for (int k = 0; k < 5 && sof; k++) {
         x = spliced(p, pn, sof + (size_t)frame[k].off, (size_t)frame[k].nv, frame[k].v,
                     (size_t)frame[k].nv, &xn);
         expect_jpeg(frame[k].why, x, xn, frame[k].why);
