@@ -459,6 +459,25 @@ static void box_filter(const qrR_Raster *r, int aa, double limit, qr_Image *img)
             }
 }
 
+/* Where nothing was drawn, the sky's radiance if the sample's ray looks
+   above its horizon (qr_Outside: a scene lit by the sky shows it through
+   its openings, as the final pass does); else it stays 0. */
+static void sky_behind(qrR_Raster *r, const qrR_View *v, const qr_Outside *o)
+{
+    static const double plus_y[3] = {0, 1, 0};
+    const double *up = o->sky_up[0] || o->sky_up[1] || o->sky_up[2] ? o->sky_up : plus_y;
+    if (!(o->sky[0] > 0 || o->sky[1] > 0 || o->sky[2] > 0)) return;
+    for (int y = 0; y < r->height; y++)
+        for (int x = 0; x < r->width; x++) {
+            size_t i = (size_t)y * (size_t)r->width + (size_t)x;
+            double fx = (x + 0.5 - 0.5 * r->width) / v->scale,
+                   fy = (0.5 * r->height - y - 0.5) / v->scale, above = 0;
+            for (int k = 0; k < 3; k++) above += (v->f[k] + fx * v->r[k] + fy * v->u[k]) * up[k];
+            if (r->depth[i] == 0 && above > 0)
+                for (int c = 0; c < 3; c++) r->rgb[3 * i + (size_t)c] = (float)o->sky[c];
+        }
+}
+
 /* Whether opt->scene is the scene sol was solved from: every element's
    triangle and material in range and as the scene has them. */
 static int scene_matches(const qr_Scene *s, const qr_Solution *sol)
@@ -573,6 +592,7 @@ int qr_render(qr_Image **out, const qr_Solution *sol,
             qrR_triangle_shaded(&r, &view, (const double(*)[3])sol->elements[e].p,
                                 (const float(*)[3])col[3 * e],
                                 any && kind[e] ? &sh[e] : NULL);
+        if (opt->walk) sky_behind(&r, &view, &opt->walk->outside);
         img->width = cam.width;
         img->height = cam.height;
         img->rgb = qrU_calloc((size_t)cam.width * (size_t)cam.height * 3 + 1,

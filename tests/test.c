@@ -5591,6 +5591,30 @@ static void test_outside_light(void)
               th * 180 / PI, L, want);
         qr_solution_free(sol);
     }
+    /* The Gouraud picture shows the sky where nothing is drawn above the
+       horizon, and nothing below it: a view level with the square, from
+       far off to its side. */
+    memset(&opt.outside, 0, sizeof opt.outside);
+    opt.outside.sky[0] = 0.25, opt.outside.sky[1] = 0.5, opt.outside.sky[2] = 1;
+    sol = solved(sq, &opt, "sky picture");
+    qr_RenderOptions ro = qr_render_options_default();
+    ro.camera.eye[0] = -20, ro.camera.eye[1] = 0.01, ro.camera.eye[2] = 0.5;
+    ro.camera.at[0] = 0.5, ro.camera.at[1] = 0.01, ro.camera.at[2] = 0.5;
+    ro.camera.up[1] = 1;
+    ro.camera.fov = 40;
+    ro.camera.width = ro.camera.height = 8;
+    ro.display = 0;
+    ro.walk = &opt;
+    qr_Image *img = NULL;
+    qr_Error err;
+    int rc = sol ? qr_render(&img, sol, &ro, &err) : QR_EIO;
+    CHECK(rc == QR_OK && img->rgb[0] == 0.25f && img->rgb[1] == 0.5f && img->rgb[2] == 1.0f &&
+          img->rgb[3 * 63] == 0 && img->rgb[3 * 63 + 2] == 0,
+          "the sky behind the picture: %d, top-left %g %g %g, bottom-right %g", rc,
+          img ? img->rgb[0] : -1, img ? img->rgb[1] : -1, img ? img->rgb[2] : -1,
+          img ? img->rgb[3 * 63] : -1);
+    qr_image_free(img);
+    qr_solution_free(sol);
     qr_scene_free(sq);
     qr_scene_free(tilted);
     qr_scene_free(over);
