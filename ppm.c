@@ -304,6 +304,11 @@ int qrP_tga_parse(const unsigned char *d, size_t len, qrP_Tga *img, const char *
     if (at > len) return (*why = "a TGA cut short"), QR_EINPUT;
     int in = bits / 8, ch = grey ? 1 : 3;
     size_t n = (size_t)w * (size_t)h;
+    /* What the pixels need at least, raw or in packets of up to 128 (a
+       header byte and one pixel): a short file is refused before its
+       image is allocated. */
+    size_t least = rle ? (n + 127) / 128 * (size_t)(1 + in) : n * (size_t)in;
+    if (len - at < least) return (*why = "a TGA cut short"), QR_EINPUT;
     unsigned char *px = QR_MALLOC(n * (size_t)in + 1);
     img->v = QR_MALLOC(n * (size_t)ch + 1);
     if (!px || !img->v) {

@@ -6580,6 +6580,16 @@ static void test_tga(void)
     unsigned char hdr[18] = {0, 0, 2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 24, 0};
     rc = qrP_tga_parse(hdr, sizeof hdr, &img, &why);
     CHECK(rc == QR_EINPUT && strstr(why, "larger than"), "huge tga: %d %s", rc, why);
+    hdr[12] = hdr[14] = 0, hdr[13] = 0x40, hdr[15] = 0x20;  /* 16384 x 8192: past the texels */
+    rc = qrP_tga_parse(hdr, sizeof hdr, &img, &why);
+    CHECK(rc == QR_EINPUT && strstr(why, "larger than"), "huge tga: %d %s", rc, why);
+    hdr[13] = 0x10, hdr[15] = 0x10;  /* 4096 x 4096 from an 18-byte file: refused at once */
+    rc = qrP_tga_parse(hdr, sizeof hdr, &img, &why);
+    CHECK(rc == QR_EINPUT && strstr(why, "cut short") && !img.v, "short tga: %d %s", rc, why);
+    hdr[2] = 10;
+    rc = qrP_tga_parse(hdr, sizeof hdr, &img, &why);
+    CHECK(rc == QR_EINPUT && strstr(why, "cut short") && !img.v, "short RLE tga: %d %s", rc, why);
+    hdr[2] = 2;
     hdr[16] = 16;
     rc = qrP_tga_parse(hdr, sizeof hdr, &img, &why);
     CHECK(rc == QR_EINPUT && strstr(why, "15 or 16"), "16-bit tga: %d %s", rc, why);
