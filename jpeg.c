@@ -43,7 +43,7 @@ static const unsigned char zigzag[64 + 16] = {
    ones by a table of FAST bits (symbol << 4 | length, 0: not there). */
 typedef struct Huff {
     unsigned char symbol[256];
-    int32_t maxcode[18];     /* the largest code of each length, -1: none */
+    int32_t maxcode[17];     /* the largest code of each length, -1: none */
     int32_t delta[17];       /* symbol index = code + delta[l] */
     uint16_t fast[1 << FAST];
     int defined;
@@ -117,16 +117,22 @@ static void fill(Jpeg *j)
     }
 }
 
+/* n bits used up: 0, or -1 if they reach past the data. */
+static int consume(Jpeg *j, int n)
+{
+    j->buf <<= n;
+    j->nbits -= n;
+    return j->nbits < j->phantom ? fail(j, "a scan ends before its data (the file is cut "
+                                           "short, or a marker is inside the data)") : 0;
+}
+
 /* Takes n (0 .. 16) bits; past the data, an error. */
 static unsigned take(Jpeg *j, int n)
 {
     if (n == 0) return 0;
     fill(j);
     unsigned v = j->buf >> (32 - n);
-    j->buf <<= n;
-    j->nbits -= n;
-    if (j->nbits < j->phantom) fail(j, "a scan ends before its data (the file is cut short, "
-                                       "or a marker is inside the data)");
+    consume(j, n);
     return v;
 }
 
@@ -136,27 +142,17 @@ static int extend(unsigned v, int n)
     return n == 0 ? 0 : v < (1u << (n - 1)) ? (int)v - (1 << n) + 1 : (int)v;
 }
 
+/* The next symbol of code h: its short codes by the table, the longer by
+   maxcode; -1 and the reason where the data has no code of h. */
 static int decode(Jpeg *j, const Huff *h)
 {
     fill(j);
     unsigned e = h->fast[j->buf >> (32 - FAST)];
-    if (e) {
-        int len = e & 15;
-        j->buf <<= len;
-        j->nbits -= len;
-        if (j->nbits < j->phantom) return fail(j, "a scan ends before its data (the file is cut "
-                                                  "short, or a marker is inside the data)");
-        return e >> 4;
-    }
+    if (e) return consume(j, e & 15) ? -1 : (int)(e >> 4);
     for (int len = FAST + 1; len <= 16; len++) {
         int32_t code = (int32_t)(j->buf >> (32 - len));
-        if (code <= h->maxcode[len]) {
-            j->buf <<= len;
-            j->nbits -= len;
-            if (j->nbits < j->phantom) return fail(j, "a scan ends before its data (the file is "
-                                                      "cut short, or a marker is inside the data)");
-            return h->symbol[code + h->delta[len]];
-        }
+        if (code <= h->maxcode[len])
+            return consume(j, len) ? -1 : h->symbol[code + h->delta[len]];
     }
     return fail(j, "a Huffman code that its table does not have");
 }
@@ -196,7 +192,6 @@ static int read_dht(Jpeg *j, const unsigned char *s, size_t n)
             h->maxcode[l] = count ? code - 1 : -1;
             code <<= 1;
         }
-        h->maxcode[17] = INT32_MAX;
         /* The short codes into the lookup table. */
         code = 0;
         k = 0;
