@@ -136,10 +136,14 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
     putf(&w, "# emitted: %.17g %.17g %.17g\n# growth: %.17g\n# sum_exp: %d\n"
              "# levels: %d\n", sol->emitted[0], sol->emitted[1], sol->emitted[2],
          sol->growth, sol->sum_exp, sol->nlevels);
-    for (int k = 0; k < 2; k++) {  /* none without outside light, as before */
-        const double *e = k ? sol->emitted_sun : sol->emitted_sky;
-        if (e[0] != 0 || e[1] != 0 || e[2] != 0)
-            putf(&w, "# emitted_%s: %.17g %.17g %.17g\n", k ? "sun" : "sky", e[0], e[1], e[2]);
+    int outside = 0;  /* none of these lines without outside light, as before */
+    for (int k = 0; k < 3; k++) {
+        const double *e = k == 0 ? sol->emitted_sky : k == 1 ? sol->emitted_sun : sol->emitted_faces;
+        int here = e[0] != 0 || e[1] != 0 || e[2] != 0;
+        outside |= k < 2 && here;
+        if (k < 2 ? here : outside)
+            putf(&w, "# emitted_%s: %.17g %.17g %.17g\n", k == 0 ? "sky" : k == 1 ? "sun" : "faces",
+                 e[0], e[1], e[2]);
     }
     putf(&w, "# escaped_sum:");
     put_sums(&w, sol->sums[n]);
@@ -282,8 +286,10 @@ static int parse_header_line(Partial *p, const char *line, int ln, qr_Error *err
     } else if ((v = value_of(line, "emitted"))) {
         if (sscanf(v, " %lf %lf %lf", &s->emitted[0], &s->emitted[1], &s->emitted[2]) != 3)
             return bad(err, p->name, ln, "bad emitted");
-    } else if ((v = value_of(line, "emitted_sky")) || (v = value_of(line, "emitted_sun"))) {
-        double *e = !strncmp(line, "# emitted_sky", 13) ? s->emitted_sky : s->emitted_sun;
+    } else if ((v = value_of(line, "emitted_sky")) || (v = value_of(line, "emitted_sun")) ||
+               (v = value_of(line, "emitted_faces"))) {
+        double *e = !strncmp(line, "# emitted_sky", 13) ? s->emitted_sky
+                  : !strncmp(line, "# emitted_sun", 13) ? s->emitted_sun : s->emitted_faces;
         if (sscanf(v, " %lf %lf %lf", &e[0], &e[1], &e[2]) != 3)
             return bad(err, p->name, ln, "bad emitted");
     } else if ((v = value_of(line, "growth"))) {
@@ -349,6 +355,15 @@ static int parse_stops(Partial *p, const unsigned char *data, size_t count, int 
     return QR_OK;
 }
 
+/* A file without outside light has no emitted_faces line: then the faces
+   emitted all, as qr_solve has it. */
+static void faces_only(qr_Solution *s)
+{
+    int outside = 0;
+    for (int c = 0; c < 3; c++) outside |= s->emitted_sky[c] != 0 || s->emitted_sun[c] != 0;
+    if (!outside) memcpy(s->emitted_faces, s->emitted, sizeof s->emitted);
+}
+
 /* What the walk and the rows would trust, checked as a state's are
    (qmcrad.c, state_check): a file can pass its checksum and still be made
    up. Every number finite and in its range, every sum below 2^126 (walk.c's
@@ -362,7 +377,8 @@ static int check_fields(Partial *p, qr_Error *err)
              isfinite(s->build_seconds);
     for (int c = 0; c < 3; c++)
         ok &= s->emitted[c] >= 0 && isfinite(s->emitted[c]) && s->emitted_sky[c] >= 0 &&
-              isfinite(s->emitted_sky[c]) && s->emitted_sun[c] >= 0 && isfinite(s->emitted_sun[c]);
+              isfinite(s->emitted_sky[c]) && s->emitted_sun[c] >= 0 && isfinite(s->emitted_sun[c]) &&
+              s->emitted_faces[c] >= 0 && isfinite(s->emitted_faces[c]);
     if (!ok) why = "a header number that is not finite or out of its range";
     else if (s->threads < 1 || s->threads > 1024 || s->max_reflections < 0 ||
              s->max_reflections > QR_MAX_REFLECTIONS || s->untraced > s->paths ||
@@ -427,6 +443,7 @@ static int parse_partial(Partial *p, const char *data, size_t len, qr_Error *err
     if (rc == QR_OK && p->kind == 0 && p->sol->nstops)
         rc = bad(err, p->name, ln, "a partial with stops (only a state has them)");
     if (rc == QR_OK) rc = check_fields(p, err);
+    if (rc == QR_OK) faces_only(p->sol);
     return rc;
 }
 
@@ -544,7 +561,8 @@ static int same_solution(const qr_Solution *a, const qr_Solution *b)
         a->growth != b->growth || a->sum_exp != b->sum_exp ||
         a->nlevels != b->nlevels || memcmp(a->emitted, b->emitted, sizeof a->emitted) ||
         memcmp(a->emitted_sky, b->emitted_sky, sizeof a->emitted_sky) ||
-        memcmp(a->emitted_sun, b->emitted_sun, sizeof a->emitted_sun))
+        memcmp(a->emitted_sun, b->emitted_sun, sizeof a->emitted_sun) ||
+        memcmp(a->emitted_faces, b->emitted_faces, sizeof a->emitted_faces))
         return 0;
     for (size_t e = 0; e < a->nelements; e++) {
         const qr_Element *x = &a->elements[e], *y = &b->elements[e];

@@ -278,6 +278,7 @@ static void solution_fixed(qr_Solution *sol, const qrW_Walk *w)
             sol->emitted[c] += PI * w->area[t] * le;
         }
     }
+    memcpy(sol->emitted_faces, sol->emitted, sizeof sol->emitted);
     for (size_t k = 0; k < w->noutside; k++) {
         const qrO_Light *o = &w->outside[k];
         for (int c = 0; c < 3; c++) {

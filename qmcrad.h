@@ -393,8 +393,9 @@ struct qr_Solution {
     int max_reflections;     /* the most any path made (paper: path 0's j) */
     int threads;
     double rho_bar;          /* area-weighted mean reflectance */
-    double emitted[3];       /* P0 = sum pi A Le, and the sky's and the
-                                sun's power, which are also apart: */
+    double emitted[3];       /* P0: the faces', the sky's and the sun's
+                                power, each also apart: */
+    double emitted_faces[3]; /* sum pi A Le */
     double emitted_sky[3];   /* what their start disks send in (qr_Outside;
                                 what misses the scene is escaped) */
     double emitted_sun[3];

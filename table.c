@@ -171,7 +171,11 @@ int qr_solution_save(const qr_Solution *sol, const char *path, qr_Error *err)
     fprintf(f, "# max_reflections: %d\n", sol->max_reflections);
     fprintf(f, "# emitted:");
     put3(f, sol->emitted);
-    if (nonzero3(sol->emitted_sky)) {  /* else as before outside light */
+    if (nonzero3(sol->emitted_sky) || nonzero3(sol->emitted_sun)) {
+        fprintf(f, "\n# emitted_faces:");  /* else as before outside light */
+        put3(f, sol->emitted_faces);
+    }
+    if (nonzero3(sol->emitted_sky)) {
         fprintf(f, "\n# emitted_sky:");
         put3(f, sol->emitted_sky);
     }
@@ -277,11 +281,12 @@ static int header(Reader *r, qr_Solution *sol, const char *line, int *have)
             return bad(r, "bad area_L");
         memcpy(KEY("# area_L") ? sol->area_L : sol->se_area_L, x, sizeof x);
     } else if (KEY("# emitted") || KEY("# escaped") || KEY("# truncated") ||
-               KEY("# emitted_sky") || KEY("# emitted_sun")) {
+               KEY("# emitted_sky") || KEY("# emitted_sun") || KEY("# emitted_faces")) {
         if (numbers(v, x, 3)) return bad(r, "bad power");
         memcpy(KEY("# emitted") ? sol->emitted : KEY("# escaped") ? sol->escaped
                : KEY("# emitted_sky") ? sol->emitted_sky
-               : KEY("# emitted_sun") ? sol->emitted_sun : sol->truncated,
+               : KEY("# emitted_sun") ? sol->emitted_sun
+               : KEY("# emitted_faces") ? sol->emitted_faces : sol->truncated,
                x, sizeof x);
     } else if (KEY("# replicas")) {
         if (numbers(v, x, 1) || x[0] < 2 || x[0] > 1024 || x[0] != floor(x[0]))
@@ -367,6 +372,8 @@ int qr_solution_parse(qr_Solution **out, const char *name, const char *data,
         qr_solution_free(sol);
         return rc;
     }
+    if (!nonzero3(sol->emitted_sky) && !nonzero3(sol->emitted_sun))  /* the faces alone */
+        memcpy(sol->emitted_faces, sol->emitted, sizeof sol->emitted);
     *out = sol;
     return QR_OK;
 }

@@ -5687,7 +5687,8 @@ static void test_outside_closed(void)
     if (rc == QR_OK) rc = qr_partials_merge(&merged, parts, 2, &err);
     CHECK(rc == QR_OK && same_rows(one, merged) &&
           !memcmp(merged->emitted_sky, one->emitted_sky, sizeof one->emitted_sky) &&
-          !memcmp(merged->emitted_sun, one->emitted_sun, sizeof one->emitted_sun),
+          !memcmp(merged->emitted_sun, one->emitted_sun, sizeof one->emitted_sun) &&
+          !memcmp(merged->emitted_faces, one->emitted_faces, sizeof one->emitted_faces),
           "closed box: shards merged are not the whole: %s", rc ? err.message : "rows differ");
     qr_solution_free(merged);
     /* A continuation 50000 -> N. */
@@ -5741,8 +5742,8 @@ static void test_outside_closed(void)
     expect_in_tmp("-q -n 100 --sky-up 0,0,1 lid.obj", 2, "--sky-up needs --sky", "--sky-up alone");
     expect_in_tmp("-q -n 1000 --sun 0,1,0 --elements lid.el lid.obj", 0, "", "the sun alone");
     char *t = table_text(in_tmp("lid.el"));
-    CHECK(t && strstr(t, "\n# emitted_sun: ") && !strstr(t, "emitted_sky"),
-          "the sun's table: %s", t ? t : "none");
+    CHECK(t && strstr(t, "\n# emitted_sun: ") && !strstr(t, "emitted_sky") &&
+          strstr(t, "\n# emitted_faces: 0 0 0\n"), "the sun's table: %s", t ? t : "none");
     free(t);
 }
 
