@@ -580,41 +580,45 @@ static int component_samples(Jpeg *j, Component *k)
     return 0;
 }
 
-/* Component k's sample for image pixel (x, y), upsampled as libjpeg's
-   defaults do (jdsample.c): for a ratio of 2 across (and 2 or 1 down), or
-   of 2 down alone, the triangular filter, nearer sample 3/4, farther 1/4,
-   with its rounding biases, edges repeated; for other ratios each sample
+/* Row y of component k upsampled to the image's W pixels into out, as
+   libjpeg's defaults do (jdsample.c): for a ratio of 2 across (and 2 or 1
+   down), or of 2 down alone, the triangular filter, nearer sample 3/4,
+   farther 1/4, with its rounding biases, edges repeated (across only where
+   the component is wider than 2 samples); for other ratios each sample
    repeated. */
-static int upsampled(const Component *k, int rx, int ry, int x, int y)
+static void upsample_row(const Component *k, int rx, int ry, int y, int W, unsigned char *out)
 {
     const unsigned char *p = k->px;
-    int w = k->w, h = k->h_px;
-    if (rx == 1 && ry == 1) return p[(size_t)y * (size_t)w + (size_t)x];
-    int fancy = rx == 2 && (ry == 1 || ry == 2) && w > 2;
-    int sx = x / rx, sy = y / ry;
-    if (rx == 1 && ry == 2) {  /* h1v2: (3 near + far + 1 or 2) / 4, down */
-        int ny = y % 2 ? (sy + 1 < h ? sy + 1 : h - 1) : (sy > 0 ? sy - 1 : 0);
-        return (3 * p[(size_t)sy * (size_t)w + (size_t)x] + p[(size_t)ny * (size_t)w + (size_t)x] +
-                (y % 2 ? 2 : 1)) >> 2;
-    }
-    if (!fancy) return p[(size_t)sy * (size_t)w + (size_t)sx];
-    int nx = x % 2 ? sx + 1 : sx - 1;  /* the farther neighbour across */
-    if (nx < 0) nx = 0;
-    if (nx >= w) nx = w - 1;
+    int w = k->w, h = k->h_px, sy = y / ry;
     const unsigned char *near = p + (size_t)sy * (size_t)w;
-    if (ry == 1) {  /* h2v1: (3 near + far + 1 or 2) / 4 */
-        if (x == 0) return near[0];
-        if (sx == w - 1 && x % 2) return near[w - 1];
-        return (3 * near[sx] + near[nx] + (x % 2 ? 2 : 1)) >> 2;
-    }
-    int ny = y % 2 ? sy + 1 : sy - 1;  /* h2v2: the row sums first */
-    if (ny < 0) ny = 0;
-    if (ny >= h) ny = h - 1;
+    /* The row beyond: above for the upper output row of a pair, below for
+       the lower, the edge's own at the edges. */
+    int ny = y % 2 ? (sy + 1 < h ? sy + 1 : h - 1) : (sy > 0 ? sy - 1 : 0);
     const unsigned char *far = p + (size_t)ny * (size_t)w;
-    int here = 3 * near[sx] + far[sx], there = 3 * near[nx] + far[nx];
-    if (x == 0) return (4 * here + 8) >> 4;
-    if (sx == w - 1 && x % 2) return (4 * here + 7) >> 4;
-    return (3 * here + there + (x % 2 ? 7 : 8)) >> 4;
+    if (rx == 1 && ry == 1) {
+        memcpy(out, near, (size_t)W);
+    } else if (rx == 1 && ry == 2) {  /* h1v2: (3 near + far + 1 or 2) / 4, down */
+        for (int x = 0; x < W; x++) out[x] = (unsigned char)((3 * near[x] + far[x] + (y % 2 ? 2 : 1)) >> 2);
+    } else if (rx != 2 || (ry != 1 && ry != 2) || w <= 2) {  /* each sample repeated */
+        for (int x = 0; x < W; x++) out[x] = near[x / rx];
+    } else {
+        /* h2v1 on the row itself, h2v2 on the row sums 3 near + far: the
+           farther neighbour across is the one before for an even x, after
+           for an odd; the first and last outputs take their sample alone. */
+        int v2 = ry == 2;
+        for (int x = 0; x < W; x++) {
+            int sx = x / 2, nx = x % 2 ? sx + 1 : sx - 1;
+            int here = v2 ? 3 * near[sx] + far[sx] : near[sx];
+            if (x == 0 || (sx == w - 1 && x % 2)) {
+                out[x] = (unsigned char)(v2 ? (4 * here + (x ? 7 : 8)) >> 4 : here);
+                continue;
+            }
+            if (nx >= w) nx = w - 1;
+            int there = v2 ? 3 * near[nx] + far[nx] : near[nx];
+            out[x] = (unsigned char)(v2 ? (3 * here + there + (x % 2 ? 7 : 8)) >> 4
+                                        : (3 * here + there + (x % 2 ? 2 : 1)) >> 2);
+        }
+    }
 }
 
 /* An arithmetic shift right by 16, as libjpeg's RIGHT_SHIFT. */
@@ -637,23 +641,38 @@ static int pixels(Jpeg *j, qrJ_Image *img)
     img->width = j->width;
     img->height = j->height;
     img->channels = j->ncomp;
+    /* libjpeg's tables of the four products, Cb' and Cr' from -128 on. */
+    int32_t cr_r[256], cb_b[256], cr_g[256], cb_g[256];
     const int32_t half = 1 << 15;
-    for (int y = 0; y < j->height; y++)
-        for (int x = 0; x < j->width; x++) {
-            unsigned char *o = img->v + ((size_t)y * (size_t)j->width + (size_t)x) * (size_t)j->ncomp;
-            int s[3];
-            for (int c = 0; c < j->ncomp; c++)
-                s[c] = upsampled(&j->comp[c], j->hmax / j->comp[c].h, j->vmax / j->comp[c].v, x, y);
-            if (j->ncomp == 1 || rgb) {
-                for (int c = 0; c < j->ncomp; c++) o[c] = (unsigned char)s[c];
-                continue;
+    for (int i = 0; i < 256; i++) {
+        int32_t x = i - 128;
+        cr_r[i] = shift16((int32_t)(1.40200 * 65536 + 0.5) * x + half);
+        cb_b[i] = shift16((int32_t)(1.77200 * 65536 + 0.5) * x + half);
+        cr_g[i] = -(int32_t)(0.71414 * 65536 + 0.5) * x;
+        cb_g[i] = -(int32_t)(0.34414 * 65536 + 0.5) * x + half;
+    }
+    size_t W = (size_t)j->width;
+    unsigned char *row = QR_MALLOC(3 * W + 1);
+    if (!row) return fail(j, "out of memory");
+    for (int y = 0; y < j->height; y++) {
+        for (int c = 0; c < j->ncomp; c++)
+            upsample_row(&j->comp[c], j->hmax / j->comp[c].h, j->vmax / j->comp[c].v, y,
+                         j->width, row + (size_t)c * W);
+        unsigned char *o = img->v + (size_t)y * W * (size_t)j->ncomp;
+        const unsigned char *Y = row, *cb = row + W, *cr = row + 2 * W;
+        for (size_t x = 0; x < W; x++, o += j->ncomp) {
+            if (j->ncomp == 1) {
+                o[0] = Y[x];
+            } else if (rgb) {
+                o[0] = Y[x], o[1] = cb[x], o[2] = cr[x];
+            } else {
+                o[0] = clamp255(Y[x] + cr_r[cr[x]]);
+                o[1] = clamp255(Y[x] + shift16(cb_g[cb[x]] + cr_g[cr[x]]));
+                o[2] = clamp255(Y[x] + cb_b[cb[x]]);
             }
-            int32_t cb = s[1] - 128, cr = s[2] - 128;
-            o[0] = clamp255(s[0] + shift16((int32_t)(1.40200 * 65536 + 0.5) * cr + half));
-            o[1] = clamp255(s[0] + shift16(-(int32_t)(0.34414 * 65536 + 0.5) * cb + half -
-                                           (int32_t)(0.71414 * 65536 + 0.5) * cr));
-            o[2] = clamp255(s[0] + shift16((int32_t)(1.77200 * 65536 + 0.5) * cb + half));
         }
+    }
+    QR_FREE(row);
     return 0;
 }
 
