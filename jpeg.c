@@ -547,6 +547,15 @@ static void idct_block(const int16_t *coef, const uint16_t *q, unsigned char *ou
                        size_t stride)
 {
     int64_t in[64], work[64], col[8], row[8];
+    int ac = 0;
+    for (int k = 1; k < 64; k++) ac |= coef[k];
+    if (!ac) {
+        /* DC alone: both passes give (DC q + 4) >> 3 everywhere, exactly
+           what the full flow graph computes from zeros. */
+        unsigned char v = clamp255((((int64_t)coef[0] * q[0] + 4) >> 3) + 128);
+        for (int y = 0; y < 8; y++) memset(out + (size_t)y * stride, v, 8);
+        return;
+    }
     for (int k = 0; k < 64; k++) in[k] = (int64_t)coef[k] * q[k];
     for (int x = 0; x < 8; x++) {  /* columns */
         idct8(in + x, 8, col, CONST_BITS - PASS1_BITS);
