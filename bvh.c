@@ -103,6 +103,10 @@ typedef struct Builder {
     float margin;
     int threads;           /* for the loops over all triangles */
     int par_depth;         /* subtrees above this depth get threads */
+    struct Leaf {          /* the collapse's leaves, their blocks filled */
+        uint32_t block, first, count;  /* after it, on threads (fill_leaves) */
+    } *leaves;
+    size_t nleaves;
 } Builder;
 
 static void box_empty(Box *b)
@@ -391,37 +395,54 @@ static int is_leaf(const BNode *b)
     return b->right == 0;
 }
 
-/* Copies the triangles of a binary leaf into blocks of four in floats;
-   returns the lane that refers to them. Unused lanes have id -1. */
+/* The blocks of a binary leaf, reserved in order: returns the lane that
+   refers to them; fill_leaves fills them once the collapse is done. */
 static int32_t make_leaf(Builder *B, const BNode *c)
 {
     uint32_t first = (uint32_t)B->nblocks, n = (c->count + 3) / 4;
-    for (uint32_t j = 0; j < n; j++) {
-        qrB_Tri4 *q = &B->blocks[B->nblocks++];
-        uint32_t i0 = c->first + 4 * j, m = c->count - 4 * j;
-        if (m > 4) m = 4;
-        /* The anchor: the middle of the block's box, in floats. */
-        Box box;
-        box_empty(&box);
-        for (uint32_t i = 0; i < m; i++) box_merge(&box, &B->prim[i0 + i].box);
-        memset(q, 0, sizeof *q);
-        for (int a = 0; a < 3; a++)
-            q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);
-        for (uint32_t k = 0; k < 4; k++) {
-            q->id[k] = -1;
-            if (k >= m) continue;
-            uint32_t id = B->prim[i0 + k].id;
-            const qr_Triangle *t = &B->s->triangles[id];
-            for (int v = 0; v < 3; v++)
-                for (int a = 0; a < 3; a++) {
-                    float f = (float)(B->s->vertices[t->v[v]][a] - q->anchor[a]);
-                    q->p[3 * v + a][k] = f;
-                    if (fabsf(f) > q->reach) q->reach = fabsf(f);
-                }
-            q->id[k] = (int32_t)id;
+    B->leaves[B->nleaves++] = (struct Leaf){first, c->first, c->count};
+    B->nblocks += n;
+    return LEAF(first, n);
+}
+
+/* Block q: the m (1 .. 4) triangles of prim[i0 ..] in floats relative to
+   an anchor, unused lanes id -1. */
+static void fill_block(const Builder *B, qrB_Tri4 *q, uint32_t i0, uint32_t m)
+{
+    /* The anchor: the middle of the block's box, in floats. */
+    Box box;
+    box_empty(&box);
+    for (uint32_t i = 0; i < m; i++) box_merge(&box, &B->prim[i0 + i].box);
+    memset(q, 0, sizeof *q);
+    for (int a = 0; a < 3; a++)
+        q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);
+    for (uint32_t k = 0; k < 4; k++) {
+        q->id[k] = -1;
+        if (k >= m) continue;
+        uint32_t id = B->prim[i0 + k].id;
+        const qr_Triangle *t = &B->s->triangles[id];
+        for (int v = 0; v < 3; v++)
+            for (int a = 0; a < 3; a++) {
+                float f = (float)(B->s->vertices[t->v[v]][a] - q->anchor[a]);
+                q->p[3 * v + a][k] = f;
+                if (fabsf(f) > q->reach) q->reach = fabsf(f);
+            }
+        q->id[k] = (int32_t)id;
+    }
+}
+
+/* Leaves a .. b-1 into their blocks. Each leaf's blocks are its own, so
+   on any threads the same bytes. */
+static void fill_leaves(void *ud, size_t a, size_t b)
+{
+    Builder *B = ud;
+    for (size_t l = a; l < b; l++) {
+        const struct Leaf *leaf = &B->leaves[l];
+        for (uint32_t j = 0; 4 * j < leaf->count; j++) {
+            uint32_t m = leaf->count - 4 * j;
+            fill_block(B, &B->blocks[leaf->block + j], leaf->first + 4 * j, m > 4 ? 4 : m);
         }
     }
-    return LEAF(first, n);
 }
 
 /* Makes the wide node whose lanes are the binary nodes kids[0 .. n-1];
@@ -520,7 +541,8 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     B->bnodes = QR_MALLOC((2 * nt + 1) * sizeof *B->bnodes);
     B->nodes = qrU_aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
     B->blocks = qrU_aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
-    if (!B->prim || !B->bnodes || !B->nodes || !B->blocks) return -1;
+    B->leaves = QR_MALLOC((nt + 1) * sizeof *B->leaves);
+    if (!B->prim || !B->bnodes || !B->nodes || !B->blocks || !B->leaves) return -1;
     Prims pr = {B, 0, PTHREAD_MUTEX_INITIALIZER};
     qrU_parallel(B->threads, nt, make_prims, &pr);
     pthread_mutex_destroy(&pr.lock);
@@ -540,6 +562,7 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     uint32_t kids[WIDTH] = {B->bnodes[0].left, B->bnodes[0].right};
     if (is_leaf(&B->bnodes[0])) make_node(B, (uint32_t[WIDTH]){0}, 1);
     else make_node(B, kids, 2);
+    qrU_parallel(B->threads, B->nleaves, fill_leaves, B);
     bvh->nodes = B->nodes;
     bvh->nnodes = B->nn;
     bvh->blocks = B->blocks;
@@ -562,11 +585,12 @@ int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error
     if (threads <= 0) threads = qrU_cpus();
     /* Threads for the subtrees above depth d: 2^d of them at most, at
        least as many as asked for (more than cores helps the balance). */
-    while (threads > 1 && (1 << B.par_depth) < 2 * threads) B.par_depth++;
+    while (threads > 1 && (1 << B.par_depth) < 16 * threads) B.par_depth++;
     B.threads = threads;
     int rc = build_all(&B, scene, bvh);
     QR_FREE(B.prim);
     QR_FREE(B.bnodes);
+    QR_FREE(B.leaves);
     qrU_aligned_free(B.nodes);
     qrU_aligned_free(B.blocks);
     if (rc == 0) return QR_OK;
