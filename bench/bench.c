@@ -646,7 +646,7 @@ static void bench_jobs(const char *const *objs, const char *const *labels, int n
         qsort(ratio, (size_t)rounds, sizeof *ratio, by_value);
         printf("job, %s, medians: %.2f s in all: load %.2f, BVH %.2f, set-up %.2f, walk "
                "%.2f, table %.2f s; the walk %.0f%%; (load + BVH + set-up + table) / walk "
-               "%.2f .. %.2f (target <= 1.0)\n", labels[j], med[5], med[0], med[1], med[2],
+               "%.2f .. %.2f (target <= 0.5)\n", labels[j], med[5], med[0], med[1], med[2],
                med[3], med[4], 100 * med[3] / med[5], ratio[0], ratio[rounds - 1]);
     }
 }
