@@ -481,6 +481,107 @@ int qrZ_gunzip_to(const unsigned char *in, size_t n, size_t max,
          : strcmp(s.why, "out of memory") ? QR_EINPUT : QR_ENOMEM;
 }
 
+/* ---- A stream inflated beside its reader ------------------------------------ */
+
+#define SLOTS 3  /* pieces between the two threads */
+
+/* The pieces between qrZ_gunzip_piped's inflating thread (the producer,
+   through pipe_put) and its caller (the consumer): a ring of SLOTS
+   buffers of the largest piece, count of them full from head on. */
+typedef struct Pipe {
+    pthread_mutex_t lock;
+    pthread_cond_t more, room;
+    unsigned char *slot[SLOTS];
+    size_t len[SLOTS], head, count;
+    int done, stop, rc;
+    const char *why;
+    const unsigned char *in;
+    size_t n, max;
+} Pipe;
+
+static int pipe_put(void *ud, const unsigned char *p, size_t n)
+{
+    Pipe *q = ud;
+    pthread_mutex_lock(&q->lock);
+    while (q->count == SLOTS && !q->stop) pthread_cond_wait(&q->room, &q->lock);
+    int stop = q->stop;
+    size_t i = (q->head + q->count) % SLOTS;
+    pthread_mutex_unlock(&q->lock);
+    if (stop) return 1;
+    memcpy(q->slot[i], p, n);  /* slot i is the producer's until counted */
+    q->len[i] = n;
+    pthread_mutex_lock(&q->lock);
+    q->count++;
+    pthread_cond_signal(&q->more);
+    pthread_mutex_unlock(&q->lock);
+    return 0;
+}
+
+static void *pipe_inflate(void *arg)
+{
+    Pipe *q = arg;
+    const char *why = "";
+    int rc = qrZ_gunzip_to(q->in, q->n, q->max, pipe_put, q, &why);
+    pthread_mutex_lock(&q->lock);
+    q->rc = rc;
+    q->why = why;
+    q->done = 1;
+    pthread_cond_signal(&q->more);
+    pthread_mutex_unlock(&q->lock);
+    return NULL;
+}
+
+int qrZ_gunzip_piped(const unsigned char *in, size_t n, size_t max,
+                     int (*sink)(void *ud, const unsigned char *p, size_t n), void *ud,
+                     const char **why)
+{
+    Pipe q;
+    memset(&q, 0, sizeof q);
+    q.in = in, q.n = n, q.max = max;
+    int ok = qrU_cpus() >= 2;
+    for (int k = 0; k < SLOTS && ok; k++) ok = (q.slot[k] = QR_MALLOC(WINDOW + PIECE)) != NULL;
+    pthread_t tid;
+    if (ok) {
+        pthread_mutex_init(&q.lock, NULL);
+        pthread_cond_init(&q.more, NULL);
+        pthread_cond_init(&q.room, NULL);
+        ok = pthread_create(&tid, NULL, pipe_inflate, &q) == 0;
+        if (!ok) {
+            pthread_mutex_destroy(&q.lock);
+            pthread_cond_destroy(&q.more);
+            pthread_cond_destroy(&q.room);
+        }
+    }
+    if (!ok) {  /* one CPU, or no thread or memory for one: in turn */
+        for (int k = 0; k < SLOTS; k++) QR_FREE(q.slot[k]);
+        return qrZ_gunzip_to(in, n, max, sink, ud, why);
+    }
+    int halted = 0;
+    for (;;) {
+        pthread_mutex_lock(&q.lock);
+        while (q.count == 0 && !q.done) pthread_cond_wait(&q.more, &q.lock);
+        int empty = q.count == 0;
+        size_t i = q.head;
+        pthread_mutex_unlock(&q.lock);
+        if (empty) break;  /* and done */
+        halted = sink(ud, q.slot[i], q.len[i]) != 0;
+        pthread_mutex_lock(&q.lock);
+        q.head = (q.head + 1) % SLOTS;
+        q.count--;
+        q.stop = halted;
+        pthread_cond_signal(&q.room);
+        pthread_mutex_unlock(&q.lock);
+        if (halted) break;
+    }
+    pthread_join(tid, NULL);
+    pthread_mutex_destroy(&q.lock);
+    pthread_cond_destroy(&q.more);
+    pthread_cond_destroy(&q.room);
+    for (int k = 0; k < SLOTS; k++) QR_FREE(q.slot[k]);
+    *why = halted ? "" : q.why;
+    return halted ? QRZ_STOPPED : q.rc;
+}
+
 int qrZ_zlib(const unsigned char *in, size_t n, size_t max, unsigned char **out,
              size_t *len, const char **why)
 {

@@ -347,8 +347,8 @@ static void feed_text(Lines *ln, const Text *t)
         return;
     }
     const char *why;
-    int rc = qrZ_gunzip_to((const unsigned char *)t->data, t->len, QR_MAX_UNZIPPED, gz_piece,
-                           ln, &why);
+    int rc = qrZ_gunzip_piped((const unsigned char *)t->data, t->len, QR_MAX_UNZIPPED, gz_piece,
+                              ln, &why);
     const char *name = ln->p->file;
     if (rc == QR_ENOMEM) ln->rc = nomem(ln->p);
     else if (rc == QR_EINPUT && strstr(why, "expands"))

@@ -316,6 +316,13 @@ enum { QRZ_STOPPED = 1 };
 int qrZ_gunzip_to(const unsigned char *in, size_t n, size_t max,
                   int (*sink)(void *ud, const unsigned char *p, size_t n), void *ud,
                   const char **why);
+/* The same, inflated on a thread of its own while sink runs on the
+   caller's (three pieces between them, a few megabytes); where there is
+   one CPU or no thread to be had, qrZ_gunzip_to. The same pieces in the
+   same order, the same answer. */
+int qrZ_gunzip_piped(const unsigned char *in, size_t n, size_t max,
+                     int (*sink)(void *ud, const unsigned char *p, size_t n), void *ud,
+                     const char **why);
 /* The Adler-32 of RFC 1950 of n bytes, continuing adler (1 to start). */
 uint32_t qrZ_adler32(uint32_t adler, const unsigned char *p, size_t n);
 /* One zlib stream in[0 .. n) (RFC 1950, as a PNG's IDAT data), inflated as

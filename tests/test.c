@@ -6104,6 +6104,13 @@ static int keep_piece(void *ud, const unsigned char *b, size_t n)
     return 0;
 }
 
+/* A sink that takes one piece and stops at the second. */
+static int stop_second(void *ud, const unsigned char *b, size_t n)
+{
+    (void)b, (void)n;
+    return ++((Kept *)ud)->pieces >= 2;
+}
+
 /* Bits into a buffer, the first in the lowest place (RFC 1951 3.1.1); a
    Huffman code highest bit first. */
 typedef struct Bits {
@@ -6217,14 +6224,20 @@ static void test_gzip_stream(void)
         size_t n, len = 0;
         unsigned char *in = fixture(all[k], &n), *whole = NULL;
         const char *why1 = "", *why2 = "";
-        Kept kept = {0};
+        Kept kept = {0}, piped = {0};
+        const char *why3 = "";
         int rc1 = in ? qrZ_gunzip(in, n, 1000000, &whole, &len, &why1) : -9;
         int rc2 = in ? qrZ_gunzip_to(in, n, 1000000, keep_piece, &kept, &why2) : -9;
+        int rc3 = in ? qrZ_gunzip_piped(in, n, 1000000, keep_piece, &piped, &why3) : -9;
         CHECK(rc1 == rc2 && (rc1 != QR_OK || (len == kept.n && (!len || !memcmp(whole, kept.p, len)))) &&
               (rc1 == QR_OK || !strcmp(why1, why2)),
               "%s streamed: %d '%s' against %d '%s'", all[k], rc2, why2, rc1, why1);
+        CHECK(rc3 == rc2 && piped.n == kept.n && piped.pieces == kept.pieces &&
+              (!kept.n || !memcmp(piped.p, kept.p, kept.n)) && !strcmp(why2, why3),
+              "%s inflated beside its reader: %d '%s' against %d '%s'", all[k], rc3, why3, rc2, why2);
         QR_FREE(whole);
         free(kept.p);
+        free(piped.p);
         free(in);
     }
     /* 2.2 MB of "v" lines ending in "\r\n", one pair split by the first
@@ -6256,6 +6269,11 @@ static void test_gzip_stream(void)
     CHECK(rc0 == QR_OK && kept.pieces == 3 && kept.n == at && !memcmp(kept.p, text, at),
           "stored member streamed: %d %s, %zu pieces", rc0, why, kept.pieces);
     free(kept.p);
+    /* Beside its reader, a reader that stops at the second piece: the
+       inflating thread stops too, and the answer says so. */
+    Kept two = {0};
+    rc0 = qrZ_gunzip_piped(g, glen, 1 << 30, stop_second, &two, &why);
+    CHECK(rc0 == QRZ_STOPPED && two.pieces == 2, "a stopped pipe: %d, %zu pieces", rc0, two.pieces);
     write_bytes("crlf.obj.gz", g, glen);
     write_bytes("crlf.obj", (const unsigned char *)text, at);
     qr_Error err;
