@@ -91,15 +91,13 @@ qr_Camera qr_camera_scene(const qr_Scene *s, int width, int height, double fov)
 }
 
 qr_Camera qr_camera_scene_lit(const qr_Scene *s, int width, int height, double fov,
-                              const double *sky_up)
+                              const qr_Outside *o)
 {
-    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-    for (size_t t = 0; t < s->ntriangles; t++)
-        for (int k = 0; k < 3; k++)
-            for (int m = 0; m < 3; m++) {
-                lo[m] = fmin(lo[m], s->vertices[s->triangles[t].v[k]][m]);
-                hi[m] = fmax(hi[m], s->vertices[s->triangles[t].v[k]][m]);
-            }
+    double sky_up[3];
+    int lit = o && qrO_any(o);
+    if (lit) qrO_sky_up(o, sky_up);
+    double lo[3], hi[3];
+    qrS_bounds(s, lo, hi);
     if (s->ntriangles == 0)
         for (int m = 0; m < 3; m++) lo[m] = -1, hi[m] = 1;
     static const double ydir[3] = {0, 1, 0};
@@ -120,7 +118,7 @@ qr_Camera qr_camera_scene_lit(const qr_Scene *s, int width, int height, double f
         const double zup[3] = {0, 0, dirs[v][1] < 0 ? 1 : -1};
         const double *up = dirs[v][1] == 1 || dirs[v][1] == -1 ? zup : ydir;
         qr_Camera c = outside_view(lo, hi, dirs[v], up, width, height, fov);
-        if (sky_up && qrU_dot3(dirs[v], sky_up) > 0.1 * sqrt(qrU_dot3(sky_up, sky_up)))
+        if (lit && qrU_dot3(dirs[v], sky_up) > 0.1)
             continue;  /* from below: undersides, which the sky does not light */
         int seen = fronts_seen(&bvh, s, &c);
         if (seen > most) {

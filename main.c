@@ -921,15 +921,8 @@ static int picture_possible(Cli *c, const qr_Scene *scene)
     if (!c->image || qr_mesh_format(c->image)) return 0;
     qr_RenderOptions ro = c->ropt;
     if (!c->have_eye || !c->have_at) {  /* it casts rays: only if needed */
-        const qr_Outside *o = &c->opt.outside;
-        static const double plus_y[3] = {0, 1, 0};
-        const double *up = o->sky_up[0] || o->sky_up[1] || o->sky_up[2] ? o->sky_up : plus_y;
-        int lit = o->sky[0] > 0 || o->sky[1] > 0 || o->sky[2] > 0 || o->sun[0] > 0 ||
-                  o->sun[1] > 0 || o->sun[2] > 0;
-        c->view = lit ? qr_camera_scene_lit(scene, ro.camera.width, ro.camera.height,
-                                                       ro.camera.fov, up)
-                                 : qr_camera_scene(scene, ro.camera.width, ro.camera.height,
-                                                   ro.camera.fov);
+        c->view = qr_camera_scene_lit(scene, ro.camera.width, ro.camera.height, ro.camera.fov,
+                                      &c->opt.outside);
     } else {
         memset(&c->view, 0, sizeof c->view);
         c->view.up[1] = 1;  /* y up, as the chosen views but those along y */

@@ -431,15 +431,16 @@ static int outside(const char *name)
     return 0;
 }
 
-/* qr_scene_load's reader (below) and its state: the scene's folder,
-   whether the file asked for is binary (a texture: no line limit), and
-   the file read instead of the one named, if it was not found as written
+/* qr_scene_load's reader (below) and its state: the scene's folder, what
+   kind of file is asked for (mode), and the file read instead of the one named, if it was not found as written
    (windows_name; from QR_MALLOC, for the caller's warning). */
+enum { READ_TEXT, READ_IMAGE, READ_GZIP };  /* Inside.mode */
 typedef struct Inside {
     const char *root;
-    int binary;
+    int mode;                /* READ_TEXT (an MTL: inflated whole), READ_IMAGE
+                                (no line limit), READ_GZIP (a called OBJ: gzip
+                                data as it is, inflated as it is parsed) */
     char *used;
-    int raw_gzip;            /* a called OBJ: gzip data as it is, streamed */
 } Inside;
 static int read_inside(void *ud, const char *path, char **data, size_t *len);
 static int warn_used(Parser *p, qr_ReadFn read, void *ud, const char *what,
@@ -451,9 +452,9 @@ static int binary_read(MtlState *st, const char *path, char **data, size_t *len)
 {
     if (st->read != read_inside) return st->read(st->ud, path, data, len);
     Inside *in = st->ud;
-    in->binary = 1;
+    in->mode = READ_IMAGE;
     int e = read_inside(in, path, data, len);
-    in->binary = 0;
+    in->mode = READ_TEXT;
     return e;
 }
 
@@ -934,10 +935,10 @@ static int obj_call(Parser *p, ObjState *st, char **tok, int n)
     size_t len;
     int seen;
     Inside *in = st->read == read_inside ? st->ud : NULL;
-    if (in) in->raw_gzip = 1;  /* a gzipped OBJ is inflated as it is parsed */
+    if (in) in->mode = READ_GZIP;  /* a gzipped OBJ is inflated as it is parsed */
     int rc = read_named(p, st->dir, tok[1], "called file", st->read, st->ud, 0,
                         &path, &data, &len, &seen);
-    if (in) in->raw_gzip = 0;
+    if (in) in->mode = READ_TEXT;
     if (rc) return rc;
     st->depth++;
     rc = parse_named(p, path, data, len, obj_line, st);
@@ -1181,8 +1182,8 @@ static int read_inside(void *ud, const char *path, char **data, size_t *len)
     free(real);  /* realpath's own malloc */
     int gz;
     int e = !inside ? QR_READ_OUTSIDE
-          : in->binary ? qrU_read(path, 1, 0, NULL, data, len)
-          : in->raw_gzip ? qrZ_read(path, 1, QR_MAX_LINE, NULL, data, len, &gz, NULL)
+          : in->mode == READ_IMAGE ? qrU_read(path, 1, 0, NULL, data, len)
+          : in->mode == READ_GZIP ? qrZ_read(path, 1, QR_MAX_LINE, NULL, data, len, &gz, NULL)
           : qrZ_read_text(path, 1, QR_MAX_LINE, NULL, data, len, NULL);
     if (e) {
         QR_FREE(in->used);
@@ -1235,7 +1236,7 @@ int qr_scene_load(qr_Scene **out, const char *path, qr_Error *err)
         return qrU_error(err, errno == ENOMEM ? QR_ENOMEM : QR_EIO, "%s: cannot "
                          "resolve its folder: %s", path, strerror(errno));
     }
-    Inside in = {root, 0, NULL, 0};
+    Inside in = {root, READ_TEXT, NULL};
     Text text = {data, len, gz};  /* gzip: inflated as it is parsed */
     int rc = scene_parse(out, path, &text, read_inside, &in, err);
     free(root);

@@ -83,10 +83,15 @@ int qrO_any(const qr_Outside *o)
     return !zero3(o->sky) || !zero3(o->sun);
 }
 
+void qrO_sky_up(const qr_Outside *o, double up[3])
+{
+    static const double plus_y[3] = {0, 1, 0};
+    if (unit3(o->sky_up, up)) memcpy(up, plus_y, sizeof plus_y);
+}
+
 size_t qrO_lights(const qr_Outside *o, const double lo[3], const double hi[3],
                   qrO_Light *l)
 {
-    static const double plus_y[3] = {0, 1, 0};
     double c[3], r2 = 0;
     for (int k = 0; k < 3; k++) {
         c[k] = 0.5 * (lo[k] + hi[k]);
@@ -98,7 +103,7 @@ size_t qrO_lights(const qr_Outside *o, const double lo[3], const double hi[3],
     if (!zero3(o->sky)) {
         qrO_Light *s = &l[n++];
         memset(s, 0, sizeof *s);
-        unit3(zero3(o->sky_up) ? plus_y : o->sky_up, s->axis);
+        qrO_sky_up(o, s->axis);
         memcpy(s->colour, o->sky, sizeof s->colour);
         s->disk = radius;
         s->gain = 2 * PI * PI * radius * radius;

@@ -685,11 +685,12 @@ QR_API qr_Camera qr_camera_default(const qr_Solution *sol, int width,
    across it from near a wall. Known before the solve; builds a BVH of its own. */
 QR_API qr_Camera qr_camera_scene(const qr_Scene *scene, int width, int height,
                                  double fov);
-/* The same for a scene lit by a sky over up (qr_Outside.sky_up; NULL: as
-   qr_camera_scene): the views that look up at it from below are left out,
-   as what they see, the undersides, no sky lights. */
+/* The same for a scene lit by the sky or the sun of o (NULL, or neither:
+   as qr_camera_scene): the views that look up at it from below the sky's
+   horizon (its sky_up, or +y) are left out, as what they see, the
+   undersides, no light from outside reaches. */
 QR_API qr_Camera qr_camera_scene_lit(const qr_Scene *scene, int width, int height,
-                                     double fov, const double *up);
+                                     double fov, const qr_Outside *o);
 /* Whether opt can be rendered, before any work: the size within
    QR_MAX_IMAGE and QR_MAX_SAMPLES, the camera not degenerate (each case
    its own message). QR_OK or QR_EINPUT. width 0 (the default camera) is

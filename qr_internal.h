@@ -628,6 +628,9 @@ typedef struct qrO_Light {
 int qrO_check(const qr_Outside *o, qr_Error *err);
 /* 1 if o has a sky or a sun. */
 int qrO_any(const qr_Outside *o);
+/* The sky's pole as a unit vector: o->sky_up, or +y where that is 0 (or
+   no direction). */
+void qrO_sky_up(const qr_Outside *o, double up[3]);
 /* The lights of a checked o, the sky first, for a scene inside the box
    lo .. hi: into l (room for QRO_MAX), and their count. */
 size_t qrO_lights(const qr_Outside *o, const double lo[3], const double hi[3],
@@ -659,6 +662,9 @@ void qrS_material_init(qr_Material *m, const char *name);
    and within QR_MAX_COORD, indices in range, materials valid. QR_OK or
    QR_EINPUT with "name: what is wrong". */
 int qrS_validate(const qr_Scene *s, qr_Error *err);
+/* The box lo .. hi of the corners of the scene's triangles (lo +inf, hi
+   -inf without any). */
+void qrS_bounds(const qr_Scene *s, double lo[3], double hi[3]);
 /* One pass over the triangles: *ndegenerate, the count of zero area; and
    the return, the count of those of non-zero area that coincide exactly
    with an earlier one (the same three corner positions, in any order),

@@ -464,9 +464,9 @@ static void box_filter(const qrR_Raster *r, int aa, double limit, qr_Image *img)
    its openings, as the final pass does); else it stays 0. */
 static void sky_behind(qrR_Raster *r, const qrR_View *v, const qr_Outside *o)
 {
-    static const double plus_y[3] = {0, 1, 0};
-    const double *up = o->sky_up[0] || o->sky_up[1] || o->sky_up[2] ? o->sky_up : plus_y;
+    double up[3];
     if (!(o->sky[0] > 0 || o->sky[1] > 0 || o->sky[2] > 0)) return;
+    qrO_sky_up(o, up);
     for (int y = 0; y < r->height; y++)
         for (int x = 0; x < r->width; x++) {
             size_t i = (size_t)y * (size_t)r->width + (size_t)x;

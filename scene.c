@@ -381,3 +381,14 @@ void qr_scene_free(qr_Scene *scene)
     QR_FREE(scene->files);
     QR_FREE(scene);
 }
+
+void qrS_bounds(const qr_Scene *s, double lo[3], double hi[3])
+{
+    for (int k = 0; k < 3; k++) lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
+    for (size_t t = 0; t < s->ntriangles; t++)
+        for (int v = 0; v < 3; v++)
+            for (int k = 0; k < 3; k++) {
+                lo[k] = fmin(lo[k], s->vertices[s->triangles[t].v[v]][k]);
+                hi[k] = fmax(hi[k], s->vertices[s->triangles[t].v[v]][k]);
+            }
+}

@@ -531,13 +531,8 @@ static int pass_init(Pass *p, const qr_Scene *s, const qr_Solution *sol,
         return qrU_error(err, QR_EINPUT, "%s: the solution is lit by the sky or the sun: the "
                          "final pass needs the solve's options (qr_RenderOptions.walk)", s->name);
     if (outside) {
-        double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-        for (size_t t = 0; t < nt; t++)
-            for (int v = 0; v < 3; v++)
-                for (int k = 0; k < 3; k++) {
-                    lo[k] = fmin(lo[k], s->vertices[s->triangles[t].v[v]][k]);
-                    hi[k] = fmax(hi[k], s->vertices[s->triangles[t].v[v]][k]);
-                }
+        double lo[3], hi[3];
+        qrS_bounds(s, lo, hi);
         p->noutside = qrO_lights(&walk->outside, lo, hi, p->outside);
     }
     p->n = QR_MALLOC((nt + 1) * sizeof *p->n);

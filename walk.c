@@ -276,7 +276,7 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
     const qr_Scene *s = w->scene;
     size_t nt = s->ntriangles, ndegenerate = 0;
     double total = 0, reflect = 0, brightest = 0, lo[3], hi[3];
-    for (int k = 0; k < 3; k++) lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
+    qrS_bounds(s, lo, hi);
     *emitted = 0;
     Means means = {w, NULL};
     if (s->ntextures > 0) {  /* textured means are the work: on threads first */
@@ -301,11 +301,6 @@ static int walk_reflectance(qrW_Walk *w, double *emitted, qr_Error *err)
         ndegenerate += w->area[i] == 0;
         total += w->area[i];
         reflect += w->area[i] * mean3(kd);
-        for (int v = 0; v < 3; v++)
-            for (int k = 0; k < 3; k++) {
-                lo[k] = fmin(lo[k], s->vertices[s->triangles[i].v[v]][k]);
-                hi[k] = fmax(hi[k], s->vertices[s->triangles[i].v[v]][k]);
-            }
         if (w->area[i] > 0 && mean3(ke) > 0) {
             *emitted += w->area[i] * mean3(ke);
             brightest += w->area[i] * fmax(ke[0], fmax(ke[1], ke[2]));

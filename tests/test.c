@@ -6537,9 +6537,9 @@ static void test_jpeg(void)
           rc ? err.message : atrium->warnings ? atrium->warnings : "");
     /* Its default view: from below under the plain rule (its slab's
        underside fills that view), never from below under a sky. */
-    static const double up[3] = {0, 1, 0};
+    qr_Outside sky = {{1, 1, 1}, {0, 0, 0}, {0, 0, 0}, {0, 0, 0}, 0};
     qr_Camera plain = atrium ? qr_camera_scene(atrium, 512, 512, 40) : (qr_Camera){0};
-    qr_Camera lit = atrium ? qr_camera_scene_lit(atrium, 512, 512, 40, up) : (qr_Camera){0};
+    qr_Camera lit = atrium ? qr_camera_scene_lit(atrium, 512, 512, 40, &sky) : (qr_Camera){0};
     CHECK(atrium && plain.eye[1] < plain.at[1] && lit.eye[1] >= lit.at[1],
           "the atrium's default view under the sky: eye %g,%g,%g at %g,%g,%g", lit.eye[0],
           lit.eye[1], lit.eye[2], lit.at[0], lit.at[1], lit.at[2]);
