@@ -110,6 +110,16 @@ static void stop_decode(const unsigned char *p, qr_Stop *s)
     s->survival = f[8];
 }
 
+static int nonzero(const double v[3])
+{
+    return v[0] != 0 || v[1] != 0 || v[2] != 0;
+}
+
+static void put_emitted(Writer *w, const char *kind, const double e[3])
+{
+    putf(w, "# emitted_%s: %.17g %.17g %.17g\n", kind, e[0], e[1], e[2]);
+}
+
 int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
 {
     if (!sol->sums)
@@ -136,15 +146,11 @@ int qr_partial_save(const qr_Solution *sol, const char *path, qr_Error *err)
     putf(&w, "# emitted: %.17g %.17g %.17g\n# growth: %.17g\n# sum_exp: %d\n"
              "# levels: %d\n", sol->emitted[0], sol->emitted[1], sol->emitted[2],
          sol->growth, sol->sum_exp, sol->nlevels);
-    int outside = 0;  /* none of these lines without outside light, as before */
-    for (int k = 0; k < 3; k++) {
-        const double *e = k == 0 ? sol->emitted_sky : k == 1 ? sol->emitted_sun : sol->emitted_faces;
-        int here = e[0] != 0 || e[1] != 0 || e[2] != 0;
-        outside |= k < 2 && here;
-        if (k < 2 ? here : outside)
-            putf(&w, "# emitted_%s: %.17g %.17g %.17g\n", k == 0 ? "sky" : k == 1 ? "sun" : "faces",
-                 e[0], e[1], e[2]);
-    }
+    /* Each kind's share, with outside light only (else as before it). */
+    int sky = nonzero(sol->emitted_sky), sun = nonzero(sol->emitted_sun);
+    if (sky || sun) put_emitted(&w, "faces", sol->emitted_faces);
+    if (sky) put_emitted(&w, "sky", sol->emitted_sky);
+    if (sun) put_emitted(&w, "sun", sol->emitted_sun);
     putf(&w, "# escaped_sum:");
     put_sums(&w, sol->sums[n]);
     putf(&w, "\n# truncated_sum:");
@@ -359,9 +365,8 @@ static int parse_stops(Partial *p, const unsigned char *data, size_t count, int 
    emitted all, as qr_solve has it. */
 static void faces_only(qr_Solution *s)
 {
-    int outside = 0;
-    for (int c = 0; c < 3; c++) outside |= s->emitted_sky[c] != 0 || s->emitted_sun[c] != 0;
-    if (!outside) memcpy(s->emitted_faces, s->emitted, sizeof s->emitted);
+    if (!nonzero(s->emitted_sky) && !nonzero(s->emitted_sun))
+        memcpy(s->emitted_faces, s->emitted, sizeof s->emitted);
 }
 
 /* What the walk and the rows would trust, checked as a state's are
