@@ -13,7 +13,9 @@
    anchor near them. One vector pass over a block (tri4_maybe) rules out
    the triangles the ray's line certainly misses, with a proven bound on
    its rounding; only the others get the exact test, which reads the
-   scene's own corners in double precision.
+   scene's corners in double precision from the BVH's own copy, stored
+   block by block beside each other (qrB_Bvh.corners), not through the
+   scene's triangle and vertex arrays.
 
    Triangles are intersected in double precision with the watertight test of
    Woop, Benthin and Wald [WBW13]: the ray is sheared to run along +z, and
@@ -99,6 +101,7 @@ typedef struct Builder {
     qrB_Node *nodes;
     size_t nn;
     qrB_Tri4 *blocks;
+    double (*corners)[9];
     size_t nblocks;
     float margin;
     int threads;           /* for the loops over all triangles */
@@ -416,6 +419,8 @@ static void fill_block(const Builder *B, qrB_Tri4 *q, uint32_t i0, uint32_t m)
     memset(q, 0, sizeof *q);
     for (int a = 0; a < 3; a++)
         q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);
+    size_t j = (size_t)(q - B->blocks);
+    memset(B->corners[4 * j], 0, 4 * sizeof *B->corners);
     for (uint32_t k = 0; k < 4; k++) {
         q->id[k] = -1;
         if (k >= m) continue;
@@ -423,7 +428,9 @@ static void fill_block(const Builder *B, qrB_Tri4 *q, uint32_t i0, uint32_t m)
         const qr_Triangle *t = &B->s->triangles[id];
         for (int v = 0; v < 3; v++)
             for (int a = 0; a < 3; a++) {
-                float f = (float)(B->s->vertices[t->v[v]][a] - q->anchor[a]);
+                double x = B->s->vertices[t->v[v]][a];
+                float f = (float)(x - q->anchor[a]);
+                B->corners[4 * j + k][3 * v + a] = x;
                 q->p[3 * v + a][k] = f;
                 if (fabsf(f) > q->reach) q->reach = fabsf(f);
             }
@@ -534,15 +541,14 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
 {
     size_t nt = s->ntriangles, n = 0;
     B->s = s;
-    bvh->vertices = (const double(*)[3])s->vertices;
-    bvh->triangles = s->triangles;
     if (nt >= MAX_BLOCKS) return -2;
     B->prim = QR_MALLOC((nt + 1) * sizeof *B->prim);
     B->bnodes = QR_MALLOC((2 * nt + 1) * sizeof *B->bnodes);
     B->nodes = qrU_aligned_alloc(128, (nt + 1) * sizeof *B->nodes);
     B->blocks = qrU_aligned_alloc(64, (nt + 1) * sizeof *B->blocks);
+    B->corners = qrU_aligned_alloc(64, 4 * (nt + 1) * sizeof *B->corners);
     B->leaves = QR_MALLOC((nt + 1) * sizeof *B->leaves);
-    if (!B->prim || !B->bnodes || !B->nodes || !B->blocks || !B->leaves) return -1;
+    if (!B->prim || !B->bnodes || !B->nodes || !B->blocks || !B->corners || !B->leaves) return -1;
     Prims pr = {B, 0, PTHREAD_MUTEX_INITIALIZER};
     qrU_parallel(B->threads, nt, make_prims, &pr);
     pthread_mutex_destroy(&pr.lock);
@@ -567,8 +573,10 @@ static int build_all(Builder *B, const qr_Scene *s, qrB_Bvh *bvh)
     bvh->nnodes = B->nn;
     bvh->blocks = B->blocks;
     bvh->nblocks = B->nblocks;
+    bvh->corners = B->corners;
     B->nodes = NULL;
     B->blocks = NULL;
+    B->corners = NULL;
     return 0;
 }
 
@@ -593,6 +601,7 @@ int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error
     QR_FREE(B.leaves);
     qrU_aligned_free(B.nodes);
     qrU_aligned_free(B.blocks);
+    qrU_aligned_free(B.corners);
     if (rc == 0) return QR_OK;
     qrB_free(bvh);
     if (rc == -2)
@@ -605,7 +614,8 @@ int qrB_build_threads(qrB_Bvh *bvh, const qr_Scene *scene, int threads, qr_Error
 
 size_t qrB_bytes(const qrB_Bvh *bvh)
 {
-    return bvh->nnodes * sizeof *bvh->nodes + bvh->nblocks * sizeof *bvh->blocks;
+    return bvh->nnodes * sizeof *bvh->nodes +
+           bvh->nblocks * (sizeof *bvh->blocks + 4 * sizeof *bvh->corners);
 }
 
 void qrB_free(qrB_Bvh *bvh)
@@ -613,6 +623,7 @@ void qrB_free(qrB_Bvh *bvh)
     if (!bvh) return;
     qrU_aligned_free(bvh->nodes);
     qrU_aligned_free(bvh->blocks);
+    qrU_aligned_free(bvh->corners);
     memset(bvh, 0, sizeof *bvh);
 }
 
@@ -748,11 +759,9 @@ static unsigned tri4_maybe(const Ray *r, const qrB_Tri4 *q)
 
 /* [WBW13] in double precision on the scene's triangle id; updates hit when
    the triangle is hit nearer than hit->t (or as near, with a lower id). */
-static void tri_test(const Ray *r, const qrB_Bvh *bvh, int32_t id, qrB_Hit *hit)
+static void tri_test(const Ray *r, const double p[9], int32_t id, qrB_Hit *hit)
 {
-    const qr_Triangle *tri = &bvh->triangles[id];
-    const double *p0 = bvh->vertices[tri->v[0]], *p1 = bvh->vertices[tri->v[1]],
-                 *p2 = bvh->vertices[tri->v[2]];
+    const double *p0 = p, *p1 = p + 3, *p2 = p + 6;
     double a[3], b[3], c[3];
     for (int k = 0; k < 3; k++) {
         a[k] = p0[k] - r->o[k];
@@ -819,14 +828,17 @@ _Thread_local qrB_Counts qrB_counts;
 static void leaf_test(const Ray *r, const qrB_Bvh *bvh, int32_t leaf,
                       int32_t skip, qrB_Hit *hit)
 {
-    const qrB_Tri4 *q = &bvh->blocks[LEAF_FIRST(leaf)];
-    for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++) {
+    uint32_t first = LEAF_FIRST(leaf);
+    const qrB_Tri4 *q = &bvh->blocks[first];
+    double (*p)[9] = &bvh->corners[4 * (size_t)first];
+    for (uint32_t j = 0; j < LEAF_BLOCKS(leaf); j++, q++, p += 4) {
         unsigned m = live4(q, skip);
         COUNT(blocks);
         if (!r->exact_only) m &= tri4_maybe(r, q);
         for (; m; m &= m - 1) {
+            int k = lane_of(m);
             COUNT(exact);
-            tri_test(r, bvh, q->id[lane_of(m)], hit);
+            tri_test(r, p[k], q->id[k], hit);
         }
     }
 }

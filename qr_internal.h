@@ -420,16 +420,18 @@ typedef struct qrB_Tri4 {
     float pad[4];     /* 192 bytes: three whole cache lines */
 } qrB_Tri4;
 
-/* The BVH refers to the scene's vertices and triangles, which must outlive
-   it: the exact test reads the corners from there. */
+/* The BVH keeps its own copy of every corner it tests, so it does not
+   refer to the scene once built. The exact test reads a block's corners
+   from corners[], in the order of the blocks: beside each other in memory,
+   instead of through the scene's triangle and vertex arrays. */
 typedef struct qrB_Bvh {
     size_t nnodes;
     qrB_Node *nodes;
     size_t nblocks;
     qrB_Tri4 *blocks;
-    double big;                   /* the largest |coordinate| of a corner */
-    const double (*vertices)[3];  /* the scene's */
-    const qr_Triangle *triangles;
+    double (*corners)[9];  /* lane k of block j: corners[4j + k], the scene's
+                              a, b, c in doubles (zeros: an unused lane) */
+    double big;            /* the largest |coordinate| of a corner */
 } qrB_Bvh;
 
 typedef struct qrB_Hit {

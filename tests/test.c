@@ -685,12 +685,59 @@ static void test_bvh_threads(const qr_Scene *s, const char *what)
         if (qrB_build_threads(&many, s, counts[k], &err) != QR_OK) continue;
         CHECK(one.nnodes == many.nnodes && one.nblocks == many.nblocks &&
               !memcmp(one.nodes, many.nodes, one.nnodes * sizeof *one.nodes) &&
-              !memcmp(one.blocks, many.blocks, one.nblocks * sizeof *one.blocks),
+              !memcmp(one.blocks, many.blocks, one.nblocks * sizeof *one.blocks) &&
+              !memcmp(one.corners, many.corners, 4 * one.nblocks * sizeof *one.corners),
               "%s: the BVH on %d threads is not the one on 1 (%zu, %zu nodes)", what,
               counts[k], one.nnodes, many.nnodes);
         qrB_free(&many);
     }
     qrB_free(&one);
+}
+
+/* The BVH's corners are the scene's own, lane for lane (zeros in an unused
+   lane), and the BVH answers the same once the scene is gone: it keeps
+   nothing of the scene's but that copy. */
+static void test_bvh_corners(const qr_Scene *s, const char *what)
+{
+    qr_Scene *copy;
+    qrB_Bvh bvh;
+    qr_Error err;
+    if (qr_scene_new(&copy, what, (const double(*)[3])s->vertices, s->nvertices,
+                     s->triangles, s->ntriangles, s->materials, s->nmaterials,
+                     &err) != QR_OK ||
+        qrB_build_threads(&bvh, copy, 2, &err) != QR_OK) {
+        CHECK(0, "%s: cannot build: %s", what, err.message);
+        return;
+    }
+    size_t bad = 0, lanes = 0;
+    for (size_t j = 0; j < bvh.nblocks; j++)
+        for (int k = 0; k < 4; k++) {
+            int32_t id = bvh.blocks[j].id[k];
+            const double *c = bvh.corners[4 * j + k];
+            for (int v = 0; v < 3; v++)
+                for (int a = 0; a < 3; a++)
+                    bad += c[3 * v + a] !=
+                           (id < 0 ? 0 : s->vertices[s->triangles[id].v[v]][a]);
+            lanes += id >= 0;
+        }
+    CHECK(bad == 0 && lanes > 0, "%s: %zu corners of %zu triangles differ from "
+          "the scene's", what, bad, lanes);
+    qr_scene_free(copy);  /* the BVH must not need it now */
+    size_t differ = 0;
+    for (int i = 0; i < 2000; i++) {
+        double o[3], d[3];
+        for (int a = 0; a < 3; a++) {
+            o[a] = 2 * rnd() - 0.5;
+            d[a] = 2 * rnd() - 1;
+        }
+        qrB_Hit h, b;
+        qrB_intersect(&bvh, o, d, INFINITY, -1, &h);
+        qrB_intersect_brute(&bvh, o, d, INFINITY, -1, &b);
+        differ += h.tri != b.tri || (h.tri >= 0 && h.t != b.t);
+    }
+    CHECK(differ == 0, "%s: %zu of 2000 casts after the scene was freed differ "
+          "from the brute force", what, differ);
+    qrB_free(&bvh);
 }
 
 static void test_bvh(void)
@@ -699,6 +746,7 @@ static void test_bvh(void)
     {
         qr_Scene *soup = triangle_soup(quick ? 20000 : 100000);
         test_bvh_threads(soup, "soup");
+        test_bvh_corners(soup, "soup");
         qr_scene_free(soup);
     }
     for (int k = 0; k < 3; k++) {
