@@ -401,12 +401,18 @@ int qrU_read(const char *path, int regular_only, size_t max_line, const char *ma
         close(fd);
         return 0;
     }
+    /* A regular file's buffer at its size at once (up to 256 MiB, so that a
+       huge sparse file is still refused by its first lines), with room to
+       see the end: no copies as it grows. */
     size_t cap = 1 << 16, n = 0, line = 0;  /* bytes of the line being read */
+    if (S_ISREG(st.st_mode) && st.st_size > 0)
+        cap += st.st_size < (1 << 28) ? (size_t)st.st_size : (size_t)1 << 28;
     char *buf = QR_MALLOC(cap);
     int e = buf ? 0 : ENOMEM, gz = 0;  /* gzip data: its lines are inside */
     while (!e) {
         if ((e = reserve(&buf, &cap, n + (1 << 16)))) break;
-        ssize_t got = read(fd, buf + n, cap - n);
+        /* At most 1 MiB a read, so that a line too long is seen early. */
+        ssize_t got = read(fd, buf + n, cap - n < (1 << 20) ? cap - n : (1 << 20));
         if (got < 0 && errno == EINTR) continue;
         if (got < 0) e = errno ? errno : EIO;
         if (got <= 0) break;
