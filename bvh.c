@@ -418,7 +418,7 @@ static void fill_block(const Builder *B, qrB_Tri4 *q, uint32_t i0, uint32_t m)
     for (uint32_t i = 0; i < m; i++) box_merge(&box, &B->prim[i0 + i].box);
     memset(q, 0, sizeof *q);
     for (int a = 0; a < 3; a++)
-        q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);
+        q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);  /* a float */
     size_t j = (size_t)(q - B->blocks);
     memset(B->corners[4 * j], 0, 4 * sizeof *B->corners);
     for (uint32_t k = 0; k < 4; k++) {
@@ -723,7 +723,16 @@ static void ray_setup(Ray *r, const qrB_Bvh *bvh, const double o[3],
    of 1/16 covers the rounding of b itself; 2^-20 covers the rounding of
    m, R and D. One m for the block, not one per triangle from its own
    coordinates: a little looser, but it leaves a third of the pre-test's
-   arithmetic out (docs/PERFORMANCE.md). */
+   arithmetic out (docs/PERFORMANCE.md).
+
+   E and m are both multiples of s = R + D: E = a s with a = 8.5e (1 +
+   2^-20), m = c s with c = 2 (1 + 2^-20) + a, so b = s^2 c (4.25 a +
+   4.25e c), the constant PRE_BOUND. It is rounded to a float from above
+   2^-19 over its value, which covers that rounding and the three of s,
+   s^2 and the product (each 2^-24). */
+#define PRE_A (8.5 * 0x1p-24 * (1 + 0x1p-20))
+#define PRE_C (2 * (1 + 0x1p-20) + PRE_A)
+#define PRE_BOUND ((float)(PRE_C * (4.25 * PRE_A + 0x1.1p-22 * PRE_C) * (1 + 0x1p-19)))
 static unsigned tri4_maybe(const Ray *r, const qrB_Tri4 *q)
 {
     const float *ax = q->p[r->kx], *ay = q->p[r->ky], *az = q->p[r->kz];
@@ -734,9 +743,8 @@ static unsigned tri4_maybe(const Ray *r, const qrB_Tri4 *q)
     float oz = (float)(r->o[r->kz] - q->anchor[r->kz]);
     float d = fabsf(ox) > fabsf(oy) ? fabsf(ox) : fabsf(oy);
     d = d > fabsf(oz) ? d : fabsf(oz);
-    float e = (q->reach + d) * (8.5f * 0x1p-24f) * (1 + 0x1p-20f);
-    float m = 2 * (q->reach + d) * (1 + 0x1p-20f) + e;
-    float bound = m * (4.25f * e + 0x1.1p-22f * m);
+    float s = q->reach + d;
+    float bound = s * s * PRE_BOUND;
     float sx = r->fsx, sy = r->fsy;
     float lo[4], hi[4], neg[4], pos[4];
     for (int k = 0; k < 4; k++) {

@@ -414,10 +414,11 @@ typedef struct qrB_Node {
    the scene's origin keep their shape in floats. */
 typedef struct qrB_Tri4 {
     float p[9][4];
-    int32_t id[4];    /* the scene's triangle index; -1: an unused lane */
-    float anchor[3];  /* a point near the four triangles */
-    float reach;      /* at least every |coordinate| in p */
-    float pad[4];     /* 192 bytes: three whole cache lines */
+    int32_t id[4];     /* the scene's triangle index; -1: an unused lane */
+    double anchor[3];  /* a point near the four triangles, a float's value
+                          (kept in doubles for the origin's difference) */
+    float reach;       /* at least every |coordinate| in p */
+    float pad;         /* 192 bytes: three whole cache lines */
 } qrB_Tri4;
 
 /* The BVH keeps its own copy of every corner it tests, so it does not
