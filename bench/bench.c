@@ -489,6 +489,7 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
     printf("BVH build %.1f ms (1 thread), %zu nodes, %.1f bytes per triangle\n",
            1e3 * build, bvh.nnodes, (double)bytes / (double)s->ntriangles);
     double walk_rays_m1 = 0;  /* the caster on the walk's rays, 1 thread */
+    double embree[3] = {0}, ratio[3] = {0};  /* Embree's rate, qmcrad's over it */
     for (int kind = 0; kind < 3; kind++) {
         BenchRays r;
         size_t hits1, hitsT;
@@ -502,20 +503,25 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
         double me, mr;
         size_t agree;
         if (bench_embree(s, &r, &bvh, 0, &me, &agree) == 0 &&
-            bench_embree(s, &r, &bvh, 1, &mr, NULL) == 0)
+            bench_embree(s, &r, &bvh, 1, &mr, NULL) == 0) {
             printf(", Embree %.2f Mrays/s: ratio %.2f (same hit on %.3f%%); "
                    "robust %.2f: ratio %.2f", me, m1 / me,
                    100.0 * (double)agree / (double)r.n, mr, m1 / mr);
+            embree[kind] = me;
+            ratio[kind] = m1 / me;
+        }
         printf("\n");
         free_rays(&r);
     }
     qrB_free(&bvh);
 
+    double walk_mrays[2] = {0};
     for (int pass = 0; pass < 2; pass++) {
         int t = pass ? threads : 1;
         qr_Solution *sol = timed_walk(s, paths, t, QR_WALK_ABSORB);
         if (!sol) return;
         double mrays = (double)sol->rays / sol->trace_seconds / 1e6;
+        walk_mrays[pass] = mrays;
         printf("walk, %d thread%s: %llu paths, %llu rays, %.2f s: %.3f Mpaths/s, "
                "%.2f Mrays/s (rho_bar %.3f)", t, pass ? "s" : "",
                (unsigned long long)paths, (unsigned long long)sol->rays,
@@ -526,6 +532,15 @@ static void bench_scene(qr_Scene *s, size_t nrays, uint64_t paths, int threads)
         printf("\n");
         qr_solution_free(sol);
     }
+    /* Issue 30's targets, in one line (docs/PERFORMANCE.md). */
+    if (embree[1] > 0)
+        printf("targets: the walk on 1 thread %.2f of Embree's rate on bounce rays "
+               "(>= 0.65); random rays %.2f of Embree's (>= 0.8); the walk on %d "
+               "threads x%.2f (>= 1.9)\n", walk_mrays[0] / embree[1], ratio[0],
+               threads, walk_mrays[1] / walk_mrays[0]);
+    else
+        printf("targets: the walk on %d threads x%.2f (>= 1.9); the ratios to "
+               "Embree need a build with it\n", threads, walk_mrays[1] / walk_mrays[0]);
     /* What each walk costs a path (docs/NUMERICS.md, "Departures"). */
     double per[2], secs[2], cut[2];
     for (int k = 0; k < 2; k++) {
