@@ -418,7 +418,7 @@ static void fill_block(const Builder *B, qrB_Tri4 *q, uint32_t i0, uint32_t m)
     for (uint32_t i = 0; i < m; i++) box_merge(&box, &B->prim[i0 + i].box);
     memset(q, 0, sizeof *q);
     for (int a = 0; a < 3; a++)
-        q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);  /* a float */
+        q->anchor[a] = (float)(((double)box.lo[a] + box.hi[a]) / 2);  /* a float's value */
     size_t j = (size_t)(q - B->blocks);
     memset(B->corners[4 * j], 0, 4 * sizeof *B->corners);
     for (uint32_t k = 0; k < 4; k++) {
@@ -765,8 +765,9 @@ static unsigned tri4_maybe(const Ray *r, const qrB_Tri4 *q)
     return le4(neg, lo) | le4(hi, pos);
 }
 
-/* [WBW13] in double precision on the scene's triangle id; updates hit when
-   the triangle is hit nearer than hit->t (or as near, with a lower id). */
+/* [WBW13] in double precision on the scene's triangle id, whose corners a,
+   b, c are p (the BVH's copy); updates hit when the triangle is hit nearer
+   than hit->t (or as near, with a lower id). */
 static void tri_test(const Ray *r, const double p[9], int32_t id, qrB_Hit *hit)
 {
     const double *p0 = p, *p1 = p + 3, *p2 = p + 6;
