@@ -723,20 +723,17 @@ static void test_bvh_corners(const qr_Scene *s, const char *what)
     CHECK(bad == 0 && lanes > 0, "%s: %zu corners of %zu triangles differ from "
           "the scene's", what, bad, lanes);
     qr_scene_free(copy);  /* the BVH must not need it now */
-    size_t differ = 0;
+    int differ = 0, hits = 0;
     for (int i = 0; i < 2000; i++) {
         double o[3], d[3];
         for (int a = 0; a < 3; a++) {
             o[a] = 2 * rnd() - 0.5;
             d[a] = 2 * rnd() - 1;
         }
-        qrB_Hit h, b;
-        qrB_intersect(&bvh, o, d, INFINITY, -1, &h);
-        qrB_intersect_brute(&bvh, o, d, INFINITY, -1, &b);
-        differ += h.tri != b.tri || (h.tri >= 0 && h.t != b.t);
+        differ += cast_differs(&bvh, o, d, -1, &hits);
     }
-    CHECK(differ == 0, "%s: %zu of 2000 casts after the scene was freed differ "
-          "from the brute force", what, differ);
+    CHECK(differ == 0 && hits > 0, "%s: %d of 2000 casts after the scene was freed "
+          "differ from the brute force (%d hits)", what, differ, hits);
     qrB_free(&bvh);
 }
 
